@@ -1,0 +1,78 @@
+"""One exception family for everything a user can get wrong or run into.
+
+Only the CLI turns these into a one-line ``Error: ...`` and an exit code
+(2 for configuration problems, 1 for failures while running); everything else
+raises them with enough context to act on: the file, the place and the stage.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+class PipeError(Exception):
+    """Base of every error narmax-pipe reports to users."""
+
+    exit_code = 1
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One configuration problem, located in its file."""
+
+    message: str
+    file: str | None = None
+    line: int | None = None  # 1-based
+    column: int | None = None  # 1-based
+    stage: str | None = None
+
+    def __str__(self) -> str:
+        where = self.file or "<config>"
+        if self.line is not None:
+            where += f":{self.line}"
+            if self.column is not None:
+                where += f":{self.column}"
+        stage = f" [stage {self.stage!r}]" if self.stage else ""
+        return f"{where}:{stage} {self.message}"
+
+
+class ConfigError(PipeError):
+    """A pipeline configuration is invalid. Carries every problem found, not just the first."""
+
+    exit_code = 2
+
+    def __init__(self, problems: list[Problem] | Problem | str):
+        if isinstance(problems, str):
+            problems = [Problem(problems)]
+        elif isinstance(problems, Problem):
+            problems = [problems]
+        self.problems = list(problems)
+        n = len(self.problems)
+        head = f"{n} problem{'s' if n != 1 else ''} in the pipeline configuration"
+        super().__init__(head + ":\n" + "\n".join(f"  {p}" for p in self.problems))
+
+
+class DataError(PipeError):
+    """Input data is unusable: a corrupt or truncated file, a missing column, NaN where none may be.
+
+    ``source`` names the file (or table) and ``where`` the place inside it
+    (a byte offset, a message index, a row), so the user can find it.
+    """
+
+    def __init__(self, message: str, *, source: str | None = None, where: str | None = None):
+        self.source = source
+        self.where = where
+        self.detail = message
+        parts = [p for p in (source, where) if p]
+        prefix = ": ".join([", ".join(parts)]) + ": " if parts else ""
+        super().__init__(prefix + message)
+
+
+class StageError(PipeError):
+    """A stage failed while running; wraps the original error with the stage named once."""
+
+    def __init__(self, stage_id: str, stage_type: str, cause: BaseException):
+        self.stage_id = stage_id
+        self.stage_type = stage_type
+        self.cause = cause
+        super().__init__(f"stage {stage_id!r} ({stage_type}) failed: {cause}")

@@ -1,0 +1,112 @@
+"""Every hook narmax-pipe calls, with when it is called and what it must return.
+
+A plugin is any module (or object) with functions decorated by
+``pipeline.hookimpl`` whose names match the specs below. Built-in plugins
+(``plugins.*``), entry-point plugins (group ``narmax_pipe``) and plugins named
+in a pipeline's ``plugins:`` list are all registered the same way.
+
+Set ``PIPE_TRACE_HOOKS=1`` to print every hook call and its result.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pluggy
+
+hookspec = pluggy.HookspecMarker("narmax_pipe")
+
+
+# ---------------------------------------------------------------------------
+# Registration
+# ---------------------------------------------------------------------------
+
+
+@hookspec
+def pipe_register_stages(register: Any) -> None:
+    """Register the stage types this plugin provides.
+
+    Called once, when the plugin manager is first asked for stages.
+
+    :param register: call ``register(StageSpec(...))`` once per stage type.
+        Registering a name that another plugin already registered is an error
+        that names both plugins.
+
+    Return nothing.
+    """
+
+
+@hookspec
+def pipe_register_executors(register: Any) -> None:
+    """Register executors that stages' per-item work can run on.
+
+    Called once, when the runner picks the executor named by ``--executor``.
+
+    :param register: call ``register(name, factory)``, where ``factory(jobs)``
+        returns an object with ``map(fn, items) -> list`` (results in item
+        order) and ``close()``. Built-ins: ``serial`` and ``process``.
+
+    Return nothing.
+    """
+
+
+# ---------------------------------------------------------------------------
+# Run lifecycle: for logging, metrics and notifications. Exceptions raised by
+# these hooks abort the run, so keep them cheap and robust.
+# ---------------------------------------------------------------------------
+
+
+@hookspec
+def pipe_before_run(pipeline: Any, plan: Any) -> None:
+    """Called once after the pipeline is validated and planned, before any stage runs.
+
+    :param pipeline: the validated ``pipeline.config.Pipeline``.
+    :param plan: list of ``pipeline.runner.PlannedStage`` in run order, each
+        with ``stage_id``, ``stage_type``, ``key`` and ``cached`` (bool).
+
+    Return nothing.
+    """
+
+
+@hookspec
+def pipe_after_run(pipeline: Any, summary: dict) -> None:
+    """Called once when the run ends, successfully or not.
+
+    :param summary: the run summary that ``pipe run --json`` prints: per stage
+        its status (``hit``, ``run``, ``failed``, ``skipped``), seconds, output
+        paths, row counts, metrics and warnings; plus ``ok`` (bool).
+
+    Return nothing.
+    """
+
+
+@hookspec
+def pipe_before_stage(stage_id: str, stage_type: str, params: Any, cached: bool) -> None:
+    """Called before each stage, whether it will run or be read from the cache.
+
+    :param params: the stage's validated ``Params`` instance.
+    :param cached: True when the stage's outputs are taken from the cache.
+
+    Return nothing.
+    """
+
+
+@hookspec
+def pipe_after_stage(stage_id: str, stage_type: str, result: dict) -> None:
+    """Called after each stage succeeded (ran or hit the cache).
+
+    :param result: the stage's entry of the run summary (status, seconds,
+        rows per output, metrics, warnings, cache key).
+
+    Return nothing.
+    """
+
+
+@hookspec
+def pipe_on_stage_error(stage_id: str, stage_type: str, error: BaseException) -> None:
+    """Called when a stage raised. The run then stops and reports the error.
+
+    :param error: the exception the stage raised (not yet wrapped).
+
+    Return nothing.
+    """

@@ -1,0 +1,51 @@
+"""The unit of data that flows between stages: a polars DataFrame plus small metadata.
+
+Metadata is JSON-serialisable and stored in the Parquet file's key-value
+metadata, so an identified model (a table of terms) can carry its inputs,
+output and stopping rule without an extra file.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import polars as pl
+
+
+@dataclass(frozen=True)
+class Table:
+    """A DataFrame with JSON metadata.
+
+    Parameters
+    ----------
+    df:
+        The rows.
+    meta:
+        Small JSON-serialisable extras (a model's output name, lags, ...).
+    files:
+        Names of string columns that hold paths of files the stage wrote into
+        ``ctx.files_dir``. The engine stores those files beside the table in
+        the cache and hands downstream stages absolute paths.
+    """
+
+    df: pl.DataFrame
+    meta: Mapping[str, Any] = field(default_factory=dict)
+    files: tuple[str, ...] = ()
+
+    @property
+    def height(self) -> int:
+        return self.df.height
+
+    def with_df(self, df: pl.DataFrame) -> Table:
+        return Table(df, self.meta, self.files)
+
+
+def as_table(value: Table | pl.DataFrame) -> Table:
+    """Accept either a bare DataFrame or a Table from a stage function."""
+    if isinstance(value, Table):
+        return value
+    if isinstance(value, pl.DataFrame):
+        return Table(value)
+    raise TypeError(f"a stage must return polars DataFrames or pipeline.Table, got {type(value).__name__}")
