@@ -50,6 +50,16 @@ def pipe_register_executors(register: Any) -> None:
     """
 
 
+@hookspec(firstresult=True)
+def pipe_format_table(table: Any) -> str | None:
+    """Render a stored table for humans, for ``pipe show`` (``firstresult``).
+
+    Called with each ``pipeline.Table`` that ``pipe show`` prints. A plugin
+    that recognises the table (typically by ``table.meta["kind"]``) returns a
+    string (an identified model returns its equation); all others return None.
+    """
+
+
 # ---------------------------------------------------------------------------
 # Run lifecycle: for logging, metrics and notifications. Exceptions raised by
 # these hooks abort the run, so keep them cheap and robust.

@@ -90,6 +90,7 @@ class StageContext(Protocol):
 
     stage_id: str
     files_dir: Path  # write produced files here; list their paths in a Table ``files`` column
+    scratch_dir: Path  # temporary space (e.g. Parquet parts behind a LazyFrame), removed after the stage
 
     def map(self, fn: Callable[[T], R], items: Sequence[T], desc: str = "") -> list[R]:
         """Apply ``fn`` to every item on the run's executor, results in item order.
@@ -117,6 +118,7 @@ class SimpleContext:
 
     stage_id: str = "stage"
     files_dir: Path = field(default_factory=lambda: Path("."))
+    scratch_dir: Path = field(default_factory=lambda: Path("."))
     metrics: dict[str, Any] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
 

@@ -21,7 +21,10 @@ class Table:
     Parameters
     ----------
     df:
-        The rows.
+        The rows. A stage may return a ``polars.LazyFrame`` (for example over
+        Parquet parts it wrote to ``ctx.scratch_dir``); the engine streams it
+        into the cache without collecting it. Stages always receive eager
+        DataFrames.
     meta:
         Small JSON-serialisable extras (a model's output name, lags, ...).
     files:
@@ -30,12 +33,14 @@ class Table:
         the cache and hands downstream stages absolute paths.
     """
 
-    df: pl.DataFrame
+    df: pl.DataFrame | pl.LazyFrame
     meta: Mapping[str, Any] = field(default_factory=dict)
     files: tuple[str, ...] = ()
 
     @property
     def height(self) -> int:
+        if isinstance(self.df, pl.LazyFrame):
+            raise TypeError("height of a lazy table is unknown until it is stored")
         return self.df.height
 
     def with_df(self, df: pl.DataFrame) -> Table:
@@ -46,6 +51,6 @@ def as_table(value: Table | pl.DataFrame) -> Table:
     """Accept either a bare DataFrame or a Table from a stage function."""
     if isinstance(value, Table):
         return value
-    if isinstance(value, pl.DataFrame):
+    if isinstance(value, pl.DataFrame | pl.LazyFrame):
         return Table(value)
     raise TypeError(f"a stage must return polars DataFrames or pipeline.Table, got {type(value).__name__}")
