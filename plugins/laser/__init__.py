@@ -1,0 +1,1 @@
+"""Laser processing: coarse coding into sectors, door jamb detection (d, alpha, beta)."""
