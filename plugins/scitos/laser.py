@@ -1,0 +1,97 @@
+"""The simulated Hokuyo URG laser: vectorised ray casting against wall segments.
+
+Geometry follows docs/conventions.md (REP 117): 682 beams, ``angle_increment
+= 2*pi/1024``, beam 0 the rightmost at ``angle_min = -(681/2)*increment``,
+``angle_max = angle_min + 681*increment``, ``range_max = 4.0`` m; a beam
+without a return within ``range_max`` reads ``+inf``. The laser sits at the
+robot centre (``base_link -> laser`` is a pure height offset), so its bearings
+are the robot's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class LaserSpec:
+    """Beam geometry and noise of the scanner."""
+
+    n_beams: int = 682
+    angle_increment: float = 2.0 * np.pi / 1024.0
+    range_min: float = 0.02
+    range_max: float = 4.0
+    noise: float = 0.01  # Gaussian range noise sigma (m)
+
+    @property
+    def angle_min(self) -> float:
+        return -0.5 * (self.n_beams - 1) * self.angle_increment
+
+    @property
+    def angle_max(self) -> float:
+        return self.angle_min + (self.n_beams - 1) * self.angle_increment
+
+    @property
+    def angles(self) -> np.ndarray:
+        """Beam bearings in the laser frame, shape (n_beams,)."""
+        return self.angle_min + self.angle_increment * np.arange(self.n_beams)
+
+
+def cast_rays(
+    segments: np.ndarray, x: float, y: float, theta: float, angles: np.ndarray
+) -> np.ndarray:
+    """Exact distance along each beam to the nearest wall segment.
+
+    All beams are intersected with all segments at once (no loop per beam):
+    for the ray ``o + t*u`` and the segment ``p + s*e`` (``0 <= s <= 1``),
+    ``t = cross(p - o, e) / cross(u, e)`` and ``s = cross(p - o, u) / cross(u, e)``.
+
+    Parameters
+    ----------
+    segments : np.ndarray, shape (m, 4)
+        Wall segments ``[x1, y1, x2, y2]`` in the world frame.
+    x, y, theta : float
+        Sensor pose in the world frame.
+    angles : np.ndarray, shape (n_beams,)
+        Beam bearings relative to the heading.
+
+    Returns
+    -------
+    np.ndarray, shape (n_beams,)
+        Distance to the first hit, ``+inf`` where a beam hits nothing.
+    """
+    a = theta + angles  # (B,)
+    ux, uy = np.cos(a)[:, None], np.sin(a)[:, None]  # (B, 1)
+    px, py = segments[:, 0] - x, segments[:, 1] - y  # (m,)
+    ex, ey = segments[:, 2] - segments[:, 0], segments[:, 3] - segments[:, 1]
+    den = ux * ey - uy * ex  # (B, m)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (px * ey - py * ex) / den
+        s = (px * uy - py * ux) / den
+    hit = (t > 0) & (s >= 0) & (s <= 1)  # parallel rays give inf/nan -> False
+    return np.where(hit, t, np.inf).min(axis=1)
+
+
+def scan(
+    segments: np.ndarray,
+    pose: tuple[float, float, float],
+    spec: LaserSpec,
+    rng: np.random.Generator | None,
+) -> np.ndarray:
+    """One noisy scan as the driver publishes it, shape (n_beams,) float32-exact float64.
+
+    Gaussian noise (sigma ``spec.noise``) is added to returns; a return whose
+    true distance is beyond ``range_max`` is ``+inf``; noisy ranges are kept
+    within ``[range_min, range_max]`` as a real driver reports them.
+    """
+    true = cast_rays(segments, pose[0], pose[1], pose[2], spec.angles)
+    out = true.copy()
+    finite = np.isfinite(true) & (true <= spec.range_max)
+    out[~finite] = np.inf
+    if rng is not None and spec.noise > 0:
+        out[finite] += rng.normal(0.0, spec.noise, size=int(finite.sum()))
+        out[finite] = np.clip(out[finite], spec.range_min, spec.range_max)
+    # rounded to float32 once, so what the controller sees is exactly what the log holds
+    return out.astype(np.float32).astype(np.float64)
