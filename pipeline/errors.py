@@ -67,6 +67,13 @@ class DataError(PipeError):
         prefix = ": ".join([", ".join(parts)]) + ": " if parts else ""
         super().__init__(prefix + message)
 
+    def __reduce__(self):  # keep source/where when raised in a worker process
+        return (_rebuild_data_error, (self.detail, self.source, self.where))
+
+
+def _rebuild_data_error(message: str, source: str | None, where: str | None) -> DataError:
+    return DataError(message, source=source, where=where)
+
 
 class StageError(PipeError):
     """A stage failed while running; wraps the original error with the stage named once."""

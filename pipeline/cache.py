@@ -1,0 +1,230 @@
+"""A content-addressed store of stage outputs: Parquet tables plus the files a stage wrote.
+
+Layout under the cache folder::
+
+    objects/ab/abcdef.../manifest.json    written last: an entry exists iff its manifest does
+                          <output>.parquet
+                          files/...       files listed by the tables' file columns
+    tmp/                                  staging folders, renamed into objects/ when complete
+    locks/<key>.lock                      one writer per key at a time
+
+An entry is built in ``tmp/`` and moved into place with one ``rename``, so a
+run killed at any moment never leaves an entry a later run trusts, and two
+runs at once never see each other's half-written files. The second of two
+concurrent writers of the same key waits on the key's lock, then finds the
+entry and reuses it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import os
+import shutil
+import time
+import uuid
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import polars as pl
+import pyarrow.parquet as pq
+
+from pipeline.errors import DataError
+from pipeline.table import Table
+
+META_KEY = "narmax_pipe"
+
+
+@dataclass
+class Staging:
+    """A half-built cache entry: the stage writes files into ``files_dir``."""
+
+    key: str
+    dir: Path
+    files_dir: Path
+    scratch_dir: Path
+
+
+@dataclass(frozen=True)
+class Entry:
+    key: str
+    dir: Path
+    manifest: dict[str, Any]
+
+    @property
+    def size(self) -> int:
+        return sum(p.stat().st_size for p in self.dir.rglob("*") if p.is_file())
+
+
+def _fsync_dir(path: Path) -> None:
+    with contextlib.suppress(OSError):
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+class Cache:
+    def __init__(self, root: Path):
+        self.root = Path(root)
+
+    # -- layout -----------------------------------------------------------
+    def entry_dir(self, key: str) -> Path:
+        return self.root / "objects" / key[:2] / key
+
+    def has(self, key: str) -> bool:
+        return (self.entry_dir(key) / "manifest.json").is_file()
+
+    def entry(self, key: str) -> Entry:
+        d = self.entry_dir(key)
+        try:
+            manifest = json.loads((d / "manifest.json").read_text())
+        except (OSError, ValueError) as exc:
+            raise DataError(f"cache entry is unreadable: {exc}", source=str(d)) from exc
+        return Entry(key, d, manifest)
+
+    def entries(self) -> Iterator[Entry]:
+        objects = self.root / "objects"
+        if not objects.is_dir():
+            return
+        for manifest in sorted(objects.glob("*/*/manifest.json")):
+            with contextlib.suppress(DataError):
+                yield self.entry(manifest.parent.name)
+
+    @contextlib.contextmanager
+    def lock(self, key: str) -> Iterator[None]:
+        """Hold the writer lock of ``key`` (blocks while another process builds it)."""
+        locks = self.root / "locks"
+        locks.mkdir(parents=True, exist_ok=True)
+        with open(locks / f"{key}.lock", "a+") as fh:
+            fcntl.flock(fh, fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                fcntl.flock(fh, fcntl.LOCK_UN)
+
+    # -- writing ----------------------------------------------------------
+    def begin(self, key: str) -> Staging:
+        self.clean_stale()
+        tmp = self.root / "tmp" / f"{key}.{os.getpid()}.{uuid.uuid4().hex[:8]}"
+        files = tmp / "files"
+        scratch = self.root / "tmp" / f"scratch.{tmp.name}"
+        files.mkdir(parents=True)
+        scratch.mkdir(parents=True)
+        return Staging(key, tmp, files, scratch)
+
+    def abort(self, staging: Staging) -> None:
+        shutil.rmtree(staging.dir, ignore_errors=True)
+        shutil.rmtree(staging.scratch_dir, ignore_errors=True)
+
+    def commit(self, staging: Staging, outputs: Mapping[str, Table], manifest: dict[str, Any]) -> Entry:
+        """Write the outputs into the staging folder, then move it into place atomically."""
+        rows: dict[str, int] = {}
+        for name, table in outputs.items():
+            rows[name] = self._write_table(staging, name, table)
+        shutil.rmtree(staging.scratch_dir, ignore_errors=True)
+        if not any(staging.files_dir.iterdir()):
+            staging.files_dir.rmdir()
+        manifest = {**manifest, "key": staging.key, "rows": rows, "outputs": list(outputs),
+                    "created": time.time()}
+        with open(staging.dir / "manifest.json", "w") as fh:
+            json.dump(manifest, fh, indent=1, sort_keys=True, default=str)
+            fh.flush()
+            os.fsync(fh.fileno())
+        _fsync_dir(staging.dir)
+        final = self.entry_dir(staging.key)
+        final.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            os.rename(staging.dir, final)
+        except OSError:
+            if not self.has(staging.key):  # a stale, manifest-less folder: replace it
+                shutil.rmtree(final, ignore_errors=True)
+                os.rename(staging.dir, final)
+            else:  # another run finished the same entry first: identical content, keep theirs
+                self.abort(staging)
+        _fsync_dir(final.parent)
+        return self.entry(staging.key)
+
+    def _write_table(self, staging: Staging, name: str, table: Table) -> int:
+        df = table.df
+        files_prefix = str(staging.files_dir.resolve()) + os.sep
+        for col in table.files:
+            df = df.with_columns(pl.col(col).cast(pl.String).str.strip_prefix(files_prefix).alias(col))
+        meta = json.dumps({"meta": dict(table.meta), "files": list(table.files)}, default=str)
+        target = staging.dir / f"{name}.parquet"
+        if isinstance(df, pl.LazyFrame):
+            df.sink_parquet(target, metadata={META_KEY: meta})
+            return pq.read_metadata(target).num_rows
+        if table.files:
+            self._check_files(df, table.files, staging, name)
+        df.write_parquet(target, metadata={META_KEY: meta})
+        return df.height
+
+    @staticmethod
+    def _check_files(df: pl.DataFrame, columns: tuple[str, ...], staging: Staging, name: str) -> None:
+        for col in columns:
+            for value in df.get_column(col).drop_nulls():
+                if os.path.isabs(value) or not (staging.files_dir / value).exists():
+                    raise DataError(
+                        f"output {name!r} column {col!r} lists {value!r}, which is not a file the stage "
+                        "wrote into ctx.files_dir",
+                        source=name,
+                    )
+
+    # -- reading ----------------------------------------------------------
+    def load(self, key: str, output: str) -> Table:
+        d = self.entry_dir(key)
+        path = d / f"{output}.parquet"
+        try:
+            df = pl.read_parquet(path)
+            kv = pq.read_metadata(path).metadata or {}
+        except Exception as exc:
+            raise DataError(f"failed while loading cached output {output!r}: {exc}", source=str(path)) from exc
+        extra = json.loads(kv.get(META_KEY.encode(), b"{}"))
+        files = tuple(extra.get("files", ()))
+        base = str((d / "files").resolve()) + os.sep
+        for col in files:
+            df = df.with_columns((pl.lit(base) + pl.col(col)).alias(col))
+        return Table(df, extra.get("meta", {}), files)
+
+    # -- housekeeping -----------------------------------------------------
+    def clean_stale(self, older_than: float = 0.0) -> int:
+        """Remove staging folders of processes that no longer run."""
+        tmp = self.root / "tmp"
+        if not tmp.is_dir():
+            return 0
+        removed = 0
+        for child in tmp.iterdir():
+            parts = child.name.split(".")
+            try:
+                pid = int(parts[-2])
+            except (IndexError, ValueError):
+                continue
+            if pid == os.getpid() or _alive(pid):
+                continue
+            if time.time() - child.stat().st_mtime >= older_than:
+                shutil.rmtree(child, ignore_errors=True)
+                removed += 1
+        return removed
+
+    def remove(self, key: str) -> None:
+        d = self.entry_dir(key)
+        if d.exists():
+            trash = self.root / "tmp" / f"trash.{key}.{uuid.uuid4().hex[:8]}"
+            trash.parent.mkdir(parents=True, exist_ok=True)
+            os.rename(d, trash)  # atomic: readers see the entry or nothing
+            shutil.rmtree(trash, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True

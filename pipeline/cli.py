@@ -1,0 +1,299 @@
+"""The ``pipe`` command: run pipelines, inspect stages, plugins, cached outputs and the cache.
+
+Only this module turns ``PipeError`` into ``Error: ...`` and an exit code:
+2 for invalid configurations, 1 for failures while running. ``--verbose``
+adds the traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import traceback
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.table import Table as RichTable
+
+from pipeline.cache import Cache
+from pipeline.config import load_pipeline, project_root
+from pipeline.errors import ConfigError, PipeError
+from pipeline.executors import default_jobs
+from pipeline.plugins import get_plugin_manager
+from pipeline.runner import Runner
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+                  help="narmax-pipe: transparent NARMAX controller models from robot logs.")
+cache_app = typer.Typer(no_args_is_help=True, help="Inspect and clean the cache.")
+app.add_typer(cache_app, name="cache")
+
+out = Console(soft_wrap=True)
+err = Console(stderr=True, soft_wrap=True)
+VERBOSE = {"on": False}
+
+
+def _fail(exc: BaseException) -> None:
+    code = getattr(exc, "exit_code", 1) if isinstance(exc, PipeError) else 1
+    if VERBOSE["on"]:
+        tb = getattr(exc, "traceback", None) or "".join(traceback.format_exception(exc))
+        err.print(tb, markup=False, highlight=False)
+    message = str(exc) if isinstance(exc, PipeError) else f"{type(exc).__name__}: {exc}"
+    err.print(f"Error: {message}", markup=False, highlight=False)
+    raise typer.Exit(code)
+
+
+def _load(config: Path, cache: Path | None = None):
+    pm = get_plugin_manager()
+    return pm, load_pipeline(config, pm, cache_dir=cache)
+
+
+@app.callback()
+def main(verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Show tracebacks.")] = False) -> None:
+    VERBOSE["on"] = verbose
+
+
+@app.command()
+def run(
+    config: Annotated[Path, typer.Argument(help="Pipeline YAML file.")],
+    force: Annotated[list[str] | None, typer.Option("--force", help="Rerun STAGE (and what depends on it) "
+                                                    "even if cached; '--force' alone reruns every stage.")] = None,
+    until: Annotated[str | None, typer.Option("--until", help="Run only STAGE and what it depends on.")] = None,
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="Print the plan: what runs, what hits the cache.")] = False,
+    jobs: Annotated[int, typer.Option("--jobs", "-j", help="Worker processes (0: one per core).")] = 1,
+    executor: Annotated[str, typer.Option(help="Executor for per-item work.")] = "process",
+    cache: Annotated[Path | None, typer.Option(help="Cache folder (overrides the config).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print a machine-readable run summary.")] = False,
+) -> None:
+    """Run a pipeline, reusing every cached stage whose code, params and inputs are unchanged."""
+    try:
+        pm, pipeline = _load(config, cache)
+        runner = Runner(pipeline, pm, jobs=jobs or default_jobs(), executor=executor,
+                        force=[("*" if f == "*" else f) for f in (force or [])], until=until,
+                        progress=(not as_json) and sys.stderr.isatty())
+        if dry_run:
+            plan = runner.plan()
+            if as_json:
+                print(json.dumps([{"id": p.stage_id, "type": p.stage_type, "action": p.action, "key": p.key}
+                                  for p in plan], indent=1))
+                return
+            table = RichTable("stage", "type", "action", "key", title=f"plan: {pipeline.name}")
+            for p in plan:
+                table.add_row(p.stage_id, p.stage_type, "[green]cached[/]" if p.action == "hit" else
+                              "[yellow]run[/]", p.key[:12])
+            out.print(table)
+            return
+        summary = runner.run()
+    except PipeError as exc:
+        _fail(exc)
+        return
+    if as_json:
+        print(json.dumps(summary, indent=1, default=str))
+        return
+    _print_summary(summary)
+
+
+def _print_summary(summary: dict[str, Any]) -> None:
+    table = RichTable("stage", "type", "status", "seconds", "rows", title=f"{summary['pipeline']}")
+    for s in summary["stages"]:
+        rows = ", ".join(f"{k}={v['rows']}" for k, v in s.get("outputs", {}).items())
+        status = {"hit": "[green]cached[/]", "run": "[yellow]ran[/]"}.get(s["status"], s["status"])
+        table.add_row(s["id"], s["type"], status, f"{s.get('seconds', 0):.2f}", rows)
+    out.print(table)
+    for s in summary["stages"]:
+        for w in s.get("warnings", []):
+            out.print(f"[yellow]warning[/] {s['id']}: {w}", highlight=False)
+    out.print(f"done in {summary['seconds']:.2f} s; outputs in {summary['output']}")
+
+
+@app.command()
+def stages(
+    name: Annotated[str | None, typer.Argument(help="Show one stage type.")] = None,
+    as_json: Annotated[bool, typer.Option("--json")] = False,
+) -> None:
+    """Every registered stage type: params with types, defaults and docs, and its plugin."""
+    try:
+        registry = get_plugin_manager().stages
+    except PipeError as exc:
+        _fail(exc)
+        return
+    from pipeline.docs import describe_stage
+
+    selected = [registry[name]] if name in registry else sorted(registry.values(), key=lambda s: s.name)
+    if name and name not in registry:
+        _fail(ConfigError(f"unknown stage type {name!r}"))
+    docs = [describe_stage(s) for s in selected]
+    if as_json:
+        print(json.dumps(docs, indent=1, default=str))
+        return
+    for d in docs:
+        out.print(f"[bold]{d['name']}[/]  [dim](plugin {d['plugin']}, version {d['version']})[/]")
+        if d["doc"]:
+            out.print(f"  {d['doc']}", highlight=False)
+        ins = ", ".join(i["name"] + ("?" if i["optional"] else "") + ("*" if i["many"] else "")
+                        for i in d["inputs"]) or "-"
+        out.print(f"  inputs: {ins}   outputs: {', '.join(d['outputs'])}", highlight=False)
+        for p in d["params"]:
+            default = "required" if p["required"] else f"default {p['default']!r}"
+            out.print(f"    [cyan]{p['name']}[/]: {p['type']} ({default}) {p['description']}", highlight=False)
+        out.print()
+
+
+@app.command()
+def show(
+    config: Annotated[Path, typer.Argument(help="Pipeline YAML file.")],
+    stage: Annotated[str, typer.Argument(help="STAGE or STAGE.OUTPUT")],
+    rows: Annotated[int, typer.Option("--rows", "-n", help="Rows to print.")] = 10,
+    output: Annotated[Path | None, typer.Option("--output", "-o", help="Write the whole table (.parquet or .csv).")] = None,
+    cache: Annotated[Path | None, typer.Option(help="Cache folder (overrides the config).")] = None,
+) -> None:
+    """Schema, row count and head of a cached output (a model prints as its equation)."""
+    try:
+        pm, pipeline = _load(config, cache)
+        sid, _, name = stage.partition(".")
+        if sid not in pipeline.stages:
+            raise ConfigError(f"no stage {sid!r} in {config}; stages: {', '.join(pipeline.order)}")
+        node = pipeline.stages[sid]
+        name = name or node.spec.outputs[0]
+        if name not in node.spec.outputs:
+            raise ConfigError(f"stage {sid!r} has no output {name!r}; outputs: {', '.join(node.spec.outputs)}")
+        runner = Runner(pipeline, pm)
+        planned = {p.stage_id: p for p in runner.plan()}[sid]
+        if not planned.cached:
+            raise PipeError(f"stage {sid!r} has no cached output for the current config; run "
+                            f"'pipe run {config} --until {sid}' first")
+        table = runner.cache.load(planned.key, name)
+    except PipeError as exc:
+        _fail(exc)
+        return
+    if output is not None:
+        _export(table.df, output)
+        out.print(f"wrote {table.df.height} rows to {output}")
+        return
+    out.print(f"[bold]{sid}.{name}[/] ({node.type}): {table.df.height} rows x {table.df.width} columns")
+    out.print("schema: " + ", ".join(f"{k}: {v}" for k, v in table.df.schema.items()), highlight=False)
+    rendered = pm.hook.pipe_format_table(table=table)
+    if rendered:
+        out.print(rendered, highlight=False, markup=False)
+    import polars as pl
+
+    with pl.Config(tbl_rows=rows, tbl_cols=12, fmt_str_lengths=60):
+        out.print(str(table.df.head(rows)), highlight=False, markup=False)
+
+
+def _export(df, path: Path) -> None:
+    suffix = path.suffix.lower()
+    if suffix == ".parquet":
+        df.write_parquet(path)
+    elif suffix == ".csv":
+        nested = [c for c, t in df.schema.items() if t.is_nested()]
+        import polars as pl
+
+        flat = df.with_columns([pl.col(c).cast(pl.List(pl.String)).list.join(" ") for c in nested]) if nested else df
+        flat.write_csv(path)
+    else:
+        _fail(ConfigError(f"--output must end in .parquet or .csv, got {path.name!r}"))
+
+
+@app.command()
+def plugins(as_json: Annotated[bool, typer.Option("--json")] = False) -> None:
+    """Registered plugins and the hooks each implements."""
+    try:
+        pm = get_plugin_manager()
+        hooks = pm.plugin_hooks()
+        owners: dict[str, list[str]] = {}
+        for spec in pm.stages.values():
+            owners.setdefault(spec.plugin, []).append(spec.name)
+    except PipeError as exc:
+        _fail(exc)
+        return
+    if as_json:
+        print(json.dumps({n: {"hooks": h, "stages": sorted(owners.get(n, []))} for n, h in hooks.items()}, indent=1))
+        return
+    table = RichTable("plugin", "hooks", "stages")
+    for name, hs in sorted(hooks.items()):
+        table.add_row(name, ", ".join(hs), ", ".join(sorted(owners.get(name, []))))
+    out.print(table)
+
+
+def _cache_root(config: Path | None, cache: Path | None) -> Path:
+    if cache is not None:
+        return cache
+    if config is not None:
+        return _load(config)[1].cache_dir
+    return Path(os.environ.get("PIPE_CACHE") or project_root(Path.cwd()) / "datasets" / "cache")
+
+
+@cache_app.command("ls")
+def cache_ls(
+    config: Annotated[Path | None, typer.Argument(help="Only this pipeline's cache.")] = None,
+    cache: Annotated[Path | None, typer.Option(help="Cache folder.")] = None,
+    as_json: Annotated[bool, typer.Option("--json")] = False,
+) -> None:
+    """Cached entries: key, stage, pipeline, rows, size."""
+    try:
+        root = _cache_root(config, cache)
+        entries = list(Cache(root).entries())
+    except PipeError as exc:
+        _fail(exc)
+        return
+    rows = [{"key": e.key, "stage": e.manifest.get("stage_id"), "type": e.manifest.get("type"),
+             "pipeline": e.manifest.get("pipeline"), "rows": e.manifest.get("rows"), "bytes": e.size}
+            for e in entries]
+    if as_json:
+        print(json.dumps(rows, indent=1))
+        return
+    table = RichTable("key", "stage", "type", "pipeline", "rows", "size", title=str(root))
+    for r in rows:
+        table.add_row(r["key"][:12], str(r["stage"]), str(r["type"]), str(r["pipeline"]),
+                      ", ".join(f"{k}={v}" for k, v in (r["rows"] or {}).items()), f"{r['bytes'] / 1e6:.2f} MB")
+    out.print(table)
+    out.print(f"{len(rows)} entries, {sum(r['bytes'] for r in rows) / 1e6:.2f} MB")
+
+
+@cache_app.command("clear")
+def cache_clear(
+    keep: Annotated[list[Path] | None, typer.Option("--keep", help="Keep the entries these configs use now "
+                                                    "(garbage-collect the rest).")] = None,
+    cache: Annotated[Path | None, typer.Option(help="Cache folder.")] = None,
+    yes: Annotated[bool, typer.Option("--yes", "-y", help="Do not ask.")] = False,
+) -> None:
+    """Remove cached entries: all of them, or all but those the --keep configs reference."""
+    try:
+        keep_keys: set[str] = set()
+        root = cache
+        for cfg in keep or []:
+            pm, pipeline = _load(cfg, cache)
+            root = root or pipeline.cache_dir
+            keep_keys |= {p.key for p in Runner(pipeline, pm).plan()}
+        root = root or _cache_root(None, None)
+        store = Cache(root)
+        doomed = [e for e in store.entries() if e.key not in keep_keys]
+        if not doomed:
+            out.print("nothing to remove")
+            return
+        if not yes and sys.stdin.isatty() and not typer.confirm(f"remove {len(doomed)} entries from {root}?"):
+            raise typer.Exit(1)
+        for e in doomed:
+            store.remove(e.key)
+        store.clean_stale()
+    except PipeError as exc:
+        _fail(exc)
+        return
+    out.print(f"removed {len(doomed)} entries from {root}; kept {len(keep_keys)}")
+
+
+def entry() -> None:
+    """Console-script entry point: lets ``--force`` take an optional stage name."""
+    argv = sys.argv[1:]
+    fixed: list[str] = []
+    for i, arg in enumerate(argv):
+        fixed.append(arg)
+        if arg == "--force":
+            nxt = argv[i + 1] if i + 1 < len(argv) else None
+            if nxt is None or nxt.startswith("-") or nxt.endswith((".yaml", ".yml")):
+                fixed.append("*")
+    sys.argv[1:] = fixed
+    app()

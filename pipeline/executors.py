@@ -1,0 +1,85 @@
+"""Where per-item work runs: in this process, or in a pool of worker processes.
+
+An executor has ``map(fn, items, on_done=None) -> list`` (results in item
+order; ``on_done`` is called once per finished item, for progress) and
+``close()``. Plugins can add executors (a Ray or Dask cluster) through the
+``pipe_register_executors`` hook; these two are registered the same way.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from typing import Any
+
+from pipeline import hookimpl
+
+
+class SerialExecutor:
+    """Runs every item in the calling process, in order."""
+
+    jobs = 1
+
+    def map(self, fn: Callable, items: Sequence, on_done: Callable[[], None] | None = None) -> list:
+        out = []
+        for item in items:
+            out.append(fn(item))
+            if on_done:
+                on_done()
+        return out
+
+    def close(self) -> None:
+        pass
+
+
+class ProcessExecutor:
+    """A process pool (fork start method, so plugins loaded from file paths resolve in workers).
+
+    Items are submitted individually and gathered in order; the first failure
+    cancels what has not started and is re-raised in the caller.
+    """
+
+    def __init__(self, jobs: int):
+        self.jobs = max(1, jobs)
+        self._pool: ProcessPoolExecutor | None = None
+
+    def _get_pool(self) -> ProcessPoolExecutor:
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.jobs, mp_context=multiprocessing.get_context("fork")
+            )
+        return self._pool
+
+    def map(self, fn: Callable, items: Sequence, on_done: Callable[[], None] | None = None) -> list:
+        items = list(items)
+        if len(items) <= 1 or self.jobs == 1:
+            return SerialExecutor().map(fn, items, on_done)
+        pool = self._get_pool()
+        futures = [pool.submit(fn, item) for item in items]
+        if on_done:
+            for fut in futures:
+                fut.add_done_callback(lambda _f: on_done())
+        done, pending = wait(futures, return_when=FIRST_EXCEPTION)
+        for fut in futures:
+            if fut.done() and fut.exception() is not None:
+                for other in pending:
+                    other.cancel()
+                raise fut.exception()
+        return [f.result() for f in futures]
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+
+def default_jobs() -> int:
+    return max(1, min(os.cpu_count() or 1, 8))
+
+
+@hookimpl
+def pipe_register_executors(register: Any) -> None:
+    register("serial", lambda jobs: SerialExecutor())
+    register("process", lambda jobs: ProcessExecutor(jobs) if jobs > 1 else SerialExecutor())

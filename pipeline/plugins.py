@@ -1,0 +1,204 @@
+"""The plugin manager: built-ins, entry-point plugins and plugins named in a config.
+
+Built-in plugins are listed in ``DEFAULT_PLUGINS`` and registered exactly as
+third-party ones are: by importing a module and handing it to pluggy.
+Third-party plugins are found through the ``narmax_pipe`` entry-point group
+and through a pipeline's ``plugins:`` list (a dotted module name or a path to
+a ``.py`` file, so a custom plugin works without packaging).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import importlib.util
+import os
+import sys
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import pluggy
+
+from pipeline import hookspecs
+from pipeline.errors import PipeError
+from pipeline.stage import StageSpec
+
+ENTRY_POINT_GROUP = "narmax_pipe"
+
+DEFAULT_PLUGINS: tuple[str, ...] = (
+    "plugins.scitos.plugin",
+    "plugins.ingest.plugin",
+    "plugins.laser.plugin",
+    "plugins.narmax.plugin",
+    "plugins.narmax.validate_plugin",
+    "plugins.stability.plugin",
+    "plugins.report.plugin",
+)
+
+
+class PluginLoadError(PipeError):
+    """A plugin module could not be imported or registered."""
+
+    exit_code = 2
+
+
+class DuplicateStageError(PipeError):
+    exit_code = 2
+
+
+def _module_from_path(path: Path) -> ModuleType:
+    """Import a plugin from a file path under a stable, path-derived module name.
+
+    The name is stable so that worker processes (forked) and the code hash
+    agree on it; registering it in ``sys.modules`` lets pickled references to
+    its functions resolve.
+    """
+    path = path.resolve()
+    digest = hashlib.sha1(str(path).encode()).hexdigest()[:10]
+    name = f"pipe_plugin_{path.stem}_{digest}"
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise PluginLoadError(f"cannot load plugin file {path}")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        del sys.modules[name]
+        raise
+    return module
+
+
+def import_plugin(ref: str, base_dir: Path | None = None) -> ModuleType:
+    """Import a plugin by dotted module name or by ``.py`` file path.
+
+    Relative paths are resolved against ``base_dir`` (the config's folder).
+    """
+    try:
+        if ref.endswith(".py") or os.sep in ref or "/" in ref:
+            path = Path(ref).expanduser()
+            if not path.is_absolute() and base_dir is not None:
+                path = base_dir / path
+            if not path.exists():
+                raise PluginLoadError(f"plugin file {str(path)!r} does not exist")
+            return _module_from_path(path)
+        return importlib.import_module(ref)
+    except PluginLoadError:
+        raise
+    except Exception as exc:  # an import error of any kind: report it, do not crash
+        raise PluginLoadError(f"plugin {ref!r} failed to import: {type(exc).__name__}: {exc}") from exc
+
+
+class _TraceWriter:
+    def __call__(self, *args: Any) -> None:
+        print("[pipe trace]", *args, file=sys.stderr)
+
+
+class PluginManager:
+    """A pluggy manager plus the stage registry built from ``pipe_register_stages``."""
+
+    def __init__(self, *, load_defaults: bool = True, load_entry_points: bool = True):
+        self.pm = pluggy.PluginManager("narmax_pipe")
+        self.pm.add_hookspecs(hookspecs)
+        self._stages: dict[str, StageSpec] | None = None
+        self._executors: dict[str, Callable[[int], Any]] | None = None
+        if os.environ.get("PIPE_TRACE_HOOKS"):
+            self.pm.trace.root.setwriter(_TraceWriter())
+            self.pm.enable_tracing()
+        self.register_module("pipeline.executors")
+        if load_defaults:
+            for name in DEFAULT_PLUGINS:
+                self.register_module(name)
+        if load_entry_points:
+            try:
+                self.pm.load_setuptools_entrypoints(ENTRY_POINT_GROUP)
+            except Exception as exc:
+                raise PluginLoadError(f"an entry-point plugin failed to load: {exc}") from exc
+
+    # -- registration -----------------------------------------------------
+    def register_module(self, ref: str, base_dir: Path | None = None) -> str:
+        """Import and register a plugin; returns the name it is registered under."""
+        module = import_plugin(ref, base_dir)
+        name = module.__name__
+        if self.pm.get_plugin(name) is None and not self.pm.is_registered(module):
+            self.pm.register(module, name=name)
+            self._stages = None
+        return name
+
+    def register(self, plugin: object, name: str | None = None) -> str:
+        registered = self.pm.register(plugin, name=name)
+        self._stages = None
+        return registered or ""
+
+    def unregister(self, name: str) -> None:
+        self.pm.unregister(name=name)
+        self._stages = None
+
+    @property
+    def hook(self):
+        return self.pm.hook
+
+    # -- stages -----------------------------------------------------------
+    @property
+    def stages(self) -> dict[str, StageSpec]:
+        if self._stages is None:
+            self._stages = self._collect_stages()
+        return self._stages
+
+    def _collect_stages(self) -> dict[str, StageSpec]:
+        stages: dict[str, StageSpec] = {}
+        for impl in self.pm.hook.pipe_register_stages.get_hookimpls():
+            plugin_name = self.pm.get_name(impl.plugin) or repr(impl.plugin)
+
+            def register(spec: StageSpec, _plugin: str = plugin_name) -> None:
+                if not isinstance(spec, StageSpec):
+                    raise PluginLoadError(f"plugin {_plugin} registered {spec!r}, not a StageSpec")
+                if spec.name in stages:
+                    other = stages[spec.name].plugin
+                    raise DuplicateStageError(
+                        f"stage type {spec.name!r} is registered by both {other} and {_plugin}"
+                    )
+                stages[spec.name] = replace(spec, plugin=_plugin)
+
+            try:
+                impl.function(register=register)
+            except PipeError:
+                raise
+            except Exception as exc:
+                raise PluginLoadError(f"plugin {plugin_name} failed to register its stages: {exc}") from exc
+        return stages
+
+    def executors(self) -> dict[str, Callable[[int], Any]]:
+        if self._executors is None:
+            found: dict[str, Callable[[int], Any]] = {}
+
+            def register(name: str, factory: Callable[[int], Any]) -> None:
+                found[name] = factory
+
+            self.pm.hook.pipe_register_executors(register=register)
+            self._executors = found
+        return self._executors
+
+    def plugin_hooks(self) -> dict[str, list[str]]:
+        """Plugin name -> the hooks it implements (for ``pipe plugins``)."""
+        out: dict[str, list[str]] = {}
+        for name, plugin in self.pm.list_name_plugin():
+            hooks = sorted(h.name for h in self.pm.get_hookcallers(plugin) or [])
+            out[name] = hooks
+        return out
+
+
+_default: PluginManager | None = None
+
+
+def get_plugin_manager() -> PluginManager:
+    """The process-wide manager with built-ins and entry-point plugins loaded."""
+    global _default
+    if _default is None:
+        _default = PluginManager()
+    return _default

@@ -1,0 +1,374 @@
+"""Runs a validated pipeline: plan, cache hit or run, lifecycle hooks, progress, summary.
+
+Loading, saving, caching and hook calls happen only here (kedro's
+``_run_node_sequential``: load -> before hook -> run -> after hook -> save);
+stage functions stay pure. With ``jobs > 1`` independent branches of the DAG
+run at once (threads in this process, since stage functions mostly release
+the GIL in numpy and polars) and per-item work inside stages runs in a process
+pool; results are identical to a serial run because every stage is a
+deterministic function of its inputs and parameters.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import threading
+import time
+import traceback
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pipeline.cache import Cache, Staging
+from pipeline.codehash import code_hash
+from pipeline.config import Pipeline, Ref, StageNode
+from pipeline.errors import ConfigError, PipeError, Problem, StageError
+from pipeline.plugins import PluginManager
+from pipeline.progress import Progress
+from pipeline.table import Table, as_table
+
+CACHE_FORMAT = "1"  # bump when the cache layout or key recipe changes
+
+
+@dataclass
+class PlannedStage:
+    stage_id: str
+    stage_type: str
+    key: str
+    cached: bool
+    forced: bool = False
+
+    @property
+    def action(self) -> str:
+        return "hit" if self.cached and not self.forced else "run"
+
+
+@dataclass
+class RunContext:
+    """The ``StageContext`` a stage gets during a run."""
+
+    stage_id: str
+    files_dir: Path
+    scratch_dir: Path
+    executor: Any
+    progress_ui: Progress
+    metrics: dict[str, Any] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    def map(self, fn: Callable, items: Sequence, desc: str = "") -> list:
+        items = list(items)
+        with self.progress_ui.task(desc or f"{self.stage_id}", total=len(items)) as advance:
+            return self.executor.map(fn, items, on_done=advance)
+
+    def progress(self, items: Iterable, total: int | None = None, desc: str = "") -> Iterable:
+        if total is None and hasattr(items, "__len__"):
+            total = len(items)  # type: ignore[arg-type]
+        with self.progress_ui.task(desc or self.stage_id, total=total) as advance:
+            for item in items:
+                yield item
+                advance()
+
+    def metric(self, name: str, value: Any) -> None:
+        self.metrics[name] = value
+
+    def warn(self, message: str) -> None:
+        self.warnings.append(str(message))
+
+
+def canonical_params(node: StageNode) -> str:
+    return json.dumps(node.params.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+
+
+class Runner:
+    """Plans and runs one pipeline against its cache."""
+
+    def __init__(
+        self,
+        pipeline: Pipeline,
+        pm: PluginManager,
+        *,
+        jobs: int = 1,
+        executor: str = "process",
+        force: Iterable[str] | None = None,
+        until: str | None = None,
+        progress: bool = False,
+    ):
+        self.pipeline = pipeline
+        self.pm = pm
+        self.cache = Cache(pipeline.cache_dir)
+        self.jobs = max(1, jobs)
+        self.executor_name = executor
+        self.force = set(force or ())
+        self.until = until
+        self.progress_ui = Progress(enabled=progress)
+        self._tables: dict[tuple[str, str], Table] = {}
+        self._lock = threading.Lock()
+        problems = []
+        for sid in self.force - {"*"}:
+            if sid not in pipeline.stages:
+                problems.append(Problem(f"--force names unknown stage {sid!r}", str(pipeline.path)))
+        if until is not None and until not in pipeline.stages:
+            problems.append(Problem(f"--until names unknown stage {until!r}", str(pipeline.path)))
+        if problems:
+            raise ConfigError(problems)
+
+    # -- planning -----------------------------------------------------------
+    def selected(self) -> list[str]:
+        if self.until is None:
+            return list(self.pipeline.order)
+        keep = self.pipeline.upstream_closure(self.until)
+        return [s for s in self.pipeline.order if s in keep]
+
+    def plan(self) -> list[PlannedStage]:
+        keys: dict[str, str] = {}
+        forced: set[str] = set()
+        if "*" in self.force:
+            forced = set(self.pipeline.stages)
+        else:
+            for sid in self.force:
+                forced |= {sid} | self.pipeline.downstream(sid)
+        plan = []
+        for sid in self.selected():
+            node = self.pipeline.stages[sid]
+            keys[sid] = self.stage_key(node, keys)
+            plan.append(PlannedStage(sid, node.type, keys[sid], self.cache.has(keys[sid]), sid in forced))
+        return plan
+
+    def stage_key(self, node: StageNode, upstream_keys: dict[str, str]) -> str:
+        def ref_key(ref: Ref) -> str:
+            return f"{upstream_keys[ref.stage]}:{ref.output}"
+
+        inputs = {
+            name: [ref_key(r) for r in bound] if isinstance(bound, list) else ref_key(bound)
+            for name, bound in sorted(node.inputs.items())
+        }
+        recipe = {
+            "format": CACHE_FORMAT,
+            "type": node.type,
+            "version": node.spec.version,
+            "code": code_hash(node.spec),
+            "params": canonical_params(node),
+            "inputs": inputs,
+        }
+        return hashlib.sha256(json.dumps(recipe, sort_keys=True).encode()).hexdigest()[:32]
+
+    # -- running ------------------------------------------------------------
+    def run(self) -> dict[str, Any]:
+        started = time.perf_counter()
+        plan = self._plan = self.plan()
+        by_id = {p.stage_id: p for p in plan}
+        summary: dict[str, Any] = {
+            "pipeline": self.pipeline.name,
+            "config": str(self.pipeline.path),
+            "cache": str(self.pipeline.cache_dir),
+            "output": str(self.pipeline.output_dir),
+            "jobs": self.jobs,
+            "ok": False,
+            "stages": [],
+        }
+        results: dict[str, dict[str, Any]] = {}
+        self.pm.hook.pipe_before_run(pipeline=self.pipeline, plan=plan)
+        factory = self.pm.executors().get(self.executor_name)
+        if factory is None:
+            raise ConfigError(f"unknown executor {self.executor_name!r}; known: {', '.join(self.pm.executors())}")
+        executor = factory(self.jobs)
+        error: BaseException | None = None
+        try:
+            with self.progress_ui:
+                error = self._schedule(plan, by_id, results, executor)
+        finally:
+            executor.close()
+        for p in plan:
+            results.setdefault(p.stage_id, {"id": p.stage_id, "type": p.stage_type, "status": "skipped",
+                                            "key": p.key})
+        summary["stages"] = [results[p.stage_id] for p in plan]
+        summary["seconds"] = round(time.perf_counter() - started, 3)
+        summary["ok"] = error is None
+        if error is not None:
+            summary["error"] = str(error)
+        else:
+            self._materialise(plan)
+            out = self.pipeline.output_dir
+            out.mkdir(parents=True, exist_ok=True)
+            tmp = out / f".summary.json.{os.getpid()}"
+            tmp.write_text(json.dumps(summary, indent=1, default=str))
+            os.replace(tmp, out / "summary.json")
+        self.pm.hook.pipe_after_run(pipeline=self.pipeline, summary=summary)
+        if error is not None:
+            raise error
+        return summary
+
+    def _schedule(self, plan, by_id, results, executor) -> BaseException | None:
+        pending = {p.stage_id for p in plan}
+        done: set[str] = set()
+        running: dict[Future, str] = {}
+        failure: BaseException | None = None
+        with ThreadPoolExecutor(max_workers=self.jobs) as threads:
+            while pending or running:
+                if failure is None:
+                    ready = [
+                        sid for sid in self.pipeline.order
+                        if sid in pending and all(u in done for u in self.pipeline.stages[sid].upstream)
+                    ]
+                    for sid in ready:
+                        if len(running) >= self.jobs:
+                            break
+                        pending.discard(sid)
+                        if self.jobs == 1:
+                            try:
+                                results[sid] = self._stage(by_id[sid], executor)
+                                done.add(sid)
+                            except BaseException as exc:  # noqa: BLE001 - reported, then re-raised
+                                failure = exc
+                                results[sid] = self._failed(by_id[sid], exc)
+                            break
+                        running[threads.submit(self._stage, by_id[sid], executor)] = sid
+                if not running:
+                    if failure is not None or not pending:
+                        break
+                    continue
+                finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    sid = running.pop(fut)
+                    exc = fut.exception()
+                    if exc is None:
+                        results[sid] = fut.result()
+                        done.add(sid)
+                    else:
+                        failure = failure or exc
+                        results[sid] = self._failed(by_id[sid], exc)
+                if failure is not None:
+                    pending.clear()
+        return failure
+
+    def _failed(self, p: PlannedStage, exc: BaseException) -> dict[str, Any]:
+        return {"id": p.stage_id, "type": p.stage_type, "status": "failed", "key": p.key,
+                "error": str(exc)}
+
+    def _load(self, ref: Ref, keys: dict[str, str]) -> Table:
+        k = (ref.stage, ref.output)
+        with self._lock:
+            if k not in self._tables:
+                self._tables[k] = self.cache.load(keys[ref.stage], ref.output)
+            return self._tables[k]
+
+    def _stage(self, p: PlannedStage, executor) -> dict[str, Any]:
+        node = self.pipeline.stages[p.stage_id]
+        keys = {q.stage_id: q.key for q in self.plan_cache}
+        t0 = time.perf_counter()
+        cached = p.cached and not p.forced
+        self.pm.hook.pipe_before_stage(stage_id=p.stage_id, stage_type=p.stage_type, params=node.params,
+                                       cached=cached)
+        if not cached:
+            with self.cache.lock(p.key):
+                if self.cache.has(p.key) and not p.forced:
+                    cached = True  # a concurrent run built it while we waited
+                else:
+                    self._execute(node, p, keys, executor)
+        entry = self.cache.entry(p.key)
+        result = {
+            "id": p.stage_id,
+            "type": p.stage_type,
+            "status": "hit" if cached else "run",
+            "seconds": round(time.perf_counter() - t0, 3),
+            "key": p.key,
+            "outputs": {
+                name: {"path": str(entry.dir / f"{name}.parquet"), "rows": entry.manifest["rows"].get(name)}
+                for name in entry.manifest["outputs"]
+            },
+            "metrics": entry.manifest.get("metrics", {}),
+            "warnings": entry.manifest.get("warnings", []),
+        }
+        if cached:
+            result["run_seconds"] = entry.manifest.get("seconds")
+        self.pm.hook.pipe_after_stage(stage_id=p.stage_id, stage_type=p.stage_type, result=result)
+        return result
+
+    def _execute(self, node: StageNode, p: PlannedStage, keys: dict[str, str], executor) -> None:
+        inputs: dict[str, Table | list[Table]] = {}
+        for name, bound in node.inputs.items():
+            if isinstance(bound, list):
+                inputs[name] = [self._load(r, keys) for r in bound]
+            else:
+                inputs[name] = self._load(bound, keys)
+        staging: Staging = self.cache.begin(p.key)
+        ctx = RunContext(node.id, staging.files_dir.resolve(), staging.scratch_dir.resolve(), executor,
+                         self.progress_ui)
+        t0 = time.perf_counter()
+        try:
+            try:
+                with self.progress_ui.stage(node.id, node.type):
+                    returned = node.spec.func(inputs, node.params, ctx)
+                outputs = self._normalise_outputs(node, returned)
+            except PipeError as exc:
+                self.pm.hook.pipe_on_stage_error(stage_id=node.id, stage_type=node.type, error=exc)
+                raise StageError(node.id, node.type, exc) from exc
+            except Exception as exc:
+                self.pm.hook.pipe_on_stage_error(stage_id=node.id, stage_type=node.type, error=exc)
+                err = StageError(node.id, node.type, exc)
+                err.traceback = traceback.format_exc()  # type: ignore[attr-defined]
+                raise err from exc
+            manifest = {
+                "stage_id": node.id,
+                "type": node.type,
+                "version": node.spec.version,
+                "plugin": node.spec.plugin,
+                "pipeline": self.pipeline.name,
+                "config": str(self.pipeline.path),
+                "params": json.loads(canonical_params(node)),
+                "inputs": {n: [str(r) for r in b] if isinstance(b, list) else str(b)
+                           for n, b in node.inputs.items()},
+                "metrics": ctx.metrics,
+                "warnings": ctx.warnings,
+                "seconds": round(time.perf_counter() - t0, 3),
+            }
+            self.cache.commit(staging, outputs, manifest)
+        except BaseException:
+            self.cache.abort(staging)
+            raise
+
+    @staticmethod
+    def _normalise_outputs(node: StageNode, returned: Any) -> dict[str, Table]:
+        declared = node.spec.outputs
+        if not isinstance(returned, dict):
+            if len(declared) != 1:
+                raise TypeError(f"{node.type} declares outputs {declared} and must return a dict of them")
+            returned = {declared[0]: returned}
+        missing = [n for n in declared if n not in returned]
+        extra = [n for n in returned if n not in declared]
+        if missing or extra:
+            raise TypeError(f"{node.type} returned outputs {sorted(returned)}, declared {list(declared)}")
+        return {name: as_table(returned[name]) for name in declared}
+
+    @property
+    def plan_cache(self) -> list[PlannedStage]:
+        if not hasattr(self, "_plan"):
+            self._plan = self.plan()
+        return self._plan
+
+    def _materialise(self, plan: list[PlannedStage]) -> None:
+        """Link the files stages produced into the run's output folder, for users to open."""
+        out = self.pipeline.output_dir
+        for p in plan:
+            entry_files = self.cache.entry_dir(p.key) / "files"
+            target = out / p.stage_id
+            if not entry_files.is_dir():
+                continue
+            tmp = out / f".{p.stage_id}.tmp{os.getpid()}"
+            shutil.rmtree(tmp, ignore_errors=True)
+            for src in entry_files.rglob("*"):
+                if src.is_file():
+                    dst = tmp / src.relative_to(entry_files)
+                    dst.parent.mkdir(parents=True, exist_ok=True)
+                    try:
+                        os.link(src, dst)
+                    except OSError:
+                        shutil.copy2(src, dst)
+            shutil.rmtree(target, ignore_errors=True)
+            if tmp.exists():
+                os.replace(tmp, target)
