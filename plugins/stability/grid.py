@@ -1,0 +1,142 @@
+"""Vectorised evaluation of V and V-dot on a box grid for a whole parameter sweep.
+
+The box is ``d in [d_lo, d_hi]`` (m) and ``alpha, beta`` in degrees (default
+``0 <= d <= 4``, ``-90 <= alpha, beta <= 90``, as in the paper), evaluated in
+radians. The grid is processed in chunks of d-slices; in each chunk the
+coefficient matrix C of :class:`~plugins.stability.vdot.Separable` is built once
+and ``S @ C`` gives V-dot for every swept value at once, so there is no Python
+loop over points and none over values.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+
+from plugins.stability.vdot import Separable
+
+
+@dataclass(frozen=True)
+class Box:
+    """The analysis domain; angles in radians."""
+
+    d: tuple[float, float] = (0.0, 4.0)
+    alpha: tuple[float, float] = (-np.pi / 2, np.pi / 2)
+    beta: tuple[float, float] = (-np.pi / 2, np.pi / 2)
+
+    @classmethod
+    def from_degrees(cls, d: Sequence[float], alpha_deg: Sequence[float], beta_deg: Sequence[float]) -> Box:
+        return cls(
+            (float(d[0]), float(d[1])),
+            (float(np.radians(alpha_deg[0])), float(np.radians(alpha_deg[1]))),
+            (float(np.radians(beta_deg[0])), float(np.radians(beta_deg[1]))),
+        )
+
+    @property
+    def bounds(self) -> np.ndarray:
+        """(3, 2) array of [lo, hi] per state."""
+        return np.array([self.d, self.alpha, self.beta], dtype=float)
+
+
+@dataclass(frozen=True)
+class Grid:
+    """``n`` points per axis over ``box`` (endpoints included)."""
+
+    box: Box
+    n: int
+
+    def axes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return tuple(np.linspace(lo, hi, self.n) for lo, hi in self.box.bounds)  # type: ignore[return-value]
+
+    @property
+    def size(self) -> int:
+        return self.n**3
+
+    def chunks(self, max_points: int = 200_000) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Flat (d, alpha, beta) arrays, a block of whole d-slices at a time."""
+        ds, al, be = self.axes()
+        a2, b2 = np.meshgrid(al, be, indexing="ij")
+        a2, b2 = a2.ravel(), b2.ravel()
+        per = max(1, max_points // a2.size)
+        for start in range(0, ds.size, per):
+            block = ds[start : start + per]
+            yield (np.repeat(block, a2.size), np.tile(a2, block.size), np.tile(b2, block.size))
+
+
+@dataclass
+class SweepResult:
+    """Per swept value (arrays of length n_values)."""
+
+    points: np.ndarray
+    violations: np.ndarray
+    max_vdot: np.ndarray
+    worst: np.ndarray  # (n_values, 3): d, alpha, beta of max V-dot
+    min_v: np.ndarray  # min of V over grid points other than the origin
+    v_at_origin: np.ndarray
+
+    @property
+    def fraction(self) -> np.ndarray:
+        return np.where(self.points > 0, self.violations / np.maximum(self.points, 1), 0.0)
+
+    @property
+    def positive_definite(self) -> np.ndarray:
+        return (np.abs(self.v_at_origin) <= 1e-12) & (self.min_v > 0)
+
+
+def sweep_grid(
+    vdot: Separable,
+    v: Separable,
+    values: Sequence[Mapping[sp.Symbol, float]],
+    grid: Grid,
+    tol: float = 0.0,
+    exclude_radius: float = 0.0,
+    max_points: int = 200_000,
+) -> SweepResult:
+    """Count the grid points where V-dot > ``tol`` for every assignment in ``values``.
+
+    Parameters
+    ----------
+    vdot, v : compiled V-dot and V.
+    values : one mapping symbol -> value per swept value (parameters and aux).
+    grid : the points.
+    tol : a point violates when V-dot > tol.
+    exclude_radius : points with |x| < exclude_radius (Euclidean, m and rad)
+        are left out of the count and of the maximum.
+
+    Returns
+    -------
+    SweepResult with arrays of length ``len(values)``.
+    """
+    n = len(values)
+    points = np.zeros(n, dtype=np.int64)
+    violations = np.zeros(n, dtype=np.int64)
+    max_vdot = np.full(n, -np.inf)
+    worst = np.full((n, 3), np.nan)
+    min_v = np.full(n, np.inf)
+    s_vdot = vdot.scalars(values) if vdot.split else None
+    s_v = v.scalars(values) if v.split else None
+    for d, a, b in grid.chunks(max_points):
+        r2 = d * d + a * a + b * b
+        keep = r2 >= exclude_radius**2
+        vd = s_vdot @ vdot.coefficients(d, a, b) if s_vdot is not None else vdot.evaluate(values, d, a, b)
+        vv = s_v @ v.coefficients(d, a, b) if s_v is not None else v.evaluate(values, d, a, b)
+        nonzero = r2 > 0
+        if nonzero.any():
+            min_v = np.minimum(min_v, vv[:, nonzero].min(axis=1))
+        if not keep.any():
+            continue
+        vd = vd[:, keep]
+        points += vd.shape[1]
+        violations += np.count_nonzero(vd > tol, axis=1)
+        idx = np.argmax(vd, axis=1)
+        best = vd[np.arange(n), idx]
+        better = best > max_vdot
+        kd, ka, kb = d[keep], a[keep], b[keep]
+        max_vdot = np.where(better, best, max_vdot)
+        worst[better] = np.column_stack([kd[idx], ka[idx], kb[idx]])[better]
+    zero = np.zeros(1)
+    v0 = v.evaluate(values, zero, zero, zero)[:, 0]
+    return SweepResult(points, violations, max_vdot, worst, min_v, v0)

@@ -1,0 +1,189 @@
+"""Door-traversal kinematics in polar coordinates, and the closed loop with a controller.
+
+State ``x = (d, alpha, beta)`` with the signs of docs/conventions.md: ``d`` the
+distance to the door centre O, ``alpha = theta - phi`` the heading relative to
+the bearing ``phi`` of O, ``beta = phi - pi/2`` the angle of the line robot -> O
+from the door normal. From the Cartesian unicycle ``x' = v cos(theta)``,
+``y' = v sin(theta)``, ``theta' = omega`` (see :func:`derive_unicycle_polar`):
+
+    d'     = -v cos(alpha)
+    beta'  = -v sin(alpha) / d
+    alpha' = omega + v sin(alpha) / d        (exact unicycle, preset ``unicycle``)
+
+The paper (eqs. 2-4, preset ``paper``) writes ``alpha' = omega``: it drops the
+``v sin(alpha)/d`` term, the rotation of the bearing to O as the robot moves.
+
+A plant is a mapping state -> expression in the states and the inputs ``v`` and
+``omega``; a controller maps ``v`` and ``omega`` to expressions in the states and
+free parameters (such as ``K``). Substituting gives the closed loop ``x' = f(x)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from tokenize import TokenError
+
+import sympy as sp
+from sympy.parsing.sympy_parser import convert_xor, standard_transformations
+
+STATE_NAMES: tuple[str, ...] = ("d", "alpha", "beta")
+INPUT_NAMES: tuple[str, ...] = ("v", "omega")
+
+#: Plant presets: state -> right-hand side (strings parsed with sympy).
+PLANT_PRESETS: dict[str, dict[str, str]] = {
+    "paper": {
+        "d": "-v*cos(alpha)",
+        "alpha": "omega",
+        "beta": "-v*sin(alpha)/d",
+    },
+    "unicycle": {
+        "d": "-v*cos(alpha)",
+        "alpha": "omega + v*sin(alpha)/d",
+        "beta": "-v*sin(alpha)/d",
+    },
+}
+
+#: The paper's candidate controller (Table 3): the v model of Table 2 without its
+#: constant and with the denominator 40 replaced by the free parameter K.
+PAPER_CONTROLLER: dict[str, str] = {"v": "d/K", "omega": "beta/2 - alpha/4"}
+
+
+def symbol(name: str) -> sp.Symbol:
+    """The real sympy symbol every module uses for ``name`` (so expressions compare equal)."""
+    return sp.Symbol(name, real=True)
+
+
+STATES: tuple[sp.Symbol, ...] = tuple(symbol(n) for n in STATE_NAMES)
+_TRANSFORMS = (*standard_transformations, convert_xor)
+
+
+def parse_expr(text: str | float | int, what: str) -> sp.Expr:
+    """Parse ``text`` with sympy, every free name a real symbol.
+
+    Raises ``ValueError`` naming ``what`` when the text is not an expression.
+    """
+    if isinstance(text, int | float):
+        return sp.Float(text) if isinstance(text, float) else sp.Integer(text)
+    names = {n: symbol(n) for n in (*STATE_NAMES, *INPUT_NAMES, "K")}
+    try:
+        expr = sp.parse_expr(str(text), local_dict=names, transformations=_TRANSFORMS)
+    except (sp.SympifyError, SyntaxError, TypeError, TokenError) as exc:
+        raise ValueError(f"{what}: cannot parse {text!r} as an expression ({exc})") from None
+    if not isinstance(expr, sp.Expr):
+        raise ValueError(f"{what}: {text!r} is not an expression")
+    return expr.subs({s: symbol(s.name) for s in expr.free_symbols}, simultaneous=True)
+
+
+@dataclass(frozen=True)
+class Plant:
+    """Open-loop kinematics: ``rhs[i]`` is the derivative of ``STATES[i]``."""
+
+    name: str
+    rhs: tuple[sp.Expr, ...]
+
+
+def plant_from_spec(spec: str | Mapping[str, str]) -> Plant:
+    """A plant from a preset name (``paper``, ``unicycle``) or a mapping state -> equation."""
+    if isinstance(spec, str):
+        if spec not in PLANT_PRESETS:
+            raise ValueError(f"unknown plant preset {spec!r}; expected one of {sorted(PLANT_PRESETS)} or a mapping")
+        name, mapping = spec, PLANT_PRESETS[spec]
+    else:
+        name, mapping = "custom", dict(spec)
+    if set(mapping) != set(STATE_NAMES):
+        raise ValueError(f"plant must give an equation for exactly the states {list(STATE_NAMES)}, got {sorted(mapping)}")
+    rhs = tuple(parse_expr(mapping[n], f"plant equation for {n}'") for n in STATE_NAMES)
+    return Plant(name=name, rhs=rhs)
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """``x' = f(x; params)`` after substituting the controller into the plant.
+
+    ``params`` are the free symbols other than the states (sorted by name),
+    for example ``(K,)``.
+    """
+
+    plant: str
+    f: tuple[sp.Expr, ...]
+    controller: Mapping[str, sp.Expr]
+    params: tuple[sp.Symbol, ...]
+
+    def at_origin(self) -> tuple[sp.Expr, ...]:
+        """f at the equilibrium candidate d = alpha = beta = 0; ``nan`` where f is singular there.
+
+        The closed loop is an equilibrium at the origin when every entry is 0.
+        Singular entries (a 1/d the controller does not cancel, as with the
+        Table 2 model v = d/40 + 1/10) are ``nan``.
+        """
+        zero = dict.fromkeys(STATES, 0)
+        return tuple(_finite_or_nan(sp.cancel(e).subs(zero)) for e in self.f)
+
+    def is_equilibrium_at_origin(self) -> bool:
+        """True when f(0) = 0 for every value of the parameters."""
+        return all(sp.simplify(e) == 0 for e in self.at_origin())
+
+    def jacobian_at_origin(self) -> sp.Matrix:
+        """The linearisation A = df/dx at the origin, symbolic in ``params`` (``nan`` where singular)."""
+        jac = sp.Matrix(self.f).jacobian(sp.Matrix(STATES))
+        zero = dict.fromkeys(STATES, 0)
+        return jac.applyfunc(lambda e: sp.simplify(_finite_or_nan(sp.cancel(e).subs(zero))))
+
+
+def _finite_or_nan(value: sp.Expr) -> sp.Expr:
+    if value.has(sp.nan, sp.zoo, sp.oo, -sp.oo):
+        return sp.nan
+    return sp.simplify(value)
+
+
+def closed_loop(plant: Plant, controller: Mapping[str, sp.Expr | str]) -> ClosedLoop:
+    """Substitute ``v`` and ``omega`` into the plant and cancel (so v = d/K makes -v sin(alpha)/d regular).
+
+    Raises ``ValueError`` when the controller lacks an input the plant uses.
+    """
+    ctrl = {
+        k: (parse_expr(e, f"controller {k}") if not isinstance(e, sp.Expr) else e)
+        for k, e in controller.items()
+    }
+    unknown = set(ctrl) - set(INPUT_NAMES)
+    if unknown:
+        raise ValueError(f"controller keys must be among {list(INPUT_NAMES)}, got {sorted(unknown)}")
+    subs = {symbol(k): e for k, e in ctrl.items()}
+    f = []
+    for e in plant.rhs:
+        closed = e.subs(subs, simultaneous=True)
+        missing = {s.name for s in closed.free_symbols} & set(INPUT_NAMES)
+        if missing:
+            raise ValueError(f"controller gives no expression for {sorted(missing)}, which plant {plant.name!r} uses")
+        f.append(sp.simplify(sp.cancel(sp.expand(closed))))
+    params = sorted(
+        {s for e in f for s in e.free_symbols} - set(STATES), key=lambda s: s.name
+    )
+    return ClosedLoop(plant=plant.name, f=tuple(f), controller=ctrl, params=tuple(params))
+
+
+def derive_unicycle_polar() -> dict[str, sp.Expr]:
+    """Derive d', alpha', beta' from the Cartesian unicycle with sympy (the check behind the presets).
+
+    Robot at ``(x, y)`` with heading ``theta``, door centre at the origin, door
+    normal ``+y``: ``phi = atan2(-y, -x)``, ``d = |(x, y)|``,
+    ``alpha = theta - phi``, ``beta = phi - pi/2``. Returns the time
+    derivatives expressed in ``d, alpha, beta, v, omega``.
+    """
+    t = sp.Symbol("t", real=True)
+    v, w = symbol("v"), symbol("omega")
+    d, alpha, beta = STATES
+    x, y, th = (sp.Function(n, real=True)(t) for n in ("x", "y", "theta"))
+    rates = {x.diff(t): v * sp.cos(th), y.diff(t): v * sp.sin(th), th.diff(t): w}
+    phi = sp.atan2(-y, -x)
+    dist = sp.sqrt(x**2 + y**2)
+    exprs = {"d": dist, "alpha": th - phi, "beta": phi - sp.pi / 2}
+    # Back to polar: x = -d cos(phi), y = -d sin(phi), phi = beta + pi/2, theta = alpha + phi.
+    ph = beta + sp.pi / 2
+    back = {x: -d * sp.cos(ph), y: -d * sp.sin(ph), th: alpha + ph}
+    out = {}
+    for name, e in exprs.items():
+        rate = e.diff(t).subs(rates).subs(back)
+        out[name] = sp.simplify(sp.trigsimp(sp.simplify(rate.subs(sp.Abs(d), d))), rational=True)
+    return {k: sp.simplify(v_.subs(sp.sqrt(d**2), d)) for k, v_ in out.items()}
