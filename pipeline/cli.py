@@ -285,9 +285,8 @@ def cache_clear(
     out.print(f"removed {len(doomed)} entries from {root}; kept {len(keep_keys)}")
 
 
-def entry() -> None:
-    """Console-script entry point: lets ``--force`` take an optional stage name."""
-    argv = sys.argv[1:]
+def normalise_argv(argv: list[str]) -> list[str]:
+    """Let ``--force`` take an optional stage: alone (before an option, a config file or the end) it means all."""
     fixed: list[str] = []
     for i, arg in enumerate(argv):
         fixed.append(arg)
@@ -295,5 +294,10 @@ def entry() -> None:
             nxt = argv[i + 1] if i + 1 < len(argv) else None
             if nxt is None or nxt.startswith("-") or nxt.endswith((".yaml", ".yml")):
                 fixed.append("*")
-    sys.argv[1:] = fixed
+    return fixed
+
+
+def entry() -> None:
+    """Console-script entry point (``pipe``)."""
+    sys.argv[1:] = normalise_argv(sys.argv[1:])
     app()

@@ -70,8 +70,7 @@ def code_hash(spec: StageSpec) -> str:
     for extra in spec.code_modules:
         names.update(module_closure(extra))
     h = hashlib.sha256()
-    for name in sorted(names):
-        h.update(name.encode())
-        h.update(_source_digest(name).encode())
+    for digest in sorted(_source_digest(name) for name in names):  # not names: a plugin loaded by path
+        h.update(digest.encode())  # gets a location-derived module name, and keys must not depend on it
     h.update(spec.func.__qualname__.encode())
     return h.hexdigest()

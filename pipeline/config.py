@@ -307,11 +307,12 @@ def load_pipeline(path: str | Path, pm: PluginManager, *, cache_dir: str | Path 
             c.add(f"'with' must be a mapping of parameters, got {_type_name(with_)}", spath + ("with",), sid)
             with_ = {}
 
-        def missing_var(var: str, _sid: str = sid, _p: tuple = spath) -> None:
+        undefined: list[str] = []
+        substituted = _substitute(with_, variables, undefined.append)
+        for var in dict.fromkeys(undefined):
             c.add(f"undefined variable ${{{var}}}{_hint(var, list(variables))}; define it under 'vars'",
-                  _p + ("with",), _sid)
-
-        params = _validate_params(spec, _substitute(with_, variables, missing_var), spath + ("with",), sid, c)
+                  spath + ("with",), sid)
+        params = None if undefined else _validate_params(spec, substituted, spath + ("with",), sid, c)
         line, column = marks.get(spath, (None, None))
         description = raw.get("description") or ""
         if params is not None:
@@ -358,6 +359,7 @@ def _bind_inputs(node: StageNode, raw: Any, ipath: tuple, nodes: dict[str, Stage
     declared = [s.name for s in specs]
     bound: dict[str, Any] = {}
     entries: list[tuple[str, Any, tuple]] = []  # (input name, raw ref(s), path)
+    attempted: set[str] = set()  # names the user bound, even wrongly: no "missing" on top of the error
     if raw is None:
         raw = []
     if isinstance(raw, str):
@@ -379,6 +381,7 @@ def _bind_inputs(node: StageNode, raw: Any, ipath: tuple, nodes: dict[str, Stage
                     break
     elif isinstance(raw, dict):
         for name, ref in raw.items():
+            attempted.add(str(name))
             if name not in declared:
                 c.add(f"unknown input {name!r}{_hint(name, declared)}; {node.type} takes: "
                       f"{', '.join(declared) or 'no inputs'}", ipath + (name,), node.id, key=True)
@@ -389,6 +392,7 @@ def _bind_inputs(node: StageNode, raw: Any, ipath: tuple, nodes: dict[str, Stage
               f"got {_type_name(raw)}", ipath, node.id)
         return
 
+    attempted.update(name for name, _, _ in entries)
     for name, ref_raw, rpath in entries:
         spec = next(s for s in specs if s.name == name)
         refs_raw = ref_raw if isinstance(ref_raw, list) else [ref_raw]
@@ -422,7 +426,8 @@ def _bind_inputs(node: StageNode, raw: Any, ipath: tuple, nodes: dict[str, Stage
                 c.add(f"input {name!r} takes one stage, got {len(refs)}", rpath, node.id)
             bound[name] = refs[0]
     for spec in specs:
-        if not spec.optional and not bound.get(spec.name):
+        if not spec.optional and not bound.get(spec.name) and spec.name not in attempted \
+                and not attempted - set(declared):
             c.add(f"missing input {spec.name!r} of {node.type}" + (f" ({spec.doc})" if spec.doc else ""),
                   ipath, node.id)
     node.inputs = bound

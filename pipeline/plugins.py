@@ -111,7 +111,7 @@ class PluginManager:
             self.pm.trace.root.setwriter(_TraceWriter())
             self.pm.enable_tracing()
         self.register_module("pipeline.executors")
-        if load_defaults:
+        if load_defaults and not os.environ.get("PIPE_NO_BUILTINS"):
             for name in DEFAULT_PLUGINS:
                 self.register_module(name)
         if load_entry_points:
