@@ -1,0 +1,183 @@
+"""Sound certificates that V-dot < 0 on a region, by interval branch-and-bound.
+
+Claim certified by :func:`certify_negative` for g = V-dot (or g = -V for
+positive definiteness): ``g(x) < 0`` for every ``x`` of the region other than
+the origin, where the region is the box, optionally intersected with a
+sublevel set ``{V <= level}`` and with an exclusion ball ``|x| < r`` removed.
+
+Method:
+
+- Outside a small cube around the origin, boxes are evaluated in python-flint
+  ball arithmetic (:mod:`plugins.stability.arbfn`), taking the better of the
+  natural interval extension and the mean-value form
+  ``g(c) + grad g(X) . (X - c)``. A box is discharged when its upper bound is
+  < 0, when it lies in the exclusion ball, or when V's lower bound on it
+  exceeds ``level``; otherwise it is bisected along its widest side. A box
+  centre where g > 0 holds in ball arithmetic is a counterexample.
+- Inside the cube ``C = [0, r0] x [-r0, r0]^2`` (d >= 0), g(0) = 0 and
+  grad g(0) = 0 (an equilibrium with grad V(0) = 0), so by Taylor
+  ``g(x) = x^T H(xi) x / 2`` with xi in C; if every symmetric matrix in the
+  interval hull of the Hessian over C is negative definite
+  (``lambda_max(mid) + ||rad||_F < 0``, Weyl), then g < 0 on C \\ {0}.
+  r0 is halved from ``r0_start`` until this holds.
+
+Outcome: "certified", "counterexample found" or "inconclusive" (box budget
+spent or boxes below the minimum width: the grid and search then decide, and
+the stage reports "sampled only").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import flint
+import numpy as np
+import sympy as sp
+
+from plugins.stability.arbfn import compile_arb
+from plugins.stability.plants import STATES
+
+ArbFn = Callable[..., list[flint.arb]]
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """The outcome of one branch-and-bound run."""
+
+    outcome: str  # "certified" | "counterexample found" | "inconclusive"
+    boxes: int
+    local_radius: float | None  # r0 of the local cube, None when not needed or not found
+    counterexample: tuple[float, float, float] | None = None
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class CompiledCheck:
+    """g, its gradient and Hessian (and V for a sublevel region) in ball arithmetic, parameters fixed."""
+
+    g: ArbFn  # -> [g, dg/dd, dg/dalpha, dg/dbeta]
+    hessian: ArbFn  # -> 6 entries (00, 01, 02, 11, 12, 22)
+    v: ArbFn | None
+
+
+def compile_check(g: sp.Expr, v: sp.Expr | None, subs: dict[sp.Symbol, float]) -> CompiledCheck:
+    """Substitute parameter values (exact floats) and compile g, grad g, Hessian of g and V."""
+    exact = {s: sp.Float(val, 53) for s, val in subs.items()}
+    g = g.xreplace(exact)
+    grad = [sp.diff(g, s) for s in STATES]
+    hess = [sp.diff(grad[i], STATES[j]) for i in range(3) for j in range(i, 3)]
+    return CompiledCheck(
+        compile_arb([g, *grad], STATES),
+        compile_arb(hess, STATES),
+        compile_arb([v.xreplace(exact)], STATES) if v is not None else None,
+    )
+
+
+def _ball(lo: float, hi: float) -> flint.arb:
+    """A ball containing the interval [lo, hi] (the union of the two exact endpoints)."""
+    return flint.arb(lo).union(flint.arb(hi))
+
+
+def _interval_hessian_negative(check: CompiledCheck, r0: float) -> bool:
+    box = (_ball(0.0, r0), _ball(-r0, r0), _ball(-r0, r0))
+    entries = check.hessian(*box)
+    if not all(e.is_finite() for e in entries):
+        return False
+    idx = [(i, j) for i in range(3) for j in range(i, 3)]
+    mid, rad = np.zeros((3, 3)), np.zeros((3, 3))
+    for (i, j), e in zip(idx, entries, strict=True):
+        mid[i, j] = mid[j, i] = float(e.mid())
+        rad[i, j] = rad[j, i] = float(e.rad()) + 1e-300
+    lam = float(np.linalg.eigvalsh(mid)[-1])
+    margin = 1e-12 * max(1.0, float(np.abs(mid).max()))  # round-off of the float eigenvalue solver
+    return lam + margin + float(np.linalg.norm(rad)) < 0
+
+
+def local_radius(check: CompiledCheck, r0_start: float = 0.25, r0_min: float = 1e-3) -> float | None:
+    """The largest r0 = r0_start / 2^k >= r0_min for which the local Hessian test holds."""
+    r0 = r0_start
+    while r0 >= r0_min:
+        if _interval_hessian_negative(check, r0):
+            return r0
+        r0 /= 2
+    return None
+
+
+def certify_negative(
+    check: CompiledCheck,
+    bounds: np.ndarray,
+    exclude_radius: float = 0.0,
+    level: float | None = None,
+    max_boxes: int = 20_000,
+    min_width: float = 1e-7,
+    r0_start: float = 0.25,
+) -> Certificate:
+    """Prove g < 0 on the region minus the origin, or find a counterexample, or give up.
+
+    Parameters
+    ----------
+    check : compiled g (V-dot, or -V), its derivatives and V.
+    bounds : (3, 2) box, d >= 0.
+    exclude_radius : the ball |x| < r is left out of the claim (no local test needed).
+    level : when given, only the sublevel set V <= level is claimed.
+    max_boxes : budget of evaluated boxes.
+    min_width : boxes narrower than this that still fail make the run inconclusive.
+    """
+    r0 = None
+    if exclude_radius <= 0:
+        r0 = local_radius(check, r0_start)
+        if r0 is None:
+            return Certificate("inconclusive", 0, None, reason="no local cube where the Hessian test holds")
+    zero = flint.arb(0)
+    ex2 = flint.arb(exclude_radius) ** 2
+    stack: list[tuple[np.ndarray, np.ndarray]] = [(bounds[:, 0].astype(float), bounds[:, 1].astype(float))]
+    boxes = 0
+    while stack:
+        lo, hi = stack.pop()
+        boxes += 1
+        if boxes > max_boxes:
+            return Certificate("inconclusive", boxes, r0, reason=f"box budget {max_boxes} spent")
+        if r0 is not None and lo[0] >= 0 and hi[0] <= r0 and np.all(lo[1:] >= -r0) and np.all(hi[1:] <= r0):
+            continue  # inside the local cube
+        if exclude_radius > 0:
+            far = np.maximum(np.abs(lo), np.abs(hi))
+            if sum((flint.arb(float(c)) ** 2 for c in far), zero) < ex2:
+                continue
+        xb = [_ball(a, b) for a, b in zip(lo, hi, strict=True)]
+        if level is not None and check.v is not None and check.v(*xb)[0] > flint.arb(level):
+            continue
+        vals = check.g(*xb)
+        if vals[0] < zero:
+            continue
+        centre = [flint.arb(x.mid()) for x in xb]
+        cvals = check.g(*centre)
+        mv = cvals[0] + sum((vals[i + 1] * (xb[i] - centre[i]) for i in range(3)), zero)
+        if mv < zero:
+            continue
+        c = np.array([float(x.mid()) for x in xb])
+        in_region = (exclude_radius <= 0 or float(c @ c) >= exclude_radius**2) and (
+            level is None or check.v is None or check.v(*centre)[0] < flint.arb(level)
+        )
+        if in_region and float(c @ c) > 0 and cvals[0] > zero:
+            return Certificate("counterexample found", boxes, r0, tuple(float(x) for x in c))
+        width = hi - lo
+        k = int(np.argmax(width))
+        if width[k] < min_width:
+            return Certificate("inconclusive", boxes, r0, reason=f"a box narrower than {min_width} still fails at {c.tolist()}")
+        mid = (lo[k] + hi[k]) / 2
+        hi1, lo2 = hi.copy(), lo.copy()
+        hi1[k], lo2[k] = mid, mid
+        stack.append((lo, hi1))
+        stack.append((lo2, hi))
+    return Certificate("certified", boxes, r0)
+
+
+def sylvester_positive(p: Sequence[Sequence[float]]) -> bool:
+    """P (3x3, float entries taken exactly) is positive definite, by leading minors in ball arithmetic."""
+    m = flint.arb_mat([[flint.arb(float(x)) for x in row] for row in p])
+    for k in range(1, 4):
+        sub = flint.arb_mat([[m[i, j] for j in range(k)] for i in range(k)])
+        if not sub.det() > 0:
+            return False
+    return True
