@@ -11,6 +11,7 @@ deterministic function of its inputs and parameters.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -254,7 +255,8 @@ class Runner:
         k = (ref.stage, ref.output)
         with self._lock:
             if k not in self._tables:
-                self._tables[k] = self.cache.load(keys[ref.stage], ref.output)
+                loaded = self.cache.load(keys[ref.stage], ref.output)
+                self._tables[k] = dataclasses.replace(loaded, source=str(ref))
             return self._tables[k]
 
     def _stage(self, p: PlannedStage, executor) -> dict[str, Any]:

@@ -27,6 +27,9 @@ class Table:
         DataFrames.
     meta:
         Small JSON-serialisable extras (a model's output name, lags, ...).
+    source:
+        Set by the engine on tables it hands to a stage: ``"stage_id.output"``
+        of the upstream output, so a stage taking many inputs can tell them apart.
     files:
         Names of string columns that hold paths of files the stage wrote into
         ``ctx.files_dir``. The engine stores those files beside the table in
@@ -36,6 +39,7 @@ class Table:
     df: pl.DataFrame | pl.LazyFrame
     meta: Mapping[str, Any] = field(default_factory=dict)
     files: tuple[str, ...] = ()
+    source: str = ""
 
     @property
     def height(self) -> int:
@@ -44,7 +48,7 @@ class Table:
         return self.df.height
 
     def with_df(self, df: pl.DataFrame) -> Table:
-        return Table(df, self.meta, self.files)
+        return Table(df, self.meta, self.files, self.source)
 
 
 def as_table(value: Table | pl.DataFrame) -> Table:

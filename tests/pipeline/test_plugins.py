@@ -1,0 +1,84 @@
+"""Plugins: by file path, by entry point, the same path as built-ins; every hook documented."""
+
+from __future__ import annotations
+
+import inspect
+import sys
+import textwrap
+
+import pytest
+
+from pipeline import hookspecs
+from pipeline.config import load_pipeline
+from pipeline.plugins import DuplicateStageError, PluginManager
+from pipeline.runner import Runner
+
+PLUGIN = '''
+import polars as pl
+from pipeline import hookimpl, StageSpec, Params
+
+class P(Params):
+    value: int = 1
+
+def const(inputs, params, ctx):
+    return pl.DataFrame({"value": [params.value]})
+
+@hookimpl
+def pipe_register_stages(register):
+    register(StageSpec("ep.const", const, P, doc="A constant."))
+'''
+
+
+def test_entry_point_plugin_is_found(tmp_path, monkeypatch):
+    (tmp_path / "ep_plugin_mod.py").write_text(PLUGIN)
+    dist = tmp_path / "ep_plugin-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: ep-plugin\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[narmax_pipe]\nep = ep_plugin_mod\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    try:
+        pm = PluginManager(load_defaults=False, load_entry_points=True)
+        assert pm.stages["ep.const"].plugin == "ep"
+        (tmp_path / "pyproject.toml").touch()
+        cfg = tmp_path / "p.yaml"
+        cfg.write_text("name: ep\nstages:\n  - {id: c, uses: ep.const, with: {value: 7}}\n")
+        summary = Runner(load_pipeline(cfg, pm), pm).run()
+        assert summary["stages"][0]["outputs"]["out"]["rows"] == 1
+    finally:
+        sys.modules.pop("ep_plugin_mod", None)
+
+
+def test_plugin_from_config_path(tmp_path):
+    (tmp_path / "pyproject.toml").touch()
+    (tmp_path / "mine.py").write_text(PLUGIN.replace("ep.const", "mine.const"))
+    cfg = tmp_path / "p.yaml"
+    cfg.write_text("name: mine\nplugins: [mine.py]\nstages:\n  - {id: c, uses: mine.const}\n")
+    pm = PluginManager(load_defaults=False, load_entry_points=False)
+    pipeline = load_pipeline(cfg, pm)
+    assert pipeline.stages["c"].spec.plugin.startswith("pipe_plugin_mine_")
+
+
+def test_duplicate_stage_names_name_both_plugins(pm, tmp_path):
+    (tmp_path / "dup.py").write_text(PLUGIN.replace("ep.const", "toy.numbers"))
+    pm.register_module(str(tmp_path / "dup.py"))
+    with pytest.raises(DuplicateStageError, match=r"'toy.numbers' is registered by both .*toy_plugin.* and .*dup"):
+        _ = pm.stages
+
+
+def test_every_hook_is_documented():
+    specs = [f for name, f in inspect.getmembers(hookspecs, inspect.isfunction) if name.startswith("pipe_")]
+    assert len(specs) >= 7
+    for spec in specs:
+        doc = textwrap.dedent(spec.__doc__ or "")
+        assert "Called" in doc or "called" in doc, spec.__name__
+        assert "Return" in doc or "return" in doc, spec.__name__
+
+
+def test_builtins_register_like_third_party():
+    pm = PluginManager(load_defaults=True, load_entry_points=False)
+    names = dict(pm.pm.list_name_plugin())
+    from pipeline.plugins import DEFAULT_PLUGINS
+
+    for module in DEFAULT_PLUGINS:
+        assert module in names
+    assert {s.plugin for s in pm.stages.values()} <= set(DEFAULT_PLUGINS)
