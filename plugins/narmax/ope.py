@@ -1,0 +1,328 @@
+"""Orthogonal parameter estimation: from a candidate matrix to identified models.
+
+The whole identification runs on the R factor of a QR of ``[X Y]`` (all
+outputs at once), built chunk by chunk (``tsqr.py``): for output ``j`` the
+pair ``A = R[:, :M]``, ``b = R[:, M + j]`` has exactly the inner products of
+``X`` and ``y_j`` (the rows of ``R`` below ``M`` hold the part of ``y_j``
+outside the span of ``X``). A forward pass (``frols.py``) up to the largest
+size needed gives the ERR of every term and the residual after every step;
+a stopping rule (``criteria.py``) picks the size; optional backward
+elimination (``pruning.py``) offers a second subset per size; least squares
+on the chosen original columns gives the coefficients and their standard
+errors.
+
+Stopping rules (``criterion``):
+
+* ``n_terms``: exactly ``n_terms`` terms (fewer only when fewer independent
+  candidates exist, with a warning).
+* ``err_tol``: the smallest model whose unexplained fraction
+  ``1 - sum(ERR)`` is at most ``err_tol`` (SysIdentPy's ``err_tol`` is the
+  opposite number, ``sum(ERR) >= err_tol``); a warning when ``max_terms``
+  terms do not reach it.
+* ``aic``, ``bic``, ``fpe``, ``lilc``: the global minimum over sizes
+  ``1..max_terms``; a warning when the minimum is at ``max_terms`` itself
+  (the true minimum may lie beyond it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import polars as pl
+
+from pipeline import DataError
+from plugins.narmax.criteria import CRITERIA, criterion_values
+from plugins.narmax.frols import ALIAS_TOL, forward_select, least_squares
+from plugins.narmax.pruning import backward_eliminate
+from plugins.narmax.tsqr import chunk_r, combine_r
+
+STOPPING_RULES = ("err_tol", "n_terms", *CRITERIA)
+PRUNING = ("none", "backward")
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """Rows ``offset .. offset + height`` of the candidate table, as a picklable work item."""
+
+    offset: int
+    df: pl.DataFrame
+    columns: tuple[str, ...]
+    source: str = "regressor table"
+
+
+def chunk_r_factor(chunk: Chunk) -> np.ndarray:
+    """R factor of one chunk of ``[X Y]`` (module level, so it can run in a process pool)."""
+    a = chunk.df.select(chunk.columns).to_numpy().astype(np.float64, copy=False)
+    bad = ~np.isfinite(a)
+    if bad.any():
+        row, col = np.argwhere(bad)[0]
+        raise DataError(
+            f"column {chunk.columns[col]!r} is {a[row, col]} (NaN, infinite or null); "
+            "narmax.regressors drops such rows, other producers must too",
+            source=chunk.source,
+            where=f"row {chunk.offset + row}",
+        )
+    return chunk_r(a)
+
+
+def r_factor(
+    df: pl.DataFrame,
+    columns: Sequence[str],
+    chunk_rows: int,
+    map_fn: Callable[[Callable, list], list] | None = None,
+) -> np.ndarray:
+    """The R factor of ``df[columns]`` from chunks of ``chunk_rows`` rows (``map_fn`` runs them)."""
+    chunks = [Chunk(o, df.slice(o, chunk_rows), tuple(columns)) for o in range(0, max(df.height, 1), chunk_rows)]
+    rs = (map_fn or (lambda f, xs: [f(x) for x in xs]))(chunk_r_factor, chunks)
+    return combine_r(rs)
+
+
+@dataclass(frozen=True)
+class Selection:
+    """One output's identified model with everything the stage reports about it."""
+
+    output: str
+    terms: list[str]
+    err: np.ndarray
+    coefficients: np.ndarray
+    std_errors: np.ndarray
+    rss: float
+    sigma2: float
+    n_samples: int
+    criterion_value: float | None
+    chosen_from: str  # "forward" or "backward"
+    stop: str
+    yy: float = 0.0  # the output's energy y'y
+    path: list[dict[str, Any]] = field(default_factory=list)
+    aliases: list[dict[str, Any]] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+    def meta(self) -> dict[str, Any]:
+        return {
+            "n_samples": self.n_samples,
+            "n_terms": len(self.terms),
+            "rss": self.rss,
+            "sigma2": self.sigma2,
+            "criterion_value": self.criterion_value,
+            "chosen_from": self.chosen_from,
+            "forward_stop": self.stop,
+            "unexplained": self.unexplained,
+        }
+
+    @property
+    def unexplained(self) -> float:
+        """1 - sum(ERR) of the final model: the fraction of y'y left in the residual."""
+        return self.rss / self.yy if self.yy else 0.0
+
+
+def select_model(
+    A: np.ndarray,
+    b: np.ndarray,
+    names: Sequence[str],
+    n_samples: int,
+    *,
+    output: str = "y",
+    criterion: str = "aic",
+    err_tol: float = 1e-3,
+    n_terms: int | None = None,
+    max_terms: int = 30,
+    prune: str = "none",
+    alias_tol: float = ALIAS_TOL,
+) -> Selection:
+    """Select terms and estimate coefficients for one output.
+
+    Parameters
+    ----------
+    A : ndarray, shape (p, M)
+        Candidate columns or the R factor's candidate block.
+    b : ndarray, shape (p,)
+        The output, or its column of the R factor.
+    names : the M candidate term names
+    n_samples : int, rows of the data behind ``A`` (for criteria and standard errors)
+    criterion, err_tol, n_terms, max_terms, prune : see the module docstring
+
+    Returns
+    -------
+    Selection
+    """
+    if criterion not in STOPPING_RULES:
+        raise ValueError(f"criterion must be one of {', '.join(STOPPING_RULES)}. Got {criterion!r}")
+    if prune not in PRUNING:
+        raise ValueError(f"prune must be one of {', '.join(PRUNING)}. Got {prune!r}")
+    if criterion == "n_terms" and (n_terms is None or n_terms < 1):
+        raise ValueError(f"criterion 'n_terms' needs n_terms >= 1. Got {n_terms}")
+    warnings: list[str] = []
+    m = len(names)
+    if criterion == "n_terms":
+        depth = max(n_terms, max_terms) if prune == "backward" else n_terms
+    else:
+        depth = max_terms
+    depth = min(depth, m)
+    early = err_tol if criterion == "err_tol" and prune == "none" else None
+    fwd = forward_select(A, b, depth, err_tol=early, alias_tol=alias_tol)
+    yy = fwd.yy
+    k_fwd = fwd.selected.size
+    if fwd.stop == "zero_output":
+        warnings.append(f"output {output!r} is identically zero: the model has no terms")
+
+    # per size k: the forward prefix, and (with pruning) the backward subset when better
+    best_rss = fwd.rss.copy()
+    best_set: list[tuple[int, ...]] = [tuple(fwd.selected[: k + 1]) for k in range(k_fwd)]
+    from_backward = np.zeros(k_fwd, dtype=bool)
+    back = backward_eliminate(A, b, fwd.selected, min_terms=1) if prune == "backward" and k_fwd > 1 else []
+    for st in back:
+        k = len(st.kept) - 1
+        if st.rss < best_rss[k] * (1 - 1e-12):
+            best_rss[k], best_set[k], from_backward[k] = st.rss, st.kept, True
+
+    crit = {c: criterion_values(c, best_rss, n_samples, yy, m) for c in CRITERIA}
+    value: float | None = None
+    if k_fwd == 0:
+        k_star = 0
+    elif criterion == "n_terms":
+        k_star = min(n_terms, k_fwd)
+        if k_star < n_terms:
+            warnings.append(
+                f"output {output!r}: only {k_fwd} independent candidates, fewer than n_terms={n_terms}"
+            )
+    elif criterion == "err_tol":
+        reached = np.flatnonzero(best_rss <= err_tol * yy)
+        if reached.size:
+            k_star = int(reached[0]) + 1
+        else:
+            k_star = k_fwd
+            warnings.append(
+                f"output {output!r}: err_tol={err_tol} not reached with {k_fwd} terms "
+                f"(unexplained {best_rss[-1] / yy:.3g}); raise max_terms (now {max_terms}) or err_tol"
+            )
+    else:
+        values = crit[criterion]
+        k_star = int(np.argmin(values)) + 1
+        value = float(values[k_star - 1])
+        if k_star == depth and depth < m and depth == max_terms:
+            warnings.append(
+                f"output {output!r}: {criterion} is still falling at max_terms={max_terms}; "
+                "the minimum may lie beyond it, raise max_terms"
+            )
+
+    chosen: tuple[int, ...] = best_set[k_star - 1] if k_star else ()
+    backward_chosen = bool(k_star and from_backward[k_star - 1])
+    if backward_chosen:  # order the pruned subset by ERR among itself
+        ordered = forward_select(A, b, len(chosen), allowed=chosen, alias_tol=alias_tol)
+        sel, err = ordered.selected, ordered.err
+    else:
+        sel, err = fwd.selected[:k_star], fwd.err[:k_star]
+    ls = least_squares(A, b, sel, n_samples)
+
+    path = _path_rows(output, names, n_samples, fwd, back, yy, k_star, backward_chosen)
+    aliases = [
+        {
+            "output": output,
+            "term": names[a.candidate],
+            "alias_of": None if a.alias_of is None else names[a.alias_of],
+            "combination": " + ".join(f"{c:.6g}*{names[j]}" for j, c in a.combination.items()) or "0",
+            "step": a.step,
+        }
+        for a in fwd.aliases
+    ]
+    return Selection(
+        output=output,
+        terms=[names[i] for i in sel],
+        err=np.asarray(err),
+        coefficients=ls.theta,
+        std_errors=ls.std_errors,
+        rss=ls.rss,
+        sigma2=ls.sigma2,
+        n_samples=n_samples,
+        criterion_value=value,
+        chosen_from="backward" if backward_chosen else "forward",
+        stop=fwd.stop,
+        yy=yy,
+        path=path,
+        aliases=aliases,
+        warnings=warnings,
+    )
+
+
+def _path_rows(output, names, n_samples, fwd, back, yy, k_star, backward_chosen) -> list[dict]:
+    """The criterion path: one row per forward step and per backward removal."""
+    rows: list[dict] = []
+    for k in range(fwd.selected.size):
+        rows.append(
+            {
+                "output": output,
+                "pass": "forward",
+                "step": k + 1,
+                "n_terms": k + 1,
+                "term": names[fwd.selected[k]],
+                "err": float(fwd.err[k]),
+                "cumulative_err": float(1.0 - fwd.rss[k] / yy),
+                "rss": float(fwd.rss[k]),
+                "selected": bool(k + 1 == k_star and not backward_chosen),
+            }
+        )
+    for i, st in enumerate(back):
+        rows.append(
+            {
+                "output": output,
+                "pass": "backward",
+                "step": i + 1,
+                "n_terms": len(st.kept),
+                "term": names[st.removed],
+                "err": None,
+                "cumulative_err": float(1.0 - st.rss / yy),
+                "rss": float(st.rss),
+                "selected": bool(len(st.kept) == k_star and backward_chosen),
+            }
+        )
+    if rows:
+        rss = np.array([r["rss"] for r in rows])
+        k = np.array([r["n_terms"] for r in rows])
+        for c in CRITERIA:
+            vals = criterion_values(c, rss, n_samples, yy, len(names), k=k)
+            for r, v in zip(rows, vals, strict=True):
+                r[c] = float(v)
+    return rows
+
+
+PATH_SCHEMA = {
+    "output": pl.String,
+    "pass": pl.String,
+    "step": pl.Int64,
+    "n_terms": pl.Int64,
+    "term": pl.String,
+    "err": pl.Float64,
+    "cumulative_err": pl.Float64,
+    "rss": pl.Float64,
+    "selected": pl.Boolean,
+    **{c: pl.Float64 for c in CRITERIA},
+}
+ALIAS_SCHEMA = {"output": pl.String, "term": pl.String, "alias_of": pl.String, "combination": pl.String, "step": pl.Int64}
+
+
+def identify(
+    df: pl.DataFrame,
+    candidates: Sequence[str],
+    outputs: Sequence[str],
+    *,
+    chunk_rows: int = 50_000,
+    map_fn: Callable[[Callable, list], list] | None = None,
+    **rules: Any,
+) -> list[Selection]:
+    """Identify one model per output from a candidate table (``narmax.regressors`` output).
+
+    One TSQR of ``[X Y]`` serves every output; ``rules`` are the keyword
+    arguments of :func:`select_model`.
+    """
+    candidates, outputs = list(candidates), list(outputs)
+    if df.height == 0:
+        raise DataError("the regressor table has no rows", source="regressor table")
+    R = r_factor(df, [*candidates, *outputs], chunk_rows, map_fn)
+    m = len(candidates)
+    A = R[:, :m]
+    return [
+        select_model(A, R[:, m + j], candidates, df.height, output=out, **rules) for j, out in enumerate(outputs)
+    ]

@@ -1,0 +1,123 @@
+"""narmax.regressors + narmax.ope on systems with known structure."""
+
+import numpy as np
+import polars as pl
+import pytest
+
+from pipeline import SimpleContext, Table
+from plugins.narmax.model import Model, models_from_table
+from plugins.narmax.plugin import OpeParams, RegressorsParams, run_ope, run_regressors
+
+
+def identify(df, tmp_path, reg: dict, ope: dict):
+    ctx = SimpleContext(files_dir=tmp_path)
+    regs = run_regressors({"data": Table(df)}, RegressorsParams(**reg), ctx)
+    out = run_ope({"regressors": regs}, OpeParams(**ope), ctx)
+    return out, ctx, regs
+
+
+NARX = {"inputs": ["u"], "output": "y", "degree": 2, "input_lags": [1, 2], "output_lags": 2}
+
+
+@pytest.mark.parametrize(
+    "ope",
+    [
+        {"criterion": "err_tol", "err_tol": 1e-12},
+        {"criterion": "n_terms", "n_terms": 4},
+        {"criterion": "aic"},
+        {"criterion": "bic"},
+        {"criterion": "fpe"},
+        {"criterion": "lilc"},
+        {"criterion": "bic", "prune": "backward"},
+    ],
+)
+def test_recovers_narx_from_rest_with_every_rule(narx, true_narx, tmp_path, ope):
+    out, ctx, _ = identify(narx, tmp_path, NARX, ope)
+    m = Model.from_table(out["model"])
+    assert set(m.terms) == set(true_narx)
+    for t, c in true_narx.items():
+        assert m.coefficient(t) == pytest.approx(c, abs=1e-12)
+    assert m.terms[0] == "y(k-1)"  # largest ERR first
+    assert np.all(np.diff(out["path"].df.filter(pl.col("pass") == "forward")["cumulative_err"]) >= -1e-15)
+    assert out["path"].df["selected"].sum() == 1
+
+
+def test_err_tol_stops_at_the_term_that_reaches_it(narx, tmp_path):
+    out, _, _ = identify(narx, tmp_path, NARX, {"criterion": "err_tol", "err_tol": 0.05})
+    path = out["path"].df
+    m = Model.from_table(out["model"])
+    # the last term is the one whose ERR brought 1 - sum(ERR) under the tolerance, the path agrees
+    assert 1 - m.errs.sum() <= 0.05 < 1 - m.errs[:-1].sum()
+    assert path["term"].to_list()[: len(m.terms)] == list(m.terms)
+
+
+def test_door_controller_mimo(door, tmp_path):
+    out, ctx, regs = identify(
+        door, tmp_path, {"inputs": ["d", "alpha", "beta"], "output": ["v", "omega"], "degree": 2}, {"criterion": "bic"}
+    )
+    assert len(regs.meta["candidates"]) == 10
+    models = models_from_table(out["model"])
+    v, om = models["v"], models["omega"]
+    assert set(v.terms) == {"d(k)", "1"} and set(om.terms) == {"beta(k)", "alpha(k)"}
+    assert v.coefficient("d(k)") == pytest.approx(1 / 40, abs=1e-12)
+    assert v.coefficient("1") == pytest.approx(0.1, abs=1e-12)
+    assert om.coefficient("beta(k)") == pytest.approx(0.5, abs=1e-12)
+    assert om.coefficient("alpha(k)") == pytest.approx(-0.25, abs=1e-12)
+    assert out["model"].meta["outputs"] == ["v", "omega"]
+    assert "v(n) = " in om.equation() or om.equation().startswith("omega(n) = 0.500*beta(n) - 0.250*alpha(n)")
+
+
+def test_paper_size_candidates(tmp_path):
+    rng = np.random.default_rng(3)
+    df = pl.DataFrame({f"u{i}": rng.uniform(0.1, 4, 50) for i in range(1, 12)}).with_columns(w=pl.col("u1"))
+    regs = run_regressors(
+        {"data": Table(df)}, RegressorsParams(inputs=[f"u{i}" for i in range(1, 12)], output="w"), SimpleContext()
+    )
+    assert len(regs.meta["candidates"]) == 78
+    assert "u3(k)*u11(k)" in regs.df.columns and "u2(k)^2" in regs.df.columns
+
+
+def test_chunked_equals_in_memory(make_narx, tmp_path):
+    df = make_narx(900, seed=5)
+    rng = np.random.default_rng(9)
+    df = df.with_columns(y=pl.col("y") + 0.01 * rng.standard_normal(df.height))  # noisy: many terms matter
+    base = dict(criterion="n_terms", n_terms=10)
+    full, _, _ = identify(df, tmp_path, NARX, {**base, "chunk_rows": 10_000})
+    small, _, _ = identify(df, tmp_path, NARX, {**base, "chunk_rows": 37})
+    a, b = Model.from_table(full["model"]), Model.from_table(small["model"])
+    assert a.terms == b.terms
+    np.testing.assert_allclose(b.coefficients, a.coefficients, rtol=1e-10, atol=0)
+    np.testing.assert_allclose(b.std_errors, a.std_errors, rtol=1e-8)
+
+
+def test_episode_boundaries_are_respected(make_narx, true_narx, tmp_path):
+    one, two = make_narx(300, seed=1), make_narx(300, seed=2)
+    df = pl.concat([one.with_columns(episode=pl.lit(0)), two.with_columns(episode=pl.lit(1))])
+    regs = run_regressors({"data": Table(df)}, RegressorsParams(**NARX), SimpleContext())
+    assert regs.df.height == 2 * 298
+    first = regs.df.filter((pl.col("episode") == 1) & (pl.col("k") == 2)).row(0, named=True)
+    assert first["y(k-1)"] == two["y"][1] and first["y(k-2)"] == two["y"][0]
+    out, _, _ = identify(df, tmp_path, NARX, {"criterion": "err_tol", "err_tol": 1e-12})
+    m = Model.from_table(out["model"])
+    assert set(m.terms) == set(true_narx)  # chaining episodes would have broken the exact fit
+    # a single table without the episode column treats the chain as one recording: wrong rows appear
+    chained = run_regressors({"data": Table(df.drop("episode"))}, RegressorsParams(**NARX), SimpleContext())
+    assert chained.df.height == 598
+
+
+def test_missing_values_dropped_with_warning(narx, tmp_path):
+    df = narx.with_columns(u=pl.when(pl.int_range(pl.len()) == 100).then(None).otherwise(pl.col("u")))
+    ctx = SimpleContext()
+    regs = run_regressors({"data": Table(df)}, RegressorsParams(**NARX), ctx)
+    assert regs.df.height == narx.height - 2 - 2  # u(100) is read as u(k-1) at k=101 and u(k-2) at k=102
+    assert any("dropped 2 row(s)" in w for w in ctx.warnings)
+
+
+def test_params_are_checked_up_front():
+    with pytest.raises(ValueError, match="needs n_terms"):
+        OpeParams(criterion="n_terms")
+    with pytest.raises(ValueError, match="output_lags must all be >= 1"):
+        RegressorsParams(inputs=["u"], output="y", output_lags=[0])
+    with pytest.raises(ValueError, match="both inputs and outputs"):
+        RegressorsParams(inputs=["y"], output="y")
+
