@@ -1,0 +1,1 @@
+"""Run reports: Markdown with figures, model equations and our numbers beside the paper's."""
