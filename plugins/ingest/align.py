@@ -1,0 +1,89 @@
+"""Match scans to the command (or pose) in force, and split scans into episodes.
+
+All times here are integer nanoseconds on one clock (MCAP log times), so the
+matching never mixes a sensor's header clock with the recorder's.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def match_latest(t_query: np.ndarray, t_ref: np.ndarray) -> np.ndarray:
+    """Index of the latest reference at or before each query time.
+
+    Parameters
+    ----------
+    t_query : np.ndarray, shape (n,), int64
+        Query times (scan log times).
+    t_ref : np.ndarray, shape (m,), int64, non-decreasing
+        Reference times (command log times).
+
+    Returns
+    -------
+    np.ndarray, shape (n,), int64
+        Index into ``t_ref``, ``-1`` where no reference precedes the query.
+        A reference logged at exactly the query time counts: a controller
+        publishes the command computed from a scan with that scan's stamp,
+        and it is the command in force from that scan on.
+    """
+    return np.searchsorted(t_ref, t_query, side="right").astype(np.int64) - 1
+
+
+def match_nearest(t_query: np.ndarray, t_ref: np.ndarray, tolerance: int) -> np.ndarray:
+    """Index of the nearest reference within ``tolerance`` of each query time.
+
+    Parameters
+    ----------
+    t_query : np.ndarray, shape (n,), int64
+    t_ref : np.ndarray, shape (m,), int64, non-decreasing
+    tolerance : int
+        Largest accepted ``|t_ref - t_query|`` (same unit as the times).
+
+    Returns
+    -------
+    np.ndarray, shape (n,), int64
+        Index into ``t_ref``, ``-1`` where none lies within the tolerance. On a
+        tie the earlier reference wins.
+    """
+    n = len(t_query)
+    if len(t_ref) == 0:
+        return np.full(n, -1, dtype=np.int64)
+    right = np.searchsorted(t_ref, t_query, side="left")  # first ref >= query
+    left = np.clip(right - 1, 0, len(t_ref) - 1)
+    right_c = np.clip(right, 0, len(t_ref) - 1)
+    d_left = np.where(right > 0, np.abs(t_query - t_ref[left]), np.iinfo(np.int64).max)
+    d_right = np.where(right < len(t_ref), np.abs(t_ref[right_c] - t_query), np.iinfo(np.int64).max)
+    best = np.where(d_left <= d_right, left, right_c).astype(np.int64)
+    dist = np.minimum(d_left, d_right)
+    return np.where(dist <= tolerance, best, -1)
+
+
+def episodes_by_marker(t_scan: np.ndarray, t_marker: np.ndarray) -> np.ndarray:
+    """Episode number of each scan: how many markers were logged at or before it.
+
+    Scans before the first marker form episode 0; each marker starts the next.
+    """
+    return np.searchsorted(t_marker, t_scan, side="right").astype(np.int64)
+
+
+def episodes_by_gap(t_scan: np.ndarray, gap: int, prev: int | None = None) -> np.ndarray:
+    """Episode number of each scan, starting a new one after a silence longer than ``gap``.
+
+    Parameters
+    ----------
+    t_scan : np.ndarray, shape (n,), int64, non-decreasing
+    gap : int
+        A step ``t[i] - t[i-1] > gap`` starts a new episode at ``i``.
+    prev : int, optional
+        Time of the scan just before ``t_scan[0]`` (when processing in chunks).
+
+    Returns
+    -------
+    np.ndarray, shape (n,), int64
+        Episode numbers relative to the episode of ``prev`` (0 for the first chunk).
+    """
+    if len(t_scan) == 0:
+        return np.zeros(0, dtype=np.int64)
+    steps = np.diff(t_scan, prepend=t_scan[0] if prev is None else prev)
+    return np.cumsum(steps > gap).astype(np.int64)

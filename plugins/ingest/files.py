@@ -1,0 +1,53 @@
+"""Turn a user's ``path`` (a file, a folder or a glob) into the sorted list of files to read."""
+
+from __future__ import annotations
+
+import glob
+from pathlib import Path
+
+from pipeline import DataError
+
+
+def resolve_paths(path: str, pattern: str) -> list[Path]:
+    """Files named by ``path``: itself, the files under it matching ``pattern``, or a glob's matches.
+
+    A folder is searched recursively (a rosbag2 recording is a folder holding
+    ``*.mcap`` files beside a ``metadata.yaml``). The result is sorted so that
+    runs are reproducible. Nothing matching is a ``DataError``.
+    """
+    p = Path(path).expanduser()
+    if p.is_file():
+        return [p]
+    if p.is_dir():
+        found = sorted(q for q in p.rglob(pattern) if q.is_file())
+        if not found:
+            raise DataError(f"no {pattern} files in this folder", source=str(p))
+        return found
+    found = sorted(Path(q) for q in glob.glob(str(p), recursive=True) if Path(q).is_file())
+    if not found:
+        hint = "" if any(c in path for c in "*?[") else " (no such file or folder)"
+        raise DataError(f"no files match{hint}", source=path)
+    return found
+
+
+def episode_stems(files: list[Path]) -> list[str]:
+    """A name per file for its episodes: the file stem, made unique when stems collide.
+
+    Colliding stems (``run1/bag_0.mcap``, ``run2/bag_0.mcap``) get their path
+    relative to the files' common folder, without the suffix.
+    """
+    stems = [f.stem for f in files]
+    if len(set(stems)) == len(stems):
+        return stems
+    resolved = [f.resolve() for f in files]
+    root = Path(*_common_parts([r.parent.parts for r in resolved]))
+    return [str(r.relative_to(root).with_suffix("")) for r in resolved]
+
+
+def _common_parts(parts: list[tuple[str, ...]]) -> tuple[str, ...]:
+    common: list[str] = []
+    for level in zip(*parts, strict=False):
+        if len(set(level)) != 1:
+            break
+        common.append(level[0])
+    return tuple(common)

@@ -1,0 +1,481 @@
+"""Read one ROS 2 MCAP file into a Parquet part: one row per scan.
+
+``read_mcap_file`` is the per-file unit of work of ``ingest.mcap``; it is a
+module-level function of a picklable job so that the engine can run it in a
+process pool. It streams: scans are buffered in chunks of ``chunk_rows``,
+matched to the command and pose in force, and written as one Parquet row
+group per chunk, so memory stays bounded whatever the file's size.
+
+Commands and poses are matched on MCAP log times (the recorder's clock). A
+command logged at exactly a scan's log time counts as in force for that scan
+(the simulator and real controllers publish the command computed from a scan
+with its stamp), so a chunk is only written once a message later than its
+last scan (plus the matching tolerance) has been read.
+
+Problems in the data do not raise here: they come back in the
+``FileReport`` (``error`` and ``where``), and the stage decides, by its
+``on_error`` parameter, whether to fail or skip the file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+from mcap.exceptions import McapError
+from mcap.reader import NonSeekingReader, SeekingReader
+
+from plugins.ingest import align
+from plugins.ingest.cdr import CMD_TYPES, POSE_TYPES, SCAN_TYPES, CdrError, canonical_type
+from plugins.ingest.json_msgs import decode_pose_json, decode_scan_json, decode_twist_json
+
+SCAN, CMD, POSE, MARKER = "scan", "cmd", "pose", "marker"
+
+
+@dataclass(frozen=True)
+class McapOptions:
+    """What to read from a file and how (the stage's params, flattened)."""
+
+    scan_topic: str = "/scan"
+    cmd_topic: str | None = "/cmd_vel"
+    pose_topic: str | None = "/ground_truth/pose"
+    cmd_match: str = "latest"  # latest | nearest
+    cmd_tolerance: float = 0.05  # s, for nearest (and pose matching in nearest mode)
+    episodes: str = "file"  # file | marker | gap
+    marker_topic: str | None = None
+    gap: float = 1.0  # s
+    no_return: str = "range_max"  # range_max | drop | keep | error
+    beams: int | None = None
+    time_source: str = "header"  # header | log
+    recover: bool = False  # read a truncated file's readable part with the streaming reader
+    chunk_rows: int = 4096
+
+
+@dataclass(frozen=True)
+class McapJob:
+    """One file to read: where from, the episode base name, where the part goes."""
+
+    path: str
+    stem: str
+    part: str
+    options: McapOptions = McapOptions()
+
+
+@dataclass
+class FileReport:
+    """What reading one file gave: counts, notes for the user, or the error."""
+
+    source: str
+    part: str | None = None
+    beams: int | None = None
+    messages: int = 0
+    scans: int = 0  # rows written
+    scans_dropped: int = 0
+    beams_no_return: int = 0
+    scans_without_cmd: int = 0
+    scans_without_pose: int = 0
+    episodes: int = 0
+    partial: bool = False
+    notes: list[str] = field(default_factory=list)
+    error: str | None = None
+    where: str | None = None
+
+
+class _Problem(Exception):
+    def __init__(self, message: str, where: str | None = None):
+        super().__init__(message)
+        self.message = message
+        self.where = where
+
+
+def schema(beams: int) -> pa.Schema:
+    """Arrow schema of ingest.mcap's rows for scans of ``beams`` beams."""
+    f64 = pa.float64()
+    return pa.schema(
+        [
+            ("episode", pa.string()),
+            ("t", f64),
+            ("ranges", pa.list_(pa.float32(), beams)),
+            ("v", f64),
+            ("omega", f64),
+            ("x", f64),
+            ("y", f64),
+            ("theta", f64),
+            ("angle_min", f64),
+            ("angle_increment", f64),
+            ("range_max", f64),
+            ("source", pa.string()),
+        ]
+    )
+
+
+class _Series:
+    """A timed series (commands, poses, markers) kept only as far back as still needed."""
+
+    def __init__(self) -> None:
+        self.t: list[int] = []
+        self.values: list[tuple] = []
+        self.dropped = 0  # how many were trimmed from the front
+
+    def arrays(self) -> tuple[np.ndarray, list[tuple]]:
+        t = np.asarray(self.t, dtype=np.int64)
+        if len(t) > 1 and np.any(np.diff(t) < 0):  # file-order streaming may be unsorted
+            order = np.argsort(t, kind="stable")
+            self.t = t[order].tolist()
+            self.values = [self.values[i] for i in order]
+            t = t[order]
+        return t, self.values
+
+    def trim(self, before: int) -> None:
+        """Forget entries older than the latest one at or before ``before``."""
+        k = int(np.searchsorted(np.asarray(self.t, dtype=np.int64), before, side="right")) - 1
+        if k > 0:
+            del self.t[:k]
+            del self.values[:k]
+            self.dropped += k
+
+
+class _Collector:
+    """Buffers scans, matches them, writes row groups to the part."""
+
+    def __init__(self, job: McapJob, report: FileReport):
+        self.job = job
+        self.opt = job.options
+        self.report = report
+        self.pending: list[tuple[int, object]] = []  # (log time ns, Scan)
+        self.cmds = _Series()
+        self.poses = _Series()
+        self.markers = _Series()
+        self.look = (
+            int(round(self.opt.cmd_tolerance * 1e9)) if self.opt.cmd_match == "nearest" else 0
+        )
+        self.gap = int(round(self.opt.gap * 1e9))
+        self.prev_scan_t: int | None = None
+        self.gap_episode = 0
+        self.episode_names: set[str] = set()
+        self.writer: pq.ParquetWriter | None = None
+        self.zero_stamps = 0
+
+    # -- matching and writing -------------------------------------------------
+
+    def _match(self, series: _Series, t: np.ndarray) -> tuple[np.ndarray, list[tuple]]:
+        ref_t, values = series.arrays()
+        if self.opt.cmd_match == "nearest":
+            return align.match_nearest(t, ref_t, self.look), values
+        return align.match_latest(t, ref_t), values
+
+    def _columns(self, series: _Series, t: np.ndarray, width: int) -> tuple[list[pa.Array], int]:
+        """The last ``width`` fields of the matched entries, null where none matches."""
+        idx, values = self._match(series, t)
+        if not values:
+            return [pa.nulls(len(t), pa.float64()) for _ in range(width)], len(t)
+        table = np.asarray(values, dtype=np.float64).reshape(len(values), -1)[:, -width:]
+        missing = idx < 0
+        cols = table[np.where(missing, 0, idx)]  # (n, width)
+        mask = missing if missing.any() else None
+        return [pa.array(cols[:, j], mask=mask) for j in range(width)], int(missing.sum())
+
+    def _episodes(self, t: np.ndarray) -> list[str]:
+        stem = self.job.stem
+        mode = self.opt.episodes
+        if mode == "file":
+            return [stem] * len(t)
+        if mode == "marker":
+            mt, _ = self.markers.arrays()
+            num = align.episodes_by_marker(t, mt) + self.markers.dropped
+        else:
+            num = self.gap_episode + align.episodes_by_gap(t, self.gap, self.prev_scan_t)
+            if len(num):
+                self.gap_episode = int(num[-1])
+        return [f"{stem}#{n}" for n in num.tolist()]
+
+    def flush(self) -> None:
+        if not self.pending:
+            return
+        opt, rep = self.opt, self.report
+        lt = np.fromiter((p[0] for p in self.pending), dtype=np.int64, count=len(self.pending))
+        scans = [p[1] for p in self.pending]
+        ranges = np.stack([s.ranges for s in scans]).astype(np.float32, copy=False)  # (k, beams)
+        rmax = np.array([s.range_max for s in scans], dtype=np.float64)
+        rmin = np.array([s.range_min for s in scans], dtype=np.float64)
+        keep = None
+        bad = ~np.isfinite(ranges)
+        if bad.any():
+            n_bad = int(bad.sum())
+            rep.beams_no_return += n_bad
+            if opt.no_return == "error":
+                i = int(np.flatnonzero(bad.any(axis=1))[0])
+                raise _Problem(
+                    f"{n_bad} NaN/inf ranges (no-return beams, REP 117); set no_return to "
+                    "range_max, drop or keep to accept them",
+                    where=f"scan at log time {lt[i] / 1e9:.9f} s",
+                )
+            if opt.no_return == "range_max":
+                fill = np.where(np.isneginf(ranges), rmin[:, None], rmax[:, None])
+                ranges = np.where(bad, fill, ranges).astype(np.float32)
+            elif opt.no_return == "drop":
+                ok = ~bad.any(axis=1)
+                rep.scans_dropped += int((~ok).sum())
+                keep = ok
+        if keep is not None:
+            lt, ranges, rmax = lt[keep], ranges[keep], rmax[keep]
+            scans = [s for s, k in zip(scans, keep, strict=True) if k]
+        self._write(lt, scans, ranges, rmax)
+        last = int(self.pending[-1][0])
+        self.pending.clear()
+        for series in (self.cmds, self.poses):
+            series.trim(last - self.look)
+        if opt.episodes == "marker":
+            self.markers.trim(last)
+        self.prev_scan_t = last
+
+    def _write(self, lt: np.ndarray, scans: list, ranges: np.ndarray, rmax: np.ndarray) -> None:
+        opt, rep = self.opt, self.report
+        n, beams = ranges.shape
+        if self.writer is None:
+            self.writer = pq.ParquetWriter(self.job.part, schema(beams), compression="lz4")
+        if n == 0:
+            return
+        if opt.time_source == "header":
+            stamp = np.array([s.stamp for s in scans], dtype=np.float64)
+            zero = stamp == 0.0
+            if zero.any():
+                self.zero_stamps += int(zero.sum())
+                stamp = np.where(zero, lt / 1e9, stamp)
+            t = stamp
+        else:
+            t = lt / 1e9
+        episodes = self._episodes(lt)
+        self.episode_names.update(episodes)
+        vw, no_cmd = (
+            self._columns(self.cmds, lt, 2)
+            if opt.cmd_topic
+            else ([pa.nulls(n, pa.float64())] * 2, n)
+        )
+        xyt, no_pose = (
+            self._columns(self.poses, lt, 3)
+            if opt.pose_topic
+            else ([pa.nulls(n, pa.float64())] * 3, n)
+        )
+        rep.scans_without_cmd += no_cmd
+        rep.scans_without_pose += no_pose
+        flat = pa.array(ranges.reshape(-1), type=pa.float32())
+        cols = [
+            pa.array(episodes, type=pa.string()),
+            pa.array(t),
+            pa.FixedSizeListArray.from_arrays(flat, beams),
+            *vw,
+            *xyt,
+            pa.array([s.angle_min for s in scans], type=pa.float64()),
+            pa.array([s.angle_increment for s in scans], type=pa.float64()),
+            pa.array(rmax),
+            pa.array([self.job.path] * n, type=pa.string()),
+        ]
+        self.writer.write_table(pa.Table.from_arrays(cols, schema=schema(beams)))
+        rep.scans += n
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+            self.writer = None
+
+
+def _roles(opt: McapOptions) -> dict[str, tuple[str, ...]]:
+    roles: dict[str, list[str]] = {}
+    for role, topic in ((SCAN, opt.scan_topic), (CMD, opt.cmd_topic), (POSE, opt.pose_topic)):
+        if topic:
+            roles.setdefault(topic, []).append(role)
+    if opt.episodes == "marker" and opt.marker_topic:
+        roles.setdefault(opt.marker_topic, []).append(MARKER)
+    return {k: tuple(v) for k, v in roles.items()}
+
+
+_JSON = {SCAN: decode_scan_json, CMD: decode_twist_json, POSE: decode_pose_json}
+_CDR = {SCAN: SCAN_TYPES, CMD: CMD_TYPES, POSE: POSE_TYPES}
+
+
+def _decoders(roles: tuple[str, ...], schema_obj, channel) -> tuple[tuple[str, object], ...]:
+    """(role, decode function) pairs for one channel; raises _Problem on a mismatch."""
+    out = []
+    enc = channel.message_encoding
+    name = canonical_type(schema_obj.name) if schema_obj is not None else ""
+    for role in roles:
+        if role == MARKER:
+            out.append((role, None))
+        elif enc == "json":
+            out.append((role, _JSON[role]))
+        elif enc in ("cdr", "ros2msg"):
+            fn = _CDR[role].get(name)
+            if fn is None:
+                raise _Problem(
+                    f"topic {channel.topic!r} carries {name or 'no schema'}, expected one of "
+                    f"{', '.join(_CDR[role])} for the {role} topic",
+                    where=f"channel {channel.id}",
+                )
+            out.append((role, fn))
+        else:
+            raise _Problem(
+                f"topic {channel.topic!r}: message encoding {enc!r} is not supported (cdr or json)",
+                where=f"channel {channel.id}",
+            )
+    return tuple(out)
+
+
+def _consume(
+    messages, collector: _Collector, roles, report: FileReport, counter: list[int]
+) -> None:
+    """The hot loop: dispatch each message by channel, decode, buffer, flush chunks."""
+    opt = collector.opt
+    handlers: dict[int, tuple] = {}
+    pending = collector.pending
+    cmds, poses, markers = collector.cmds, collector.poses, collector.markers
+    chunk, look = opt.chunk_rows, collector.look
+    beams = opt.beams
+    for i, (schema_obj, channel, msg) in enumerate(messages):
+        h = handlers.get(channel.id)
+        if h is None:
+            h = handlers[channel.id] = _decoders(roles[channel.topic], schema_obj, channel)
+        lt = msg.log_time
+        if pending and len(pending) >= chunk and lt > pending[-1][0] + look:
+            collector.flush()
+        for role, fn in h:
+            try:
+                if role == SCAN:
+                    scan = fn(msg.data)
+                    if beams is None:
+                        beams = report.beams = len(scan.ranges)
+                    elif len(scan.ranges) != beams:
+                        raise _Problem(
+                            f"scan has {len(scan.ranges)} beams, expected {beams}",
+                            where=f"message {i} (log time {lt / 1e9:.9f} s) on {channel.topic}",
+                        )
+                    pending.append((lt, scan))
+                elif role == CMD:
+                    cmds.t.append(lt)
+                    cmds.values.append(fn(msg.data))
+                elif role == POSE:
+                    poses.t.append(lt)
+                    poses.values.append(fn(msg.data))
+                else:
+                    markers.t.append(lt)
+                    markers.values.append(())
+            except CdrError as exc:
+                raise _Problem(
+                    str(exc), where=f"message {i} (log time {lt / 1e9:.9f} s) on {channel.topic}"
+                ) from None
+        counter[0] = i + 1
+    report.beams = beams
+
+
+def _check_topics(topics_in_file: set[str], opt: McapOptions) -> None:
+    listed = ", ".join(sorted(topics_in_file)) or "none"
+    for role, topic in (("scan", opt.scan_topic), ("cmd", opt.cmd_topic)):
+        if topic and topic not in topics_in_file:
+            raise _Problem(
+                f"no channel on the {role} topic {topic!r} (topics in the file: {listed})"
+            )
+    if opt.episodes == "marker" and opt.marker_topic not in topics_in_file:
+        raise _Problem(
+            f"no channel on the marker topic {opt.marker_topic!r} (topics in the file: {listed})"
+        )
+
+
+_CORRUPT = (McapError, EOFError, struct.error, ValueError, OSError)
+
+
+def _recovering(stream, report: FileReport, f, size: int, counter: list[int]):
+    """Yield from the streaming reader until the file's damage, then note where it stopped."""
+    try:
+        yield from stream
+    except _CORRUPT as exc:
+        report.partial = True
+        report.notes.append(
+            f"{report.source}: truncated or corrupt at or before byte offset {f.tell()} of {size} "
+            f"({type(exc).__name__}); kept the first {counter[0]} messages, read with the "
+            "streaming reader"
+        )
+
+
+def _messages(f, size: int, opt: McapOptions, roles, report: FileReport, counter: list[int]):
+    """Pick the reader: indexed (log-time order), streaming (unindexed), or recovering (damaged)."""
+    try:
+        reader = SeekingReader(f)
+    except McapError as exc:
+        raise _Problem(f"not an MCAP file ({exc})", where="byte offset 0") from None
+    try:
+        summary = reader.get_summary()
+    except Exception as exc:  # mcap raises several types here (McapError, EndOfFile, struct.error)
+        damage = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+        if not opt.recover:
+            raise _Problem(
+                f"truncated or corrupt MCAP file: no valid footer and summary ({damage}); "
+                "with on_error: skip its readable part is recovered with the streaming reader",
+                where=f"end of file (byte offset {size})",
+            ) from None
+        f.seek(0)
+        stream = NonSeekingReader(f).iter_messages(topics=list(roles), log_time_order=False)
+        return _recovering(stream, report, f, size, counter)
+    if summary is not None and summary.chunk_indexes:
+        _check_topics({c.topic for c in summary.channels.values()}, opt)
+        return reader.iter_messages(topics=list(roles), log_time_order=True)
+    # unindexed file: stream it in file order rather than sorting it all in memory
+    f.seek(0)
+    return NonSeekingReader(f).iter_messages(topics=list(roles), log_time_order=False)
+
+
+def _read(job: McapJob, report: FileReport) -> None:
+    opt = job.options
+    size = os.path.getsize(job.path)
+    if size == 0:
+        raise _Problem("empty file (0 bytes)")
+    roles = _roles(opt)
+    collector = _Collector(job, report)
+    counter = [0]
+    with open(job.path, "rb") as f:
+        messages = _messages(f, size, opt, roles, report, counter)
+        try:
+            _consume(messages, collector, roles, report, counter)
+            collector.flush()
+        except _CORRUPT as exc:
+            raise _Problem(
+                f"corrupt MCAP data ({type(exc).__name__}: {exc})",
+                where=f"after message {counter[0]} (byte offset {f.tell()})",
+            ) from None
+        finally:
+            collector.close()
+    report.messages = counter[0]
+    if report.beams is None:
+        raise _Problem(f"no scans on topic {opt.scan_topic!r} ({counter[0]} messages read)")
+    if opt.cmd_topic and not collector.cmds.t and not report.partial:
+        raise _Problem(
+            f"no messages on the cmd topic {opt.cmd_topic!r}; set topics.cmd to null to read scans only"
+        )
+    report.episodes = len(collector.episode_names)
+    if collector.zero_stamps:
+        report.notes.append(
+            f"{job.path}: {collector.zero_stamps} scans have a zero header stamp; used their log time"
+        )
+    report.part = job.part
+
+
+def read_mcap_file(job: McapJob) -> FileReport:
+    """Read one MCAP file into the Parquet part ``job.part``.
+
+    Returns a ``FileReport``; a data problem (corrupt file, missing topic,
+    wrong beam count, ...) is reported in its ``error``/``where`` fields and
+    leaves no part behind.
+    """
+    report = FileReport(source=job.path)
+    try:
+        _read(job, report)
+    except _Problem as p:
+        report.error, report.where, report.part = p.message, p.where, None
+        with contextlib.suppress(FileNotFoundError):
+            Path(job.part).unlink()
+    return report

@@ -1,0 +1,226 @@
+"""The ``ingest.mcap`` stage: parameters and the function the engine calls.
+
+Per-file reading is ``mcap_reader.read_mcap_file`` run through ``ctx.map``
+(a process pool in real runs); this module resolves the files, turns each
+file's report into errors, warnings and metrics, and returns a lazy scan over
+the Parquet parts the workers wrote.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+import polars as pl
+from pydantic import Field, model_validator
+
+from pipeline import DataError, Params, StageContext, Table
+from plugins.ingest.files import episode_stems, resolve_paths
+from plugins.ingest.mcap_reader import FileReport, McapJob, McapOptions, read_mcap_file
+
+
+class Topics(Params):
+    """Which topics carry the scans, the commands and the pose."""
+
+    scan: str = Field("/scan", description="sensor_msgs/msg/LaserScan topic (CDR or JSON).")
+    cmd: str | None = Field(
+        "/cmd_vel",
+        description="Velocity command topic: Twist, TwistStamped or Odometry (its twist); "
+        "null to read scans only (v, omega null).",
+    )
+    pose: str | None = Field(
+        "/ground_truth/pose",
+        description="Pose topic: PoseStamped, PoseWithCovarianceStamped or Odometry; "
+        "files without it get null x, y, theta. Null to skip.",
+    )
+
+
+class IngestMcapParams(Params):
+    """Parameters of ingest.mcap."""
+
+    path: str | None = Field(
+        None,
+        description="An MCAP file, a folder (searched recursively for `pattern`) or a glob. "
+        "Optional when an upstream table with a `path` column is bound to the `files` input.",
+    )
+    pattern: str = Field("*.mcap", description="File name pattern used when `path` is a folder.")
+    topics: Topics = Field(default_factory=Topics, description="Topic names: scan, cmd, pose.")
+    cmd_match: Literal["latest", "nearest"] = Field(
+        "latest",
+        description="Command in force for a scan: the latest logged at or before it, or the "
+        "nearest within `cmd_tolerance` (poses are matched the same way).",
+    )
+    cmd_tolerance: float = Field(
+        0.05, gt=0, description="Largest |t_cmd - t_scan| in seconds for cmd_match: nearest."
+    )
+    episodes: Literal["file", "marker", "gap"] = Field(
+        "file",
+        description="One episode per file (named by the file stem), or split (stem#n) at each "
+        "message on `marker_topic`, or after a silence between scans longer than `gap`.",
+    )
+    marker_topic: str | None = Field(
+        None, description="Topic whose messages start a new episode (episodes: marker)."
+    )
+    gap: float = Field(
+        1.0, gt=0, description="Seconds between scans that start a new episode (episodes: gap)."
+    )
+    no_return: Literal["range_max", "drop", "keep", "error"] = Field(
+        "range_max",
+        description="NaN/inf ranges (REP 117 no-return beams): replace by range_max (-inf by "
+        "range_min), drop the scan, keep as is, or fail. Always counted in beams_no_return.",
+    )
+    beams: int | None = Field(
+        None, gt=0, description="Expected beams per scan; by default the first file's count."
+    )
+    time_source: Literal["header", "log"] = Field(
+        "header",
+        description="Column t from the scan's header stamp (log time where it is zero) or its "
+        "MCAP log time. Matching always uses log times.",
+    )
+    on_error: Literal["fail", "skip"] = Field(
+        "fail",
+        description="On a bad file: fail the stage, or skip the file (warned, counted) and "
+        "read the rest.",
+    )
+    recover_truncated: bool = Field(
+        True,
+        description="With on_error: skip, keep the readable part of a truncated file (read "
+        "with the streaming reader, warned) instead of skipping it.",
+    )
+    chunk_rows: int = Field(
+        4096, gt=0, description="Scans per Parquet row group; bounds each worker's memory."
+    )
+
+    @model_validator(mode="after")
+    def _marker_needs_topic(self) -> IngestMcapParams:
+        if self.episodes == "marker" and not self.marker_topic:
+            raise ValueError(
+                "episodes: marker needs marker_topic (the topic that starts an episode)"
+            )
+        return self
+
+    def options(self) -> McapOptions:
+        """The per-file reader's options."""
+        return McapOptions(
+            scan_topic=self.topics.scan,
+            cmd_topic=self.topics.cmd,
+            pose_topic=self.topics.pose,
+            cmd_match=self.cmd_match,
+            cmd_tolerance=self.cmd_tolerance,
+            episodes=self.episodes,
+            marker_topic=self.marker_topic,
+            gap=self.gap,
+            no_return=self.no_return,
+            beams=self.beams,
+            time_source=self.time_source,
+            recover=self.on_error == "skip" and self.recover_truncated,
+            chunk_rows=self.chunk_rows,
+        )
+
+
+def input_files(files: Table | None, path: str | None, pattern: str) -> list[Path]:
+    """Files from the `files` input's `path` column and/or the `path` parameter."""
+    out: list[Path] = []
+    if files is not None:
+        if "path" not in files.df.columns:
+            raise DataError(
+                f"the files input has no `path` column (columns: {', '.join(files.df.columns)})",
+                source="input files",
+            )
+        out += [Path(p) for p in files.df["path"].drop_nulls().to_list()]
+    if path is not None:
+        out += resolve_paths(path, pattern)
+    if not out:
+        raise DataError(
+            "no input: set `path` or bind an upstream table with a `path` column to `files`"
+        )
+    return list(dict.fromkeys(out))  # keep order, drop duplicates
+
+
+_COUNTS = (
+    "messages",
+    "scans",
+    "scans_dropped",
+    "beams_no_return",
+    "scans_without_cmd",
+    "scans_without_pose",
+    "episodes",
+)
+
+
+def ingest_mcap(inputs: dict[str, Table], params: IngestMcapParams, ctx: StageContext) -> Table:
+    """Read ROS 2 MCAP logs into one row per scan (episode, t, ranges, v, omega, pose)."""
+    files = input_files(inputs.get("files"), params.path, params.pattern)
+    options = params.options()
+    scratch = Path(ctx.scratch_dir)
+    scratch.mkdir(parents=True, exist_ok=True)
+    jobs = [
+        McapJob(str(f), stem, str(scratch / f"mcap-{i:06d}.parquet"), options)
+        for i, (f, stem) in enumerate(zip(files, episode_stems(files), strict=True))
+    ]
+    reports = ctx.map(read_mcap_file, jobs, desc="ingest.mcap")
+    _check_beams(reports, params.beams)
+    read, skipped = [], []
+    for rep in reports:
+        if rep.error is None:
+            read.append(rep)
+            continue
+        if params.on_error == "fail":
+            raise DataError(rep.error, source=rep.source, where=rep.where)
+        skipped.append(rep)
+        ctx.warn(f"skipped {rep.source}: {rep.where + ': ' if rep.where else ''}{rep.error}")
+    for rep in read:
+        for note in rep.notes:
+            ctx.warn(note)
+    totals = {k: sum(getattr(r, k) for r in read) for k in _COUNTS}
+    ctx.metric("files_read", len(read))
+    ctx.metric("files_skipped", len(skipped))
+    ctx.metric("files_partial", sum(r.partial for r in read))
+    for k, v in totals.items():
+        ctx.metric(k, v)
+    _warn_counts(ctx, params, totals, read)
+    if not read:
+        raise DataError(
+            f"none of the {len(reports)} files could be read", source=params.path or "input files"
+        )
+    parts = [r.part for r in read if r.part]
+    beams = read[0].beams
+    meta = {"kind": "ingest.scans", "beams": beams, "topics": params.topics.model_dump()}
+    return Table(pl.scan_parquet(parts), meta=meta)
+
+
+def _check_beams(reports: list[FileReport], expected: int | None) -> None:
+    """All parts must share one beam count: turn disagreeing files into errors."""
+    ok = [r for r in reports if r.error is None]
+    if not ok:
+        return
+    ref = expected or ok[0].beams
+    for r in ok:
+        if r.beams != ref:
+            r.error = f"scans have {r.beams} beams, expected {ref} (as in {ok[0].source})"
+            r.where = "first scan"
+            if r.part:
+                Path(r.part).unlink(missing_ok=True)
+            r.part = None
+
+
+def _warn_counts(ctx: StageContext, params: IngestMcapParams, totals: dict, read: list) -> None:
+    """Say what was dropped or left null, so that nothing goes unnoticed."""
+    if totals["beams_no_return"]:
+        what = {
+            "range_max": "replaced by range_max (-inf by range_min)",
+            "drop": f"their {totals['scans_dropped']} scans dropped",
+            "keep": "kept as NaN/inf",
+        }.get(params.no_return, "")
+        ctx.warn(f"{totals['beams_no_return']} NaN/inf ranges (no-return beams): {what}")
+    if params.topics.cmd and totals["scans_without_cmd"]:
+        ctx.warn(
+            f"{totals['scans_without_cmd']} scans have no command in force "
+            f"({params.cmd_match} on {params.topics.cmd}): v and omega are null there"
+        )
+    if params.topics.pose and totals["scans_without_pose"]:
+        files = sum(1 for r in read if r.scans_without_pose)
+        ctx.warn(
+            f"{totals['scans_without_pose']} scans in {files} files have no pose on "
+            f"{params.topics.pose}: x, y, theta are null there"
+        )
