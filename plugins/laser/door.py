@@ -32,6 +32,8 @@ With these signs ``d' = -v cos(alpha)``, ``beta' = -v sin(alpha)/d`` and
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 
@@ -76,6 +78,18 @@ def ground_truth_features(
     return d, alpha, beta
 
 
+@functools.lru_cache(maxsize=16)
+def _beam_directions(
+    angle_min: float, angle_increment: float, n_beams: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Cosines and sines of the beam bearings, cached: a closed loop asks for them every scan."""
+    angles = angle_min + angle_increment * np.arange(n_beams)
+    cos_a, sin_a = np.cos(angles), np.sin(angles)
+    cos_a.flags.writeable = False
+    sin_a.flags.writeable = False
+    return cos_a, sin_a
+
+
 def _edges(r: np.ndarray, valid: np.ndarray, jump: float) -> tuple[np.ndarray, np.ndarray]:
     """Range discontinuities between beams i and i+1.
 
@@ -84,9 +98,8 @@ def _edges(r: np.ndarray, valid: np.ndarray, jump: float) -> tuple[np.ndarray, n
     (or has no return): beam i is a candidate right jamb. ``falling[:, i]``
     is the mirror image: beam i+1 is a candidate left jamb.
     """
-    rr = np.where(valid, r, np.inf)  # (n, B)
-    with np.errstate(invalid="ignore"):
-        step = rr[:, 1:] - rr[:, :-1]  # (n, B-1), inf - inf = nan -> False below
+    rr = np.where(valid, r, 1e9)  # (n, B): a no-return is "very far", without inf - inf
+    step = rr[:, 1:] - rr[:, :-1]  # (n, B-1)
     rising = valid[:, :-1] & (step > jump)
     falling = valid[:, 1:] & (-step > jump)
     return rising, falling
@@ -148,8 +161,7 @@ def _wall_windows(
     rows = np.arange(r.shape[0])[:, None]
     ok = inside & valid[rows, idx_c]
     rv = np.where(ok, r[rows, idx_c], np.nan)
-    with np.errstate(invalid="ignore"):
-        smooth = np.abs(np.diff(rv, axis=1)) <= jump  # (m, count-1)
+    smooth = np.abs(np.diff(rv, axis=1)) <= jump  # (m, count-1); NaN compares False
     cont = np.concatenate([np.ones((r.shape[0], 1), bool), smooth], axis=1)
     mask = np.logical_and.accumulate(ok & cont, axis=1)
     return idx_c, mask
@@ -219,10 +231,8 @@ def detect_doors(
     if not (0 < min_width <= max_width):
         raise ValueError(f"need 0 < min_width <= max_width. Got {min_width}, {max_width}")
     n, n_beams = r.shape
-    with np.errstate(invalid="ignore"):
-        valid = np.isfinite(r) & (r <= range_max) & (r >= range_min) & (r > 0)
-    angles = angle_min + angle_increment * np.arange(n_beams)  # (B,)
-    cos_a, sin_a = np.cos(angles), np.sin(angles)
+    valid = (r <= range_max) & (r >= range_min) & (r > 0)  # NaN and inf compare False
+    cos_a, sin_a = _beam_directions(float(angle_min), float(angle_increment), n_beams)
     rz = np.where(valid, r, 0.0)
     px, py = rz * cos_a, rz * sin_a  # (n, B)
 
@@ -332,9 +342,9 @@ def _refine_jambs(
         nxl, nyl = -uy, ux  # line normal
         denom = bx * nxl + by * nyl
         c = mx * nxl + my * nyl
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s = c / denom  # range along the next beam to the wall line
-        ok = np.isfinite(s) & (s > 0) & ~weak
+        parallel = np.abs(denom) < 1e-9
+        s = c / np.where(parallel, 1.0, denom)  # range along the next beam to the wall line
+        ok = ~parallel & (s > 0) & ~weak
         cross = np.stack([s * bx, s * by], axis=1)
         mid = 0.5 * (hit + cross)
         # the crossing must lie beyond the hit along the line, else keep the hit

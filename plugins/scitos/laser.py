@@ -67,10 +67,11 @@ def cast_rays(
     px, py = segments[:, 0] - x, segments[:, 1] - y  # (m,)
     ex, ey = segments[:, 2] - segments[:, 0], segments[:, 3] - segments[:, 1]
     den = ux * ey - uy * ex  # (B, m)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (px * ey - py * ex) / den
-        s = (px * uy - py * ux) / den
-    hit = (t > 0) & (s >= 0) & (s <= 1)  # parallel rays give inf/nan -> False
+    parallel = np.abs(den) < 1e-12
+    inv = 1.0 / np.where(parallel, 1.0, den)
+    t = (px * ey - py * ex) * inv
+    s = (px * uy - py * ux) * inv
+    hit = (t > 0) & (s >= 0) & (s <= 1) & ~parallel
     return np.where(hit, t, np.inf).min(axis=1)
 
 

@@ -13,9 +13,11 @@ doors:
     width: 0.80
     wall_length: 2.5
 walls: []
+# Starts a little further back than for the 1.0 m door: with 5 cm to spare on each side
+# the robot needs the run-up to align with the normal before the first opening.
 regions:
   A:
-    boxes: [{x: [-1.0, 1.0], y: [-2.4, -1.4]}]
+    boxes: [{x: [-0.6, 0.6], y: [-2.6, -1.8]}]
     heading: 90.0
     jitter: 10.0
   B:

@@ -1,0 +1,151 @@
+"""One door traversal episode: scan, command, move, until through the last door, a crash or timeout.
+
+Every ``dt`` (250 ms, the paper's logging period) the laser is read, the
+controller computes a command from that scan, the command is clipped to the
+velocity limits and the base follows it (at the acceleration limits, exact
+arcs) until the next scan. Collisions are checked at every sub-step. The
+episode ends with success once the robot centre is ``pass_distance`` past the
+last door line, with a collision when the base touches a wall, with a timeout
+after ``max_time``, or as a miss when the robot crosses a door line outside
+the opening.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from plugins.laser.door import ground_truth_features
+from plugins.scitos.controllers import ModelController
+from plugins.scitos.laser import LaserSpec, scan
+from plugins.scitos.robot import RobotSpec, clearance, limit_command, step
+from plugins.scitos.world import World
+
+
+@dataclass(frozen=True)
+class EpisodeSettings:
+    """Timing and ending rules of an episode."""
+
+    dt: float = 0.25
+    max_time: float = 60.0
+    pass_distance: float = 0.5  # m past the last door line
+    substeps: int = 5
+
+
+@dataclass
+class EpisodeLog:
+    """Everything one episode produced; arrays have one row per scan (tick)."""
+
+    start: np.ndarray  # (3,) x, y, theta
+    t: np.ndarray  # (n,)
+    pose: np.ndarray  # (n, 3) pose at the scan
+    cmd: np.ndarray  # (n, 2) applied command v, omega (limited), in force until the next scan
+    features: np.ndarray  # (n, 3) d, alpha, beta the controller used (NaN when not detected)
+    detected: np.ndarray  # (n,) bool
+    truth: np.ndarray  # (n, 3) ground-truth d, alpha, beta to the next door
+    ranges: np.ndarray  # (n, n_beams) float64 (float32-exact)
+    outcome: str  # success | collision | timeout | missed
+    duration: float
+    deviations: list[float] = field(
+        default_factory=list
+    )  # |lateral offset| per door line crossed (m)
+    signed: list[float] = field(
+        default_factory=list
+    )  # lateral offset, + towards the right jamb (m)
+    path: np.ndarray | None = None  # (n_sub, 3) pose at every sub-step, for plots
+
+
+def run_episode(
+    world: World,
+    start: np.ndarray,
+    controller: ModelController,
+    rng: np.random.Generator,
+    laser: LaserSpec,
+    robot: RobotSpec,
+    settings: EpisodeSettings,
+) -> EpisodeLog:
+    """Simulate one episode from ``start`` (x, y, theta) with ``controller``.
+
+    ``rng`` draws the range noise, so the same generator state gives the same
+    episode bit for bit.
+    """
+    controller.reset()
+    n_max = int(np.floor(settings.max_time / settings.dt)) + 1
+    doors = world.doors
+    pose = tuple(float(v) for v in start)
+    vel = (0.0, 0.0)
+    next_door = 0
+    rows_t, rows_pose, rows_cmd, rows_feat, rows_det, rows_truth, rows_ranges = (
+        [] for _ in range(7)
+    )
+    path = [np.array(pose)]
+    deviations: list[float] = []
+    signed: list[float] = []
+    outcome = "timeout"
+    for k in range(n_max):
+        t = k * settings.dt
+        ranges = scan(world.segments, pose, laser, rng)
+        c = controller.command(ranges, k)
+        v, w = limit_command(c.v, c.omega, robot)
+        controller.commit(v, w)
+        door = doors[min(next_door, len(doors) - 1)]
+        truth = ground_truth_features(pose[0], pose[1], pose[2], door.centre, door.normal)
+        rows_t.append(t)
+        rows_pose.append(pose)
+        rows_cmd.append((v, w))
+        rows_feat.append((c.features["d"], c.features["alpha"], c.features["beta"]))
+        rows_det.append(c.detected)
+        rows_truth.append(tuple(float(x) for x in truth))
+        rows_ranges.append(ranges)
+        if k == n_max - 1:
+            break
+        sub, vel = step(pose, vel, (v, w), settings.dt, robot, settings.substeps)
+        path.extend(sub[1:])
+        if clearance(world.segments, sub[1:, 0], sub[1:, 1]).min() < robot.radius:
+            outcome = "collision"
+            break
+        pose = tuple(float(x) for x in sub[-1])
+        # door lines crossed during this tick, in order (lateral offset interpolated at the crossing)
+        while next_door < len(doors):
+            dd = doors[next_door]
+            s = dd.signed_distance(sub[:, 0], sub[:, 1])
+            cross = np.nonzero((s[:-1] < 0) & (s[1:] >= 0))[0]
+            if not cross.size:
+                break
+            i = cross[0]
+            f = -s[i] / (s[i + 1] - s[i])
+            lat = dd.lateral(
+                sub[i, 0] + f * (sub[i + 1, 0] - sub[i, 0]),
+                sub[i, 1] + f * (sub[i + 1, 1] - sub[i, 1]),
+            )
+            signed.append(float(lat))
+            deviations.append(abs(float(lat)))
+            next_door += 1
+            if abs(lat) > dd.width / 2:
+                outcome = "missed"
+                break
+        if outcome == "missed":
+            break
+        if (
+            next_door == len(doors)
+            and doors[-1].signed_distance(pose[0], pose[1]) >= settings.pass_distance
+        ):
+            outcome = "success"
+            break
+    n = len(rows_t)
+    return EpisodeLog(
+        start=np.asarray(start, dtype=np.float64),
+        t=np.asarray(rows_t),
+        pose=np.asarray(rows_pose).reshape(n, 3),
+        cmd=np.asarray(rows_cmd).reshape(n, 2),
+        features=np.asarray(rows_feat, dtype=np.float64).reshape(n, 3),
+        detected=np.asarray(rows_det, dtype=bool),
+        truth=np.asarray(rows_truth).reshape(n, 3),
+        ranges=np.stack(rows_ranges),
+        outcome=outcome,
+        duration=float(rows_t[-1] + (settings.dt if outcome != "timeout" else 0.0)),
+        deviations=deviations,
+        signed=signed,
+        path=np.asarray(path),
+    )

@@ -1,0 +1,248 @@
+"""Sets of episodes: seeded starts, one picklable job per episode, tables of results.
+
+:func:`plan_jobs` turns the experiment description into one :class:`EpisodeJob`
+per episode; :func:`simulate_episode` (module level, so a process pool can
+run it) runs one job and writes its MCAP log; :func:`collect` turns the
+results into the ``episodes``, ``ticks`` and ``summary`` tables.
+
+Seeding: ``SeedSequence(seed)`` spawns one child for the start poses and one
+per episode for its range noise, so the starts depend only on the seed,
+region and episode count (two controllers run with one seed start from the
+same poses: paired comparisons), and an episode's result does not depend on
+which worker ran it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import polars as pl
+
+from plugins.scitos.controllers import COMMANDS, FEATURES, ModelController
+from plugins.scitos.episode import EpisodeLog, EpisodeSettings, run_episode
+from plugins.scitos.laser import LaserSpec
+from plugins.scitos.mcap_log import write_episode_mcap
+from plugins.scitos.metrics import median_ci
+from plugins.scitos.robot import RobotSpec
+from plugins.scitos.world import World, load_world
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """Which controller drives, as plain data (model tables pickle, compiled models do not)."""
+
+    kind: str = "hardwired"  # hardwired | model | blind
+    models: tuple[Any, ...] = ()  # pipeline.Table model tables
+    v_equilibrium: float | None = None
+
+    def build(self, laser: LaserSpec) -> ModelController:
+        """The controller object for one process."""
+        controller_models: dict[str, Any] = {}
+        perception: dict[str, Any] = {}
+        if self.kind != "hardwired":
+            from plugins.narmax.model import models_from_table
+
+            for table in self.models:
+                for out, m in models_from_table(table).items():
+                    if out in COMMANDS:
+                        controller_models[out] = m
+                    elif out in FEATURES:
+                        perception[out] = m
+                    else:
+                        raise ValueError(
+                            f"a model for {out!r} cannot drive the simulator: outputs must be "
+                            "v, omega (controllers) or d, alpha, beta (perception)"
+                        )
+        return ModelController(
+            laser,
+            models=controller_models,
+            perception=perception if self.kind == "blind" else {},
+            blind=self.kind == "blind",
+            v_equilibrium=self.v_equilibrium,
+        )
+
+
+@dataclass(frozen=True)
+class EpisodeJob:
+    """Everything one episode needs, picklable."""
+
+    episode: int
+    scenario: str
+    door_width: float | tuple[float, ...] | None
+    start: tuple[float, float, float]
+    noise_seed: np.random.SeedSequence
+    controller: ControllerSpec
+    laser: LaserSpec
+    robot: RobotSpec
+    settings: EpisodeSettings
+    mcap_path: str | None = None
+
+
+@dataclass
+class EpisodeResult:
+    """What a job returns to the stage process."""
+
+    episode: int
+    log: EpisodeLog
+    mcap_path: str | None = None
+    extras: dict[str, Any] = field(default_factory=dict)
+
+
+def plan_jobs(
+    world: World,
+    scenario: str,
+    door_width: float | tuple[float, ...] | None,
+    region: str,
+    episodes: int,
+    seed: int,
+    controller: ControllerSpec,
+    laser: LaserSpec,
+    robot: RobotSpec,
+    settings: EpisodeSettings,
+    files_dir: Path | None,
+) -> list[EpisodeJob]:
+    """One job per episode with its seeded start (``files_dir`` None: no MCAP logs)."""
+    if region not in world.regions:
+        raise ValueError(
+            f"scenario {world.name!r} has no region {region!r}; it has {sorted(world.regions)}"
+        )
+    ss = np.random.SeedSequence(seed)
+    start_seq, *noise_seqs = ss.spawn(episodes + 1)
+    starts = world.regions[region].sample(np.random.default_rng(start_seq), episodes)
+    return [
+        EpisodeJob(
+            episode=i,
+            scenario=scenario,
+            door_width=door_width,
+            start=tuple(float(v) for v in starts[i]),
+            noise_seed=noise_seqs[i],
+            controller=controller,
+            laser=laser,
+            robot=robot,
+            settings=settings,
+            mcap_path=None if files_dir is None else str(Path(files_dir) / f"episode_{i:03d}.mcap"),
+        )
+        for i in range(episodes)
+    ]
+
+
+def simulate_episode(job: EpisodeJob) -> EpisodeResult:
+    """Run one episode (and write its MCAP log when the job names a path)."""
+    # loading the world and compiling the models take about a millisecond: not worth a cache
+    world = load_world(job.scenario, job.door_width)
+    controller = job.controller.build(job.laser)
+    log = run_episode(
+        world,
+        np.array(job.start),
+        controller,
+        np.random.default_rng(job.noise_seed),
+        job.laser,
+        job.robot,
+        job.settings,
+    )
+    if job.mcap_path is not None:
+        write_episode_mcap(Path(job.mcap_path), log, job.laser, job.settings.dt, job.episode)
+    log.ranges = np.empty((0, 0))  # the scans live in the MCAP file; do not ship them back
+    return EpisodeResult(job.episode, log, job.mcap_path)
+
+
+def episodes_table(results: Sequence[EpisodeResult]) -> pl.DataFrame:
+    """One row per episode: start, outcome flags, duration, deviations per door line crossed."""
+    rows = []
+    for r in results:
+        lg = r.log
+        rows.append(
+            {
+                "episode": r.episode,
+                "x0": float(lg.start[0]),
+                "y0": float(lg.start[1]),
+                "theta0": float(lg.start[2]),
+                "outcome": lg.outcome,
+                "success": lg.outcome == "success",
+                "collision": lg.outcome == "collision",
+                "timeout": lg.outcome == "timeout",
+                "duration_s": lg.duration,
+                "deviation_cm": [100.0 * d for d in lg.deviations],
+                "signed_deviation_cm": [100.0 * d for d in lg.signed],
+                "n_scans": int(lg.t.size),
+                "detected_share": float(lg.detected.mean()) if lg.t.size else 0.0,
+            }
+        )
+    schema = {
+        "episode": pl.Int64,
+        "x0": pl.Float64,
+        "y0": pl.Float64,
+        "theta0": pl.Float64,
+        "outcome": pl.String,
+        "success": pl.Boolean,
+        "collision": pl.Boolean,
+        "timeout": pl.Boolean,
+        "duration_s": pl.Float64,
+        "deviation_cm": pl.List(pl.Float64),
+        "signed_deviation_cm": pl.List(pl.Float64),
+        "n_scans": pl.Int64,
+        "detected_share": pl.Float64,
+    }
+    return pl.DataFrame(rows, schema=schema)
+
+
+def ticks_table(results: Sequence[EpisodeResult]) -> pl.DataFrame:
+    """One row per scan: pose, applied command, ground truth and the features the controller used."""
+    parts = []
+    for r in results:
+        lg = r.log
+        n = lg.t.size
+        parts.append(
+            pl.DataFrame(
+                {
+                    "episode": np.full(n, r.episode, dtype=np.int64),
+                    "k": np.arange(n, dtype=np.int64),
+                    "t": lg.t,
+                    "x": lg.pose[:, 0],
+                    "y": lg.pose[:, 1],
+                    "theta": lg.pose[:, 2],
+                    "v": lg.cmd[:, 0],
+                    "omega": lg.cmd[:, 1],
+                    "gt_d": lg.truth[:, 0],
+                    "gt_alpha": lg.truth[:, 1],
+                    "gt_beta": lg.truth[:, 2],
+                    "d": lg.features[:, 0],
+                    "alpha": lg.features[:, 1],
+                    "beta": lg.features[:, 2],
+                    "detected": lg.detected,
+                }
+            )
+        )
+    return pl.concat(parts).fill_nan(None) if parts else pl.DataFrame()
+
+
+def summary_table(episodes: pl.DataFrame, n_doors: int, confidence: float = 0.95) -> pl.DataFrame:
+    """Per door line: success rate, outcome counts, median deviation (cm) with its CI."""
+    rows = []
+    n = episodes.height
+    for door in range(n_doors):
+        devs = np.array(
+            [d[door] for d in episodes["deviation_cm"].to_list() if len(d) > door], dtype=np.float64
+        )
+        med, lo, hi = median_ci(devs, confidence)
+        rows.append(
+            {
+                "door": door,
+                "episodes": n,
+                "successes": int(episodes["success"].sum()),
+                "success_rate": float(episodes["success"].mean()) if n else float("nan"),
+                "collisions": int(episodes["collision"].sum()),
+                "timeouts": int(episodes["timeout"].sum()),
+                "missed": int((episodes["outcome"] == "missed").sum()),
+                "crossings": int(devs.size),
+                "median_deviation_cm": med,
+                "ci_low_cm": lo,
+                "ci_high_cm": hi,
+                "confidence": confidence,
+            }
+        )
+    return pl.DataFrame(rows)
