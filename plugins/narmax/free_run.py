@@ -44,7 +44,7 @@ from plugins.narmax.model import Model
 
 #: Above this many segments the compiled free run steps all segments at once with numpy;
 #: at or below it, it loops over segments on Python floats (measured: bench_free_run.py).
-VECTORISE_ABOVE = 4
+VECTORISE_ABOVE = 16
 
 
 @dataclass(frozen=True)

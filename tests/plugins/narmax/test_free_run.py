@@ -135,7 +135,7 @@ def test_each_episode_restarts_from_its_real_data():
     assert abs(chained[201] - yb[1]) > 1e-3
 
 
-@pytest.mark.parametrize("n_episodes", [3, 12])
+@pytest.mark.parametrize("n_episodes", [3, 24])
 def test_vectorised_across_episodes_equals_per_episode_loop(n_episodes):
     rng = np.random.default_rng(7)
     series = []
