@@ -28,7 +28,7 @@ the stage reports "sampled only").
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import flint
@@ -54,24 +54,48 @@ class Certificate:
 
 @dataclass(frozen=True)
 class CompiledCheck:
-    """g, its gradient and Hessian (and V for a sublevel region) in ball arithmetic, parameters fixed."""
+    """g, its gradient and Hessian (and V for a sublevel region) in ball arithmetic, parameters bound."""
 
     g: ArbFn  # -> [g, dg/dd, dg/dalpha, dg/dbeta]
     hessian: ArbFn  # -> 6 entries (00, 01, 02, 11, 12, 22)
     v: ArbFn | None
 
 
-def compile_check(g: sp.Expr, v: sp.Expr | None, subs: dict[sp.Symbol, float]) -> CompiledCheck:
-    """Substitute parameter values (exact floats) and compile g, grad g, Hessian of g and V."""
-    exact = {s: sp.Float(val, 53) for s, val in subs.items()}
-    g = g.xreplace(exact)
+@dataclass(frozen=True)
+class CheckFamily:
+    """The compiled functions with the parameters as trailing arguments: compile once, bind per value."""
+
+    symbols: tuple[sp.Symbol, ...]
+    g: ArbFn
+    hessian: ArbFn
+    v: ArbFn | None
+
+    def bind(self, values: Mapping[sp.Symbol, float]) -> CompiledCheck:
+        """Fix the parameters (floats, taken exactly)."""
+        args = [flint.arb(float(values[s])) for s in self.symbols]
+
+        def bound(fn: ArbFn | None) -> ArbFn | None:
+            return None if fn is None else (lambda *x: fn(*x, *args))
+
+        return CompiledCheck(bound(self.g), bound(self.hessian), bound(self.v))  # type: ignore[arg-type]
+
+
+def compile_family(g: sp.Expr, v: sp.Expr | None, symbols: Sequence[sp.Symbol]) -> CheckFamily:
+    """Differentiate g symbolically and compile g, grad g, Hessian of g and V for any parameter values."""
     grad = [sp.diff(g, s) for s in STATES]
     hess = [sp.diff(grad[i], STATES[j]) for i in range(3) for j in range(i, 3)]
-    return CompiledCheck(
-        compile_arb([g, *grad], STATES),
-        compile_arb(hess, STATES),
-        compile_arb([v.xreplace(exact)], STATES) if v is not None else None,
+    args = (*STATES, *symbols)
+    return CheckFamily(
+        tuple(symbols),
+        compile_arb([g, *grad], args),
+        compile_arb(hess, args),
+        compile_arb([v], args) if v is not None else None,
     )
+
+
+def compile_check(g: sp.Expr, v: sp.Expr | None, subs: Mapping[sp.Symbol, float]) -> CompiledCheck:
+    """Compile and bind in one step (for a single parameter assignment)."""
+    return compile_family(g, v, tuple(subs)).bind(subs)
 
 
 def _ball(lo: float, hi: float) -> flint.arb:

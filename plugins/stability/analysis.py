@@ -1,0 +1,297 @@
+"""The whole check for one closed loop and candidate: sweep, statuses, selection, ROA, simulation.
+
+Plain numpy/polars; :mod:`plugins.stability.plugin` wraps it as the
+``stability.lyapunov`` stage. Status of each swept value:
+
+- "counterexample found": a point of the domain (outside the exclusion ball)
+  where V-dot > tol holds in ball arithmetic (from the grid's worst point, the
+  counterexample search, the near-origin direction or the branch-and-bound);
+- "certified": branch-and-bound proved V-dot < 0 (and, for V not a quadratic
+  form, V > 0) on the box minus the exclusion ball and the origin;
+- "sampled only": no counterexample found, nothing proved.
+
+A value passes when V is positive definite on the grid, no grid point
+violates and no counterexample was found.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import polars as pl
+import sympy as sp
+
+from plugins.stability.arbfn import compile_arb
+from plugins.stability.candidates import Candidate, make_candidate
+from plugins.stability.certify import (
+    CheckFamily,
+    certify_negative,
+    compile_family,
+    sylvester_positive,
+)
+from plugins.stability.closed_loop import simulate_starts, start_grid
+from plugins.stability.findings import reading_text
+from plugins.stability.grid import Grid, sweep_grid
+from plugins.stability.plants import STATES, ClosedLoop, closed_loop, plant_from_spec, symbol
+from plugins.stability.roa import estimate_roa
+from plugins.stability.search import confirm, near_origin, search
+from plugins.stability.vdot import Derivation, compile_separable, derive
+
+SELECT_RULES = ("smallest_pass", "smallest_certified", "largest_pass")
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Everything the check needs besides the closed loop."""
+
+    grid: Grid
+    sweep_name: str
+    sweep_values: tuple[float, ...]
+    fixed: Mapping[str, float] = field(default_factory=dict)
+    tol: float = 0.0
+    exclude_radius: float = 0.0
+    select: str = "smallest_pass"
+    search: bool = True
+    certify: bool = True
+    simulate: bool = True
+    max_boxes: int = 20_000
+    q_diag: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    sim_per_axis: int = 4
+    sim_t_max: float = 300.0
+    sim_radius: float = 0.05
+
+
+@dataclass
+class Analysis:
+    """The results, as tables, plus what the plots need."""
+
+    loop: ClosedLoop
+    candidate: Candidate
+    derivation: Derivation
+    sweep: pl.DataFrame
+    selection: dict
+    roa: pl.DataFrame
+    closed_loop: pl.DataFrame
+    values: list[dict]
+    vdot_fn: object  # Separable
+    chosen: float | None
+
+
+def build_loop(plant: str | Mapping[str, str], controller: Mapping[str, sp.Expr | str]) -> ClosedLoop:
+    """Plant + controller -> closed loop; raises ValueError when the origin is not an equilibrium."""
+    loop = closed_loop(plant_from_spec(plant), controller)
+    if not loop.is_equilibrium_at_origin():
+        at0 = ", ".join(f"{s.name}' = {e}" for s, e in zip(STATES, loop.at_origin(), strict=True))
+        raise ValueError(
+            f"the closed loop has no equilibrium at d = alpha = beta = 0 ({at0}); a v model with a "
+            "constant term keeps the robot moving there: restructure it (restructure: paper, v = d/K)"
+        )
+    return loop
+
+
+def analyse(loop: ClosedLoop, candidate_spec: str, s: Settings, progress=lambda it: it) -> Analysis:
+    """Run the sweep, statuses, selection, ROA estimate and simulation for one closed loop."""
+    name = symbol(s.sweep_name)
+    fixed = {symbol(k): float(v) for k, v in s.fixed.items()}
+    missing = set(loop.params) - {name, *fixed}
+    if missing:
+        raise ValueError(f"free symbols {sorted(m.name for m in missing)} need values (sweep or values)")
+    cand = make_candidate(candidate_spec, loop, s.q_diag)
+    der = derive(loop, cand)
+    params = tuple(loop.params)
+    values = []
+    for k in s.sweep_values:
+        p = {**fixed, name: float(k)}
+        values.append({**p, **cand.values(p)})
+    vd_sep = compile_separable(der.vdot, params, cand.aux)
+    v_sep = compile_separable(cand.expr, params, cand.aux)
+    res = sweep_grid(vd_sep, v_sep, values, s.grid, s.tol, s.exclude_radius)
+    hess0 = sp.hessian(der.vdot, STATES).subs(dict.fromkeys(STATES, 0))
+    hess_fn = sp.lambdify((*params, *cand.aux), hess0, "numpy")
+    bounds = s.grid.box.bounds
+    syms = (*params, *cand.aux)
+    fam = _Families(
+        compile_arb([der.vdot], (*STATES, *syms)),
+        compile_family(der.vdot, cand.expr, syms),
+        compile_family(-cand.expr, None, syms),
+        sp.lambdify((*STATES, *syms), der.vdot, "math"),
+    )
+    rows = []
+    for i, val in enumerate(progress(values)):
+        rows.append(_judge(i, val, res, cand, params, hess_fn, bounds, s, fam))
+    sweep = pl.DataFrame(rows).with_columns(pl.col(s.sweep_name).cast(pl.Float64))
+    chosen = _select(sweep, s.sweep_name, s.select)
+    chosen_row = sweep.filter(pl.col(s.sweep_name) == chosen).row(0, named=True) if chosen is not None else None
+    roa = _roa(vd_sep, v_sep, values, fam.vdot, s, sweep)
+    sim = _simulate(loop, values, s, chosen)
+    selection = {
+        "parameter": s.sweep_name,
+        "chosen": chosen,
+        "rule": s.select,
+        "status": chosen_row["status"] if chosen_row else "none passes",
+        "plant": loop.plant,
+        "candidate": cand.name if cand.name != "expression" else candidate_spec,
+        "tol": s.tol,
+        "exclude_radius": s.exclude_radius,
+        "reading": reading_text(sweep, s.sweep_name, s.tol, s.exclude_radius, loop.plant, cand.name, chosen),
+    }
+    return Analysis(loop, cand, der, sweep, selection, roa, sim, values, vd_sep, chosen)
+
+
+@dataclass(frozen=True)
+class _Families:
+    """Everything compiled once per analysis, bound to each swept value."""
+
+    vdot_arb: object
+    vdot: CheckFamily
+    minus_v: CheckFamily
+    vdot_math: object
+
+    def arb_vdot(self, args: list):
+        import flint
+
+        balls = [flint.arb(float(a)) for a in args]
+        return lambda *x: self.vdot_arb(*x, *balls)
+
+
+def _judge(i, val, res, cand, params, hess_fn, bounds, s: Settings, fam: _Families) -> dict:
+    subs = {sym: val[sym] for sym in (*params, *cand.aux)}
+    args = [subs[p] for p in (*params, *cand.aux)]
+    arb_vdot = fam.arb_vdot(args)
+    pd_grid = bool(res.positive_definite[i])
+    cx, how, reason, boxes = None, "", "", 0
+    worst = res.worst[i]
+    if res.violations[i] > 0 and (c := confirm(arb_vdot, worst, s.tol)):
+        cx, how = c, "grid"
+    h = np.asarray(hess_fn(*[subs[p] for p in (*params, *cand.aux)]), dtype=float)
+    local, near = near_origin(h, arb_vdot, bounds, s.tol)
+    if cx is None and s.exclude_radius <= 0 and near is not None:
+        cx, how = near, "near origin"
+    search_max = np.nan
+    if cx is None and s.search:
+        def f(d, a, b):
+            return fam.vdot_math(d, a, b, *args)
+
+        search_max, _, c = search(f, arb_vdot, bounds, [worst] if np.isfinite(worst).all() else [], s.tol, s.exclude_radius)
+        if c is not None:
+            cx, how = c, "search"
+    status = "counterexample found" if cx is not None else "sampled only"
+    if cx is None and s.certify and pd_grid:
+        status, reason, boxes, cx, how = _certify(fam, cand, subs, bounds, s)
+    elif cx is None and not pd_grid:
+        reason = "V is not positive definite on the grid"
+    row = {
+        s.sweep_name: float(val[symbol(s.sweep_name)]),
+        "points": int(res.points[i]),
+        "violations": int(res.violations[i]),
+        "fraction": float(res.fraction[i]),
+        "max_vdot": float(res.max_vdot[i]),
+        "worst_d": float(worst[0]),
+        "worst_alpha": float(worst[1]),
+        "worst_beta": float(worst[2]),
+        "status": status,
+        "positive_definite": pd_grid,
+        "near_origin": local,
+        "search_max_vdot": float(search_max),
+        "counterexample_by": how,
+        "counterexample_d": cx.x[0] if cx else None,
+        "counterexample_alpha": cx.x[1] if cx else None,
+        "counterexample_beta": cx.x[2] if cx else None,
+        "certificate_boxes": boxes,
+        "reason": reason,
+    }
+    row["passes"] = bool(pd_grid and row["violations"] == 0 and status != "counterexample found")
+    return row
+
+
+def _certify(fam: _Families, cand, subs, bounds, s: Settings):
+    """Branch-and-bound on V-dot, and on -V unless V is a quadratic form with P checked by Sylvester."""
+    check = fam.vdot.bind(subs)
+    cert = certify_negative(check, bounds, s.exclude_radius, None, s.max_boxes)
+    boxes = cert.boxes
+    if cert.outcome == "counterexample found":
+        from plugins.stability.search import Counterexample
+
+        x = cert.counterexample
+        return "counterexample found", "", boxes, Counterexample(x, float("nan")), "branch-and-bound"
+    if cert.outcome != "certified":
+        return "sampled only", f"V-dot: {cert.reason}", boxes, None, ""
+    if cand.name == "linearised":
+        p = [[subs[symbol(f"P_{min(i, j)}{max(i, j)}")] for j in range(3)] for i in range(3)]
+        pd = sylvester_positive(p)
+        reason = "" if pd else "P is not positive definite (Sylvester)"
+    else:
+        vcheck = fam.minus_v.bind(subs)
+        vcert = certify_negative(vcheck, bounds, s.exclude_radius, None, s.max_boxes)
+        boxes += vcert.boxes
+        pd = vcert.outcome == "certified"
+        reason = "" if pd else f"V > 0 not proved: {vcert.reason or vcert.outcome}"
+    return ("certified" if pd else "sampled only"), reason, boxes, None, ""
+
+
+def _select(sweep: pl.DataFrame, name: str, rule: str) -> float | None:
+    if rule == "smallest_certified":
+        ok = sweep.filter(pl.col("status") == "certified")
+    else:
+        ok = sweep.filter(pl.col("passes"))
+    if ok.height == 0:
+        return None
+    return float(ok[name].max() if rule == "largest_pass" else ok[name].min())
+
+
+def _roa(vd_sep, v_sep, values, fam: CheckFamily, s: Settings, sweep: pl.DataFrame) -> pl.DataFrame:
+    """Grid estimate of c* per value; certified on {V <= 0.99 c*} when the box is not already certified."""
+    est = estimate_roa(vd_sep, v_sep, values, s.grid)
+    rows = []
+    for i, val in enumerate(values):
+        status = "sampled only"
+        level = float(est.level[i])
+        if sweep["status"][i] == "certified":
+            status = "certified"  # V-dot < 0 on the whole box, so on every sublevel set inside it
+        elif (
+            s.certify
+            and sweep["positive_definite"][i]
+            and sweep["near_origin"][i] == "negative definite"
+            and np.isfinite(level)
+            and level > 0
+        ):
+            check = fam.bind(val)
+            cert = certify_negative(check, s.grid.box.bounds, 0.0, 0.99 * level, s.max_boxes)
+            status = {"certified": "certified", "counterexample found": "counterexample found"}.get(cert.outcome, "sampled only")
+        rows.append(
+            {
+                s.sweep_name: float(val[symbol(s.sweep_name)]),
+                "level": level,
+                "limited_by": est.limited_by[i],
+                "share": float(est.share[i]),
+                "certified_level": 0.99 * level if status == "certified" else None,
+                "status": status,
+            }
+        )
+    return pl.DataFrame(rows, schema_overrides={"certified_level": pl.Float64})
+
+
+def _simulate(loop: ClosedLoop, values, s: Settings, chosen: float | None) -> pl.DataFrame:
+    schema = {s.sweep_name: pl.Float64, "d0": pl.Float64, "alpha0": pl.Float64, "beta0": pl.Float64,
+              "converged": pl.Boolean, "time_to_centre": pl.Float64, "left_box": pl.Boolean, "final_norm": pl.Float64}  # fmt: skip
+    if not s.simulate:
+        return pl.DataFrame(schema=schema)
+    name = symbol(s.sweep_name)
+    pick = chosen if chosen is not None else max(s.sweep_values)
+    val = next(v for v in values if v[name] == pick)
+    rhs = sp.lambdify(STATES, [e.xreplace({p: val[p] for p in loop.params}) for e in loop.f], "math")
+    starts = start_grid(s.grid.box.bounds, s.sim_per_axis)
+    df = simulate_starts(rhs, starts, s.grid.box.bounds, s.sim_t_max, s.sim_radius)
+    return df.with_columns(pl.lit(float(pick)).alias(s.sweep_name)).select(list(schema))
+
+
+def sweep_range(start: float, stop: float, step: float) -> tuple[float, ...]:
+    """Inclusive range ``start, start+step, ..., <= stop`` (rounded to 12 digits)."""
+    n = int(np.floor((stop - start) / step + 1e-9)) + 1
+    return tuple(round(start + i * step, 12) for i in range(n))
+
+
+def as_values(seq: Sequence[float]) -> tuple[float, ...]:
+    return tuple(float(x) for x in seq)
