@@ -211,3 +211,34 @@ def test_position_column_keeps_original_steps_and_splits_at_jumps():
     assert dropped == 0
     assert seg.k0.tolist() == [5, 9]
     assert seg.lengths.tolist() == [3, 2]
+
+
+def test_closed_loop_controller_and_perception_models():
+    """Figure 17's 'blind' run: the controller reads the perception models' current
+    estimates (lag 0), the perception models read the previous commands (lag 1)."""
+    models = {
+        "d": Model("d", ("1", "d(k-1)", "v(k-1)"), np.array([0.0, 1.0, -0.1])),
+        "alpha": Model("alpha", ("alpha(k-1)", "omega(k-1)"), np.array([1.0, 0.1])),
+        "beta": Model("beta", ("beta(k-1)", "alpha(k-1)"), np.array([1.0, -0.05])),
+        "v": Model("v", ("d(k)", "1"), np.array([1 / 40, 1 / 10])),
+        "omega": Model("omega", ("beta(k)", "alpha(k)"), np.array([0.5, -0.25])),
+    }
+    order = evaluation_order(models)
+    assert order.index("v") > order.index("d") and order.index("omega") > max(order.index("alpha"), order.index("beta"))
+    n = 80
+    d, a, b, v, w = (np.zeros(n) for _ in range(5))
+    d[0], a[0], b[0] = 2.0, 0.3, -0.4
+    v[0], w[0] = d[0] / 40 + 0.1, b[0] / 2 - a[0] / 4
+    for k in range(1, n):
+        d[k] = d[k - 1] - 0.1 * v[k - 1]
+        a[k] = a[k - 1] + 0.1 * w[k - 1]
+        b[k] = b[k - 1] - 0.05 * a[k - 1]
+        v[k] = d[k] / 40 + 0.1
+        w[k] = b[k] / 2 - a[k] / 4
+    # only the first sample is real; the rest of the logged values must not be read
+    junk = np.random.default_rng(8).normal(size=n)
+    logged = {name: np.r_[[x[0]], junk[1:]] for name, x in (("d", d), ("alpha", a), ("beta", b), ("v", v), ("omega", w))}
+    sim = free_run(models, Segments.from_arrays([logged, logged]))
+    for name, x in (("d", d), ("alpha", a), ("beta", b), ("v", v), ("omega", w)):
+        np.testing.assert_allclose(sim[name][:, 0], x, rtol=1e-12, atol=1e-14)
+        np.testing.assert_array_equal(sim[name][:, 0], sim[name][:, 1])

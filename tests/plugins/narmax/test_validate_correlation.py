@@ -81,3 +81,19 @@ def test_autocorrelated_residual_fails_phi_ee():
 def test_bad_max_lag_is_rejected():
     with pytest.raises(ValueError, match="max_lag must be an integer >= 1. Got 0"):
         residual_tests([np.zeros(5)], {}, max_lag=0)
+
+
+def test_false_alarm_rate_on_white_residuals_is_near_the_nominal_level():
+    """About 5-10% per test (two 5% criteria), not the ~66% of 'every lag inside the band'."""
+    trials = 60
+    fails = dict.fromkeys(TESTS, 0)
+    strict = 0
+    for seed in range(trials):
+        rng = np.random.default_rng(100 + seed)
+        u, e = rng.uniform(-1, 1, 500), rng.normal(0, 1, 500)
+        results = residual_tests([e[:250], e[250:]], {"u": [u[:250], u[250:]]}, max_lag=10)
+        for r in results:
+            fails[r.test] += not r.passed
+        strict += any(r.n_outside for r in results)
+    assert all(count / trials <= 0.15 for count in fails.values()), fails
+    assert strict / trials > 0.5  # why "all inside the band" is no rule
