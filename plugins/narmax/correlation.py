@@ -125,18 +125,31 @@ def cross_correlation(
     denom = math.sqrt(float(np.sum((a_all - a_mean) ** 2)) * float(np.sum((b_all - b_mean) ** 2)))
     if not denom > 0.0 or not math.isfinite(denom):
         return out
+    # Centred segments joined with max|tau| zeros between them: a shifted product then
+    # never pairs samples of two segments (it meets a zero), so one dot product per lag
+    # sums over all segments at once.
+    gap = int(np.max(np.abs(lags))) if len(lags) else 0
+    a = _join([np.asarray(s, float) - a_mean for s in a_segments], gap)
+    b = _join([np.asarray(s, float) - b_mean for s in b_segments], gap)
+    n = a.size
     sums = np.zeros(len(lags))
-    for a_seg, b_seg in zip(a_segments, b_segments, strict=True):
-        a = np.asarray(a_seg, float) - a_mean
-        b = np.asarray(b_seg, float) - b_mean
-        n = a.size
-        for i, tau in enumerate(lags):
-            t = int(tau)
-            if abs(t) >= n:
-                continue
-            # pairs (a(k - t), b(k)) with both indices inside the segment
-            sums[i] += float(a[: n - t] @ b[t:]) if t >= 0 else float(a[-t:] @ b[: n + t])
+    for i, tau in enumerate(lags):
+        t = int(tau)
+        if abs(t) >= n:
+            continue
+        # pairs (a(k - t), b(k))
+        sums[i] = float(a[: n - t] @ b[t:]) if t >= 0 else float(a[-t:] @ b[: n + t])
     return sums / denom
+
+
+def _join(segments: Sequence[np.ndarray], gap: int) -> np.ndarray:
+    """Concatenate segments with ``gap`` zeros between consecutive ones."""
+    parts: list[np.ndarray] = []
+    for i, seg in enumerate(segments):
+        if i and gap:
+            parts.append(np.zeros(gap))
+        parts.append(seg)
+    return np.concatenate(parts) if parts else np.empty(0)
 
 
 def _judge(test: str, name: str | None, lags: np.ndarray, values: np.ndarray, n: int) -> CorrelationTest:
