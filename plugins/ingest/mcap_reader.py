@@ -50,7 +50,7 @@ class McapOptions:
     episodes: str = "file"  # file | marker | gap
     marker_topic: str | None = None
     gap: float = 1.0  # s
-    no_return: str = "range_max"  # range_max | drop | keep | error
+    no_return: str = "keep"  # keep | range_max | drop | error
     beams: int | None = None
     time_source: str = "header"  # header | log
     recover: bool = False  # read a truncated file's readable part with the streaming reader

@@ -64,10 +64,11 @@ class IngestMcapParams(Params):
     gap: float = Field(
         1.0, gt=0, description="Seconds between scans that start a new episode (episodes: gap)."
     )
-    no_return: Literal["range_max", "drop", "keep", "error"] = Field(
-        "range_max",
-        description="NaN/inf ranges (REP 117 no-return beams): replace by range_max (-inf by "
-        "range_min), drop the scan, keep as is, or fail. Always counted in beams_no_return.",
+    no_return: Literal["keep", "range_max", "drop", "error"] = Field(
+        "keep",
+        description="NaN/inf ranges (REP 117: +inf no return, -inf too close, NaN invalid): keep "
+        "them as logged (what the robot's own controller saw), replace them by range_max (-inf by "
+        "range_min), drop the scan, or fail. Always counted in beams_no_return.",
     )
     beams: int | None = Field(
         None, gt=0, description="Expected beams per scan; by default the first file's count."
@@ -206,12 +207,11 @@ def _check_beams(reports: list[FileReport], expected: int | None) -> None:
 
 def _warn_counts(ctx: StageContext, params: IngestMcapParams, totals: dict, read: list) -> None:
     """Say what was dropped or left null, so that nothing goes unnoticed."""
-    if totals["beams_no_return"]:
+    if totals["beams_no_return"] and params.no_return != "keep":  # kept ones are only counted
         what = {
             "range_max": "replaced by range_max (-inf by range_min)",
             "drop": f"their {totals['scans_dropped']} scans dropped",
-            "keep": "kept as NaN/inf",
-        }.get(params.no_return, "")
+        }[params.no_return]
         ctx.warn(f"{totals['beams_no_return']} NaN/inf ranges (no-return beams): {what}")
     if params.topics.cmd and totals["scans_without_cmd"]:
         ctx.warn(

@@ -110,14 +110,15 @@ def _with_no_returns(tmp_path, bags) -> Path:
 
 def test_no_return_policies(tmp_path, bags):
     path = _with_no_returns(tmp_path, bags)
-    filled, ctx = run(tmp_path, path=str(path))
+    filled, ctx = run(tmp_path, path=str(path), no_return="range_max")
     r = filled["ranges"].to_numpy()
     assert r[2, 10] == 4.0 and r[3, 11] == 4.0 and r[4, 10] == pytest.approx(0.02)
     assert ctx.metrics["beams_no_return"] == 6 and any("no-return" in w for w in ctx.warnings)
     dropped, ctx = run(tmp_path, path=str(path), no_return="drop")
     assert dropped.height == 3 and ctx.metrics["scans_dropped"] == 3
     assert dropped["v"].to_list() == pytest.approx([0.0, 0.01, 0.05])
-    kept, _ = run(tmp_path, path=str(path), no_return="keep")
+    kept, ctx = run(tmp_path, path=str(path))  # the default: as logged, counted
+    assert ctx.metrics["beams_no_return"] == 6 and ctx.warnings == []
     assert np.isposinf(kept["ranges"].to_numpy()[2, 10]) and np.isnan(
         kept["ranges"].to_numpy()[3, 10]
     )
@@ -140,7 +141,7 @@ def test_upstream_files_table_and_glob(tmp_path, bags):
 
 
 def test_committed_fixtures_from_rosbags_and_a_truncated_chunked_bag(tmp_path):
-    df, _ = run(tmp_path, path=str(DATA / "rosbags_tiny.mcap"))
+    df, _ = run(tmp_path, path=str(DATA / "rosbags_tiny.mcap"), no_return="range_max")
     assert df.height == 8 and df.schema["ranges"] == pl.Array(pl.Float32, 110)
     assert df["ranges"].to_numpy()[3, 3] == 4.0  # the no-return beam, as range_max
     np.testing.assert_allclose(df["theta"].to_numpy(), np.pi / 2)
@@ -150,7 +151,7 @@ def test_committed_fixtures_from_rosbags_and_a_truncated_chunked_bag(tmp_path):
         DataError, match=r"ros2_chunked_truncated.mcap, end of file \(byte offset \d+\): truncated"
     ):
         run(tmp_path, path=truncated)
-    part, ctx = run(tmp_path, path=truncated, on_error="skip")
+    part, ctx = run(tmp_path, path=truncated, on_error="skip", no_return="range_max")
     assert 0 < part.height < 8 and ctx.metrics["files_partial"] == 1
     np.testing.assert_array_equal(part["ranges"].to_numpy(), df["ranges"].to_numpy()[: part.height])
     assert any("streaming reader" in w and "truncated" in w for w in ctx.warnings)

@@ -1,9 +1,12 @@
-"""coarse_code: sector averages of consecutive beams, u1 the rightmost."""
+"""coarse_code and the laser.coarse_code stage: sector averages of consecutive beams, u1 the rightmost."""
 
 import numpy as np
+import polars as pl
 import pytest
 
+from pipeline import DataError, SimpleContext, Table
 from plugins.laser.coarse import coarse_code
+from plugins.laser.stages import CoarseCodeParams, coarse_code_stage
 
 
 def test_sectors_average_62_consecutive_beams_rightmost_first():
@@ -46,3 +49,58 @@ def test_indivisible_beam_count_is_an_error():
         coarse_code(np.ones((1, 682)), sectors=10)
     with pytest.raises(ValueError, match="sectors must be a positive"):
         coarse_code(np.ones((1, 682)), sectors=0)
+
+
+# -- the laser.coarse_code stage ------------------------------------------------------------
+
+
+def _scans(ranges: np.ndarray, range_max=4.0) -> Table:
+    n, beams = ranges.shape
+    return Table(
+        pl.DataFrame(
+            {
+                "episode": ["e"] * n,
+                "ranges": pl.Series(ranges.astype(np.float32), dtype=pl.Array(pl.Float32, beams)),
+                "range_max": np.broadcast_to(np.asarray(range_max, dtype=np.float64), (n,)).copy(),
+                "v": np.arange(n, dtype=np.float64),
+            }
+        ),
+        source="ingest.scans",
+    )
+
+
+def test_stage_adds_u1_to_u11_to_the_rows():
+    rng = np.random.default_rng(1)
+    ranges = rng.uniform(0.2, 3.8, size=(7, 682))
+    ranges[0, :5] = np.inf
+    ctx = SimpleContext()
+    out = coarse_code_stage({"scans": _scans(ranges)}, CoarseCodeParams(chunk_rows=3), ctx).df
+    assert out.columns == ["episode", "ranges", "range_max", "v", *[f"u{k}" for k in range(1, 12)]]
+    expected = coarse_code(ranges.astype(np.float32), 11, 4.0)
+    np.testing.assert_allclose(
+        out.select(f"u{k}" for k in range(1, 12)).to_numpy(), expected, rtol=1e-6
+    )
+    assert ctx.metrics["scans"] == 7
+
+
+def test_stage_uses_each_rows_range_max_and_a_configurable_sector_count():
+    ranges = np.full((2, 682), np.inf)
+    params = CoarseCodeParams(sectors=2, prefix="s", drop_ranges=True)
+    out = coarse_code_stage(
+        {"scans": _scans(ranges, range_max=[4.0, 5.6])}, params, SimpleContext()
+    ).df
+    assert "ranges" not in out.columns
+    assert out["s1"].to_list() == [4.0, pytest.approx(5.6)] and out["s2"][1] == pytest.approx(5.6)
+
+
+def test_stage_rejects_an_indivisible_beam_count_naming_the_input():
+    with pytest.raises(
+        DataError, match=r"ingest.scans, column 'ranges': 682 beams cannot be split into 4"
+    ):
+        coarse_code_stage(
+            {"scans": _scans(np.ones((2, 682)))}, CoarseCodeParams(sectors=4), SimpleContext()
+        )
+    with pytest.raises(DataError, match="no 'ranges' column"):
+        coarse_code_stage(
+            {"scans": Table(pl.DataFrame({"x": [1]}))}, CoarseCodeParams(), SimpleContext()
+        )

@@ -1,0 +1,41 @@
+"""Built-in plugin: the laser.coarse_code and door.features stages."""
+
+from pipeline import Input, StageSpec, hookimpl
+from plugins.laser.stages import (
+    CoarseCodeParams,
+    DoorFeaturesParams,
+    coarse_code_stage,
+    door_features_stage,
+)
+
+SCANS = Input(
+    "scans", doc="scan rows: ranges, angle_min, angle_increment, range_max (ingest's output)"
+)
+
+
+@hookimpl
+def pipe_register_stages(register):
+    register(
+        StageSpec(
+            name="laser.coarse_code",
+            func=coarse_code_stage,
+            params=CoarseCodeParams,
+            inputs=(SCANS,),
+            outputs=("out",),
+            version="1",
+            doc="Average consecutive beams into sectors: columns u1..u11 (u1 the rightmost).",
+            code_modules=("plugins.laser.coarse", "plugins.laser.scans"),
+        )
+    )
+    register(
+        StageSpec(
+            name="door.features",
+            func=door_features_stage,
+            params=DoorFeaturesParams,
+            inputs=(SCANS,),
+            outputs=("out",),
+            version="1",
+            doc="Find the door jambs in each scan: d1, d2, id1, id2, d, alpha, beta, detected.",
+            code_modules=("plugins.laser.door", "plugins.laser.scans"),
+        )
+    )

@@ -1,0 +1,59 @@
+"""Get laser scans out of a table: the ranges matrix and the scan geometry per row."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import polars as pl
+
+GEOMETRY = ("angle_min", "angle_increment", "range_max")
+
+
+def ranges_matrix(df: pl.DataFrame, column: str = "ranges") -> np.ndarray:
+    """The ranges of every row as one ``(n, beams)`` float32 array.
+
+    Accepts a fixed-size ``Array`` column (what ingest writes) or a ``List``
+    column whose rows all have the same length.
+
+    Raises
+    ------
+    KeyError
+        If ``column`` is missing.
+    ValueError
+        If the column is not a list of numbers, has nulls, or is ragged.
+    """
+    if column not in df.columns:
+        raise KeyError(f"no {column!r} column (columns: {', '.join(df.columns)})")
+    col = df[column]
+    if col.null_count():
+        row = int(col.is_null().arg_true()[0])
+        raise ValueError(f"column {column!r} is null in row {row}")
+    if isinstance(col.dtype, pl.Array):
+        return np.asarray(col.to_numpy(), dtype=np.float32).reshape(df.height, -1)
+    if not isinstance(col.dtype, pl.List):
+        raise ValueError(f"column {column!r} has type {col.dtype}, expected a list of ranges")
+    lengths = col.list.len()
+    if df.height and lengths.n_unique() > 1:
+        row = int((lengths != lengths[0]).arg_true()[0])
+        raise ValueError(
+            f"column {column!r} is ragged: row {row} has {lengths[row]} beams, row 0 has {lengths[0]}"
+        )
+    width = int(lengths[0]) if df.height else 0
+    return np.asarray(col.list.to_array(width).to_numpy(), dtype=np.float32).reshape(
+        df.height, width
+    )
+
+
+def geometry_groups(df: pl.DataFrame) -> Iterator[tuple[tuple[float, ...], np.ndarray]]:
+    """Row indexes grouped by scan geometry ``(angle_min, angle_increment, range_max)``.
+
+    Logs from one sensor share one geometry, so this is usually a single
+    group; a mixed archive gets one per sensor setting.
+    """
+    missing = [c for c in GEOMETRY if c not in df.columns]
+    if missing:
+        raise KeyError(f"no {', '.join(missing)} column (columns: {', '.join(df.columns)})")
+    keys = df.select(GEOMETRY).with_row_index("_row")
+    for key, group in keys.group_by(GEOMETRY, maintain_order=True):
+        yield tuple(float(k) for k in key), group["_row"].to_numpy()

@@ -1,0 +1,203 @@
+"""The ``laser.coarse_code`` and ``door.features`` stages: parameters and functions.
+
+Both add columns to the scan rows they get (ingest's output: ``ranges`` plus
+the scan geometry ``angle_min``, ``angle_increment``, ``range_max``). The
+numerical work is in ``coarse.py`` and ``door.py``; these wrappers pick the
+rows, split them by scan geometry and into chunks, and report counts.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import polars as pl
+from pydantic import Field, model_validator
+
+from pipeline import DataError, Params, StageContext, Table
+from plugins.laser.coarse import coarse_code
+from plugins.laser.door import detect_doors
+from plugins.laser.scans import geometry_groups, ranges_matrix
+
+
+class CoarseCodeParams(Params):
+    """Parameters of laser.coarse_code."""
+
+    sectors: int = Field(
+        11, ge=1, description="Number of sectors; beams per sector = beams / sectors."
+    )
+    column: str = Field("ranges", description="The list column holding each scan's ranges.")
+    prefix: str = Field(
+        "u", min_length=1, description="Output columns are prefix1..prefixN (u1 the rightmost)."
+    )
+    range_max: float | None = Field(
+        None,
+        gt=0,
+        description="Range that no-return beams count as (and the clip); default: each row's "
+        "range_max column, 4.0 m without one.",
+    )
+    drop_ranges: bool = Field(False, description="Leave the ranges column out of the output.")
+    chunk_rows: int = Field(20_000, gt=0, description="Rows processed at once (bounds memory).")
+
+
+def _ranges(df: pl.DataFrame, column: str, source: str) -> np.ndarray:
+    try:
+        return ranges_matrix(df, column)
+    except (KeyError, ValueError) as exc:
+        raise DataError(str(exc).strip("'\""), source=source, where=f"column {column!r}") from None
+
+
+def _source(table: Table) -> str:
+    return str(getattr(table, "source", None) or "input scans")
+
+
+def coarse_code_stage(
+    inputs: dict[str, Table], params: CoarseCodeParams, ctx: StageContext
+) -> Table:
+    """Average consecutive beams into sectors: columns u1..u11 added to the scan rows."""
+    table = inputs["scans"]
+    df, source = table.df, _source(table)
+    names = [f"{params.prefix}{k + 1}" for k in range(params.sectors)]
+    out = np.empty((df.height, params.sectors), dtype=np.float64)
+    starts = range(0, df.height, params.chunk_rows)
+    for start in ctx.progress(starts, total=len(starts), desc="coarse code"):
+        chunk = df.slice(start, params.chunk_rows)
+        ranges = _ranges(chunk, params.column, source)  # (m, beams)
+        if ranges.shape[1] % params.sectors:
+            raise DataError(
+                f"{ranges.shape[1]} beams cannot be split into {params.sectors} equal sectors; "
+                f"choose sectors dividing {ranges.shape[1]}",
+                source=source,
+                where=f"column {params.column!r}",
+            )
+        if params.range_max is not None:
+            rmax = np.full(chunk.height, params.range_max)
+        elif "range_max" in chunk.columns:
+            rmax = chunk["range_max"].cast(pl.Float64).fill_null(4.0).to_numpy()
+        else:
+            rmax = np.full(chunk.height, 4.0)
+        for value in np.unique(rmax):
+            rows = np.flatnonzero(rmax == value)
+            out[start + rows] = coarse_code(ranges[rows], params.sectors, float(value))
+    result = df.drop(params.column) if params.drop_ranges else df
+    result = result.with_columns(pl.Series(n, out[:, k]) for k, n in enumerate(names))
+    ctx.metric("scans", df.height)
+    ctx.metric("sectors", params.sectors)
+    return Table(result, meta={**table.meta, "sectors": params.sectors, "sector_columns": names})
+
+
+class DoorFeaturesParams(Params):
+    """Parameters of door.features (those of plugins.laser.door.detect_doors)."""
+
+    column: str = Field("ranges", description="The list column holding each scan's ranges.")
+    jump: float = Field(
+        0.3,
+        gt=0,
+        description="Range step (m) between neighbouring beams that counts as a jamb edge.",
+    )
+    min_width: float = Field(
+        0.6, gt=0, description="Narrowest accepted opening between the jambs (m)."
+    )
+    max_width: float = Field(
+        1.6, gt=0, description="Widest accepted opening between the jambs (m)."
+    )
+    fit_beams: int = Field(
+        25, ge=2, description="Wall beams per side for the line fit that refines the jambs."
+    )
+    beyond: float = Field(
+        0.1, ge=0, description="Beams in the opening must end this far (m) behind the jamb line."
+    )
+    range_min: float = Field(0.0, ge=0, description="Minimum valid range (m).")
+    drop_ranges: bool = Field(False, description="Leave the ranges column out of the output.")
+    chunk_rows: int = Field(4096, gt=0, description="Scans per work item (run on the executor).")
+
+    @model_validator(mode="after")
+    def _widths_ordered(self) -> DoorFeaturesParams:
+        if self.min_width > self.max_width:
+            raise ValueError(
+                f"min_width must be <= max_width. Got {self.min_width} > {self.max_width}"
+            )
+        return self
+
+    def detector_kwargs(self) -> dict[str, Any]:
+        return self.model_dump(
+            include={"jump", "min_width", "max_width", "fit_beams", "beyond", "range_min"}
+        )
+
+
+FEATURES = ("d1", "d2", "id1", "id2", "d", "alpha", "beta", "detected")
+
+
+def detect_chunk(
+    item: tuple[np.ndarray, tuple[float, float, float], dict[str, Any]],
+) -> dict[str, np.ndarray]:
+    """One work item of door.features: ``detect_doors`` on a block of scans sharing a geometry."""
+    ranges, (angle_min, angle_increment, range_max), kwargs = item
+    found = detect_doors(ranges, angle_min, angle_increment, range_max, **kwargs)
+    return {k: np.atleast_1d(found[k]) for k in FEATURES}
+
+
+def door_features_stage(
+    inputs: dict[str, Table], params: DoorFeaturesParams, ctx: StageContext
+) -> Table:
+    """Find the door jambs in each scan: d1, d2, id1, id2, d, alpha, beta, detected."""
+    table = inputs["scans"]
+    df, source = table.df, _source(table)
+    try:
+        groups = list(geometry_groups(df))
+    except KeyError as exc:
+        raise DataError(str(exc).strip("'\""), source=source) from None
+    ranges = _ranges(df, params.column, source)  # (n, beams)
+    kwargs = params.detector_kwargs()
+    items, rows = [], []
+    for geometry, idx in groups:
+        for start in range(0, len(idx), params.chunk_rows):
+            block = idx[start : start + params.chunk_rows]
+            items.append((ranges[block], geometry, kwargs))
+            rows.append(block)
+    results = ctx.map(detect_chunk, items, desc="door features")
+    n = df.height
+    cols = {
+        "d1": np.full(n, np.nan), "d2": np.full(n, np.nan),
+        "id1": np.full(n, -1, dtype=np.int64), "id2": np.full(n, -1, dtype=np.int64),
+        "d": np.full(n, np.nan), "alpha": np.full(n, np.nan), "beta": np.full(n, np.nan),
+        "detected": np.zeros(n, dtype=bool),
+    }  # fmt: skip
+    for block, res in zip(rows, results, strict=True):
+        for k in FEATURES:
+            cols[k][block] = res[k]
+    detected = cols["detected"]
+    missing = ~detected
+    series = [pl.Series("detected", detected)]
+    for k in FEATURES[:-1]:
+        # undetected scans are flagged and left null: no made-up distances or angles
+        series.append(pl.Series(k, cols[k]).scatter(np.flatnonzero(missing), None))
+    result = df.drop(params.column) if params.drop_ranges else df
+    result = result.with_columns(series)
+    _report(ctx, df, detected)
+    return Table(result, meta={**table.meta, "door_detector": kwargs})
+
+
+def _report(ctx: StageContext, df: pl.DataFrame, detected: np.ndarray) -> None:
+    n, n_missing = len(detected), int((~detected).sum())
+    ctx.metric("scans", n)
+    ctx.metric("detected", n - n_missing)
+    ctx.metric("undetected", n_missing)
+    ctx.metric("detected_fraction", (n - n_missing) / n if n else 0.0)
+    if n_missing:
+        where = ""
+        if "episode" in df.columns:
+            worst = (
+                pl.DataFrame({"episode": df["episode"], "missing": ~detected})
+                .group_by("episode")
+                .agg(pl.col("missing").sum())
+                .filter(pl.col("missing") > 0)
+                .sort("missing", descending=True)
+            )
+            shown = ", ".join(f"{e} ({m})" for e, m in worst.head(5).iter_rows())
+            more = f" and {worst.height - 5} more" if worst.height > 5 else ""
+            where = f"; in episodes {shown}{more}"
+        ctx.warn(
+            f"no door detected in {n_missing} of {n} scans ({100 * n_missing / n:.1f}%): "
+            f"detected = false, d/alpha/beta/d1/d2/id1/id2 null{where}"
+        )
