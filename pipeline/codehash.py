@@ -1,20 +1,23 @@
 """A hash of the code behind a stage, so that editing a stage reruns it.
 
 We hash the source files of the module defining the stage function and of
-every module it reaches through its globals (imported modules, functions and
-classes) within the same top-level package. That follows a plugin's own
-library modules without hashing numpy, and without rerunning every stage
-when an unrelated plugin changes.
+every module it imports, directly or not, within the same top-level package
+(a plugin's own library modules, and shared modules such as
+``plugins.laser.door``). Imports are read from the source with ``ast``, so
+imports inside functions count too and nothing is imported to compute the
+hash (data files shipped in a package folder, such as scenario YAML, count too): a warm rerun never pays for loading scipy, sympy or matplotlib.
+Third-party libraries are not hashed (their versions are the environment's
+business, like DVC's).
 """
 
 from __future__ import annotations
 
+import ast
 import hashlib
-import importlib
-import inspect
+import importlib.util
 import sys
 from functools import cache
-from types import ModuleType
+from pathlib import Path
 
 from pipeline.stage import StageSpec
 
@@ -23,22 +26,60 @@ def _top(name: str) -> str:
     return name.split(".", 1)[0]
 
 
-def _module_deps(module: ModuleType, top: str) -> set[str]:
-    deps: set[str] = set()
-    for value in vars(module).values():
-        if isinstance(value, ModuleType):
-            name = value.__name__
-        else:
-            name = getattr(value, "__module__", None)
-            if not isinstance(name, str):
-                continue
-        if _top(name) == top and name in sys.modules:
-            deps.add(name)
-    return deps
+@cache
+def _origin(name: str) -> Path | None:
+    module = sys.modules.get(name)
+    file = getattr(module, "__file__", None) if module is not None else None
+    if file is None:
+        try:
+            spec = importlib.util.find_spec(name)
+        except (ImportError, ValueError):
+            return None
+        file = spec.origin if spec is not None else None
+    if not file or not file.endswith(".py"):
+        return None
+    return Path(file)
+
+
+def _is_package(name: str) -> bool:
+    path = _origin(name)
+    return path is not None and path.name == "__init__.py"
+
+
+@cache
+def _read(path: Path) -> bytes:
+    return path.read_bytes()
+
+
+def _imports(name: str) -> set[str]:
+    """Modules of the same top-level package that ``name``'s source imports anywhere."""
+    path = _origin(name)
+    if path is None:
+        return set()
+    try:
+        tree = ast.parse(_read(path))
+    except SyntaxError:
+        return set()
+    package = name if _is_package(name) else name.rpartition(".")[0]
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base_parts = package.split(".")
+                base_parts = base_parts[: len(base_parts) - (node.level - 1)] if node.level > 1 else base_parts
+                base = ".".join(p for p in [".".join(base_parts), node.module or ""] if p)
+            else:
+                base = node.module or ""
+            found.add(base)
+            for alias in node.names:  # "from pkg import module" imports a module
+                found.add(f"{base}.{alias.name}")
+    top = _top(name)
+    return {m for m in found if m and _top(m) == top and _origin(m) is not None}
 
 
 def module_closure(root: str) -> list[str]:
-    top = _top(root)
     seen: set[str] = set()
     frontier = [root]
     while frontier:
@@ -46,31 +87,41 @@ def module_closure(root: str) -> list[str]:
         if name in seen:
             continue
         seen.add(name)
-        module = sys.modules.get(name) or importlib.import_module(name)
-        frontier.extend(_module_deps(module, top) - seen)
+        frontier.extend(_imports(name) - seen)
         parent = name.rpartition(".")[0]
         if parent and parent not in seen:
-            frontier.append(parent)  # package __init__ code runs on import too
-    return sorted(seen)
+            frontier.append(parent)  # a package's __init__ runs on import too
+    return sorted(n for n in seen if _origin(n) is not None)
 
 
-@cache
-def _source_digest(name: str) -> str:
-    module = sys.modules.get(name) or importlib.import_module(name)
-    try:
-        source = inspect.getsource(module)
-    except (OSError, TypeError):
-        source = ""
-    return hashlib.sha256(source.encode()).hexdigest()
+DATA_SUFFIXES = (".yaml", ".yml", ".json", ".csv", ".txt")
+
+
+def _package_data(name: str) -> list[Path]:
+    """Data files shipped inside a package folder (scenarios, message definitions...)."""
+    if not _is_package(name):
+        return []
+    folder = _origin(name).parent
+    out = []
+    for path in sorted(folder.rglob("*")):
+        if path.suffix in DATA_SUFFIXES and path.is_file():
+            # skip files that belong to a nested package: it is hashed on its own if imported
+            rel_dirs = path.relative_to(folder).parents
+            if not any((folder / d / "__init__.py").exists() for d in rel_dirs if str(d) != "."):
+                out.append(path)
+    return out
 
 
 def code_hash(spec: StageSpec) -> str:
-    """Digest of the stage function's module closure plus ``spec.code_modules``."""
+    """Digest of the sources of the stage function's module closure plus ``spec.code_modules``."""
     names = set(module_closure(spec.func.__module__))
     for extra in spec.code_modules:
         names.update(module_closure(extra))
     h = hashlib.sha256()
-    for digest in sorted(_source_digest(name) for name in names):  # not names: a plugin loaded by path
-        h.update(digest.encode())  # gets a location-derived module name, and keys must not depend on it
+    # sources only, not names: a plugin loaded by path gets a location-derived module name,
+    # and keys must not depend on where the project folder lives
+    files = {_origin(n) for n in names} | {p for n in names for p in _package_data(n)}
+    for digest in sorted(hashlib.sha256(_read(f)).hexdigest() for f in files):
+        h.update(digest.encode())
     h.update(spec.func.__qualname__.encode())
     return h.hexdigest()

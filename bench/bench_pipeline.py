@@ -1,0 +1,56 @@
+"""The main job end to end: cold (empty cache) and warm (every stage a cache hit).
+
+Prints wall times and, as a same-run baseline, the cost of starting the CLI
+and importing every built-in plugin (``pipe stages``), which bounds what a
+warm rerun can cost. Targets on a 2-core machine: cold < 60 s, warm < 3 s.
+
+    python bench/bench_pipeline.py [--config configs/door_simplified.yaml] [--jobs 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def timed(cmd: list[str]) -> float:
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    if proc.returncode != 0:
+        sys.exit(f"{' '.join(cmd)} failed:\n{proc.stderr}")
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--config", default="configs/door_simplified.yaml")
+    ap.add_argument("--jobs", type=int, default=1)
+    ap.add_argument("--repeat", type=int, default=3, help="warm reruns (the median is printed)")
+    args = ap.parse_args()
+    cache = Path(tempfile.mkdtemp(prefix="bench-cache-"))
+    pipe = [sys.executable, "-m", "pipeline"]
+    try:
+        startup = min(timed([*pipe, "stages", "--json"]) for _ in range(3))
+        cold = timed([*pipe, "run", args.config, "--cache", str(cache), "--jobs", str(args.jobs)])
+        warm = sorted(timed([*pipe, "run", args.config, "--cache", str(cache)]) for _ in range(args.repeat))
+        warm_median = warm[len(warm) // 2]
+    finally:
+        shutil.rmtree(cache, ignore_errors=True)
+    print(f"config: {args.config}  jobs: {args.jobs}")
+    print(f"baseline (CLI start + import of every plugin): {startup:6.2f} s")
+    print(f"cold run (empty cache):                        {cold:6.2f} s   target < 60 s   "
+          f"{cold / startup:5.1f}x baseline")
+    print(f"warm rerun (all cache hits, median of {args.repeat}):     {warm_median:6.2f} s   target < 3 s    "
+          f"{warm_median / startup:5.1f}x baseline")
+    print(f"warm / cold: {warm_median / cold:.3f}")
+
+
+if __name__ == "__main__":
+    main()
