@@ -209,7 +209,7 @@ def _judge(i, val, res, cand, params, hess_fn, bounds, s: Settings, fam: _Famili
 def _certify(fam: _Families, cand, subs, bounds, s: Settings):
     """Branch-and-bound on V-dot, and on -V unless V is a quadratic form with P checked by Sylvester."""
     check = fam.vdot.bind(subs)
-    cert = certify_negative(check, bounds, s.exclude_radius, None, s.max_boxes)
+    cert = certify_negative(check, bounds, s.exclude_radius, None, s.max_boxes, tol=s.tol)
     boxes = cert.boxes
     if cert.outcome == "counterexample found":
         from plugins.stability.search import Counterexample

@@ -13,7 +13,41 @@ from collections.abc import Callable, Sequence
 import flint
 import sympy as sp
 
+
+def _ipow(x: flint.arb, n: int) -> flint.arb:
+    """x**n for an integer n, tight and defined for balls containing 0.
+
+    (``arb ** int`` of a ball containing zero is nan in python-flint 0.9.)
+    """
+    n = int(n)
+    if n == 0:
+        return flint.arb(1)
+    if n < 0:
+        return 1 / _ipow(x, -n)
+    if n == 1:
+        return x
+    lo, hi = x.lower(), x.upper()
+    if n % 2 == 0:
+        big = max(abs(lo), abs(hi), key=lambda b: b.upper()).upper()
+        small = flint.arb(0) if (lo <= 0 and hi >= 0) or x.contains(0) else min(abs(lo), abs(hi), key=lambda b: b.upper()).lower()
+        return _mono(small, n).union(_mono(big, n))
+    return _odd(lo, n).union(_odd(hi, n))
+
+
+def _mono(b: flint.arb, n: int) -> flint.arb:
+    """b**n for b >= 0 by repeated multiplication (exact point balls stay sound)."""
+    r = flint.arb(1)
+    for _ in range(n):
+        r = r * b
+    return r
+
+
+def _odd(b: flint.arb, n: int) -> flint.arb:
+    return _mono(b, n) if b >= 0 else -_mono(-b, n) if b <= 0 else _mono(abs(b), n).union(-_mono(abs(b), n))
+
+
 _FUNCS = {
+    "IPOW": _ipow,
     "sin": lambda x: x.sin(),
     "cos": lambda x: x.cos(),
     "tan": lambda x: x.tan(),
@@ -36,7 +70,12 @@ def compile_arb(exprs: Sequence[sp.Expr], args: Sequence[sp.Symbol]) -> Callable
             consts.setdefault(r, sp.Symbol(f"_q{len(consts)}"))
         return e.xreplace({r: consts[r] for r in rats}) if rats else e
 
-    swapped = [swap(sp.sympify(e)) for e in exprs]
+    ipow = sp.Function("IPOW")
+
+    def int_powers(e: sp.Expr) -> sp.Expr:
+        return e.replace(lambda z: z.is_Pow and z.exp.is_Integer, lambda z: ipow(z.base, z.exp))
+
+    swapped = [int_powers(swap(sp.sympify(e))) for e in exprs]
     qsyms = list(consts.values())
     qvals = [flint.arb(int(r.p)) / int(r.q) for r in consts]
     fn = sp.lambdify([*args, *qsyms], swapped, modules=[_FUNCS], cse=True)

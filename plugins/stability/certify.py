@@ -21,9 +21,10 @@ Method:
   (``lambda_max(mid) + ||rad||_F < 0``, Weyl), then g < 0 on C \\ {0}.
   r0 is halved from ``r0_start`` until this holds.
 
-Outcome: "certified", "counterexample found" or "inconclusive" (box budget
-spent or boxes below the minimum width: the grid and search then decide, and
-the stage reports "sampled only").
+Outcome: "certified", "counterexample found" (the first confirmed centre) or
+"inconclusive" (box budget spent, boxes below the minimum width that neither
+pass nor fail, or no local cube: the search goes on outside the smallest cube
+for counterexamples, and the stage reports "sampled only").
 """
 
 from __future__ import annotations
@@ -136,6 +137,8 @@ def certify_negative(
     max_boxes: int = 20_000,
     min_width: float = 1e-7,
     r0_start: float = 0.25,
+    r0_min: float = 1e-3,
+    tol: float = 0.0,
 ) -> Certificate:
     """Prove g < 0 on the region minus the origin, or find a counterexample, or give up.
 
@@ -147,13 +150,15 @@ def certify_negative(
     level : when given, only the sublevel set V <= level is claimed.
     max_boxes : budget of evaluated boxes.
     min_width : boxes narrower than this that still fail make the run inconclusive.
+    tol : claim g < tol instead (a tolerance reading; with tol > 0 no local cube is
+        needed, and the claim is no longer a Lyapunov certificate).
     """
-    r0 = None
-    if exclude_radius <= 0:
-        r0 = local_radius(check, r0_start)
-        if r0 is None:
-            return Certificate("inconclusive", 0, None, reason="no local cube where the Hessian test holds")
-    zero = flint.arb(0)
+    r0, undecided = None, ""
+    if exclude_radius <= 0 and tol <= 0:
+        r0 = local_radius(check, r0_start, r0_min)
+        if r0 is None:  # keep searching for a counterexample outside the smallest cube
+            undecided, r0 = "no local cube where the Hessian test holds", r0_min
+    zero, top = flint.arb(0), flint.arb(tol)
     ex2 = flint.arb(exclude_radius) ** 2
     stack: list[tuple[np.ndarray, np.ndarray]] = [(bounds[:, 0].astype(float), bounds[:, 1].astype(float))]
     boxes = 0
@@ -172,28 +177,31 @@ def certify_negative(
         if level is not None and check.v is not None and check.v(*xb)[0] > flint.arb(level):
             continue
         vals = check.g(*xb)
-        if vals[0] < zero:
+        if vals[0] < top:
             continue
         centre = [flint.arb(x.mid()) for x in xb]
         cvals = check.g(*centre)
         mv = cvals[0] + sum((vals[i + 1] * (xb[i] - centre[i]) for i in range(3)), zero)
-        if mv < zero:
+        if mv < top:
             continue
         c = np.array([float(x.mid()) for x in xb])
         in_region = (exclude_radius <= 0 or float(c @ c) >= exclude_radius**2) and (
             level is None or check.v is None or check.v(*centre)[0] < flint.arb(level)
         )
-        if in_region and float(c @ c) > 0 and cvals[0] > zero:
+        if in_region and float(c @ c) > 0 and cvals[0] > top:
             return Certificate("counterexample found", boxes, r0, tuple(float(x) for x in c))
         width = hi - lo
         k = int(np.argmax(width))
-        if width[k] < min_width:
-            return Certificate("inconclusive", boxes, r0, reason=f"a box narrower than {min_width} still fails at {c.tolist()}")
+        if width[k] < min_width:  # undecidable here (V-dot = 0 away from the origin?); look on elsewhere
+            undecided = undecided or f"a box narrower than {min_width} still fails at {c.tolist()}"
+            continue
         mid = (lo[k] + hi[k]) / 2
         hi1, lo2 = hi.copy(), lo.copy()
         hi1[k], lo2[k] = mid, mid
         stack.append((lo, hi1))
         stack.append((lo2, hi))
+    if undecided:
+        return Certificate("inconclusive", boxes, None if undecided.startswith("no local") else r0, reason=undecided)
     return Certificate("certified", boxes, r0)
 
 
