@@ -30,8 +30,8 @@ bench/bench_lyapunov.py):
    integer grid); tol = 0.01 is such a value.
 5. The paper's closed loop itself is fine: alpha'' + alpha'/4 + sin(alpha)/(2K) = 0
    is a damped pendulum and d decays; with the linearisation's x^T P x
-   (Q = I) V-dot < 0 holds on the whole box for K >= 2 on the grid and is
-   certified by branch-and-bound.
+   (Q = I), V-dot < 0 is certified by branch-and-bound on the whole box for
+   every K checked from 1 to 20 (K = 0.5 has a counterexample).
 6. On the exact unicycle (alpha' = omega + v sin(alpha)/d) the linearisation
    A = [[-1/K, 0, 0], [0, 1/K - 1/4, 1/2], [0, -1/K, 0]] is Hurwitz only for
    K > 4; x^T P x is certified on the whole box for K >= 6 (K = 5.5 has a
