@@ -17,22 +17,80 @@ from pipeline.errors import ConfigError, Problem
 Path_ = tuple[Any, ...]
 Marks = dict[Path_, tuple[int, int]]
 
+# Hand-written pipelines nest a few levels and hold a few thousand values; far
+# beyond that is a corrupt file or an alias bomb, reported instead of recursing
+# into a RecursionError or expanding aliases without bound.
+MAX_DEPTH = 100
+MAX_VALUES = 100_000
+MAX_INT_BITS = 4096
+
 
 class _Loader(yaml.SafeLoader):
-    pass
+    depth = 0
+
+    def compose_node(self, parent, index):  # PyYAML's composer recurses once per level
+        self.depth += 1
+        try:
+            if self.depth > MAX_DEPTH:
+                mark = self.peek_event().start_mark
+                raise yaml.composer.ComposerError(
+                    None, None, f"nesting deeper than {MAX_DEPTH} levels", mark
+                )
+            return super().compose_node(parent, index)
+        finally:
+            self.depth -= 1
 
 
 def _pos(node: yaml.Node) -> tuple[int, int]:
     return node.start_mark.line + 1, node.start_mark.column + 1
 
 
-def _build(node: yaml.Node, loader: _Loader, path: Path_, marks: Marks, key_marks: Marks, file: str) -> Any:
+class _Budget:
+    """What ``_build`` is allowed: the nodes on the current path (aliases may not loop) and a value count."""
+
+    def __init__(self) -> None:
+        self.open: set[int] = set()
+        self.values = 0
+
+
+def _build(node: yaml.Node, loader: _Loader, path: Path_, marks: Marks, key_marks: Marks, file: str,
+           budget: _Budget) -> Any:
     marks[path] = _pos(node)
+    budget.values += 1
+    if budget.values > MAX_VALUES:
+        line, col = _pos(node)
+        raise ConfigError(Problem(f"the file expands to more than {MAX_VALUES} values (through aliases?)",
+                                  file, line, col))
+    if isinstance(node, yaml.MappingNode | yaml.SequenceNode):
+        if id(node) in budget.open:
+            line, col = _pos(node)
+            raise ConfigError(Problem("an alias refers to a collection that contains it", file, line, col))
+        budget.open.add(id(node))
+        try:
+            return _build_collection(node, loader, path, marks, key_marks, file, budget)
+        finally:
+            budget.open.discard(id(node))
+    line, col = _pos(node)
+    text = node.value if len(node.value) <= 40 else node.value[:37] + "..."
+    try:
+        value = loader.construct_object(node, deep=True)
+    except yaml.YAMLError:
+        raise
+    except Exception as exc:  # PyYAML's constructors raise bare ValueError/KeyError: '!!int x', '!!bool x', month 13
+        tag = node.tag.rsplit(":", 1)[-1]
+        raise ConfigError(Problem(f"invalid YAML: {text!r} is not a valid {tag} ({exc})", file, line, col)) from None
+    if isinstance(value, int) and value.bit_length() > MAX_INT_BITS:  # Python cannot even print it
+        raise ConfigError(Problem(f"integer {text!r} is too large ({value.bit_length()} bits)", file, line, col))
+    return value
+
+
+def _build_collection(node: yaml.Node, loader: _Loader, path: Path_, marks: Marks, key_marks: Marks,
+                      file: str, budget: _Budget) -> Any:
     if isinstance(node, yaml.MappingNode):
         out: dict[Any, Any] = {}
         loader.flatten_mapping(node)
         for key_node, value_node in node.value:
-            key = _build(key_node, loader, path + ("<key>",), {}, {}, file)
+            key = _build(key_node, loader, path + ("<key>",), {}, {}, file, budget)
             if isinstance(key, list | dict):
                 line, col = _pos(key_node)
                 raise ConfigError(Problem("a mapping key must be a plain value", file, line, col))
@@ -40,13 +98,11 @@ def _build(node: yaml.Node, loader: _Loader, path: Path_, marks: Marks, key_mark
                 line, col = _pos(key_node)
                 raise ConfigError(Problem(f"duplicate key {key!r}", file, line, col))
             key_marks[path + (key,)] = _pos(key_node)
-            out[key] = _build(value_node, loader, path + (key,), marks, key_marks, file)
+            out[key] = _build(value_node, loader, path + (key,), marks, key_marks, file, budget)
         return out
-    if isinstance(node, yaml.SequenceNode):
-        return [
-            _build(item, loader, path + (i,), marks, key_marks, file) for i, item in enumerate(node.value)
-        ]
-    return loader.construct_object(node, deep=True)
+    return [
+        _build(item, loader, path + (i,), marks, key_marks, file, budget) for i, item in enumerate(node.value)
+    ]
 
 
 def load_yaml(data: bytes | str, file: str) -> tuple[Any, Marks, Marks]:
@@ -69,14 +125,17 @@ def load_yaml(data: bytes | str, file: str) -> tuple[Any, Marks, Marks]:
         text = data
     if text.startswith("\ufeff"):
         text = text[1:]
-    loader = _Loader(text)
+    try:
+        loader = _Loader(text)  # the reader rejects control characters here, before parsing
+    except yaml.reader.ReaderError as exc:
+        raise ConfigError(_reader_problem(exc, text, file)) from None
     try:
         node = loader.get_single_node()
-        if node is None:
-            return None, {}, {}
+        if node is None:  # empty or comments only: the position of the (missing) document
+            return None, {(): (1, 1)}, {}
         marks: Marks = {}
         key_marks: Marks = {}
-        value = _build(node, loader, (), marks, key_marks, file)
+        value = _build(node, loader, (), marks, key_marks, file, _Budget())
         return value, marks, key_marks
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
@@ -85,7 +144,19 @@ def load_yaml(data: bytes | str, file: str) -> tuple[Any, Marks, Marks]:
         if exc.context:
             what = f"{exc.context}, {what}"
         raise ConfigError(Problem(f"invalid YAML: {what}", file, line, column)) from None
+    except yaml.reader.ReaderError as exc:
+        raise ConfigError(_reader_problem(exc, text, file)) from None
     except yaml.YAMLError as exc:
         raise ConfigError(Problem(f"invalid YAML: {exc}", file)) from None
     finally:
         loader.dispose()
+
+
+def _reader_problem(exc: yaml.reader.ReaderError, text: str, file: str) -> Problem:
+    """A character YAML does not allow (NUL, other control characters), located by line and column."""
+    before = text[: exc.position]
+    line = before.count("\n") + 1
+    column = exc.position - (before.rfind("\n") + 1) + 1
+    char = exc.character if isinstance(exc.character, str) else chr(exc.character)
+    return Problem(f"invalid YAML: the character U+{ord(char):04X} is not allowed in YAML text",
+                   file, line, column)
