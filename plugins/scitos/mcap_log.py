@@ -6,6 +6,14 @@ in force from that scan on), ``/ground_truth/pose`` (PoseStamped in
 (``base_link -> laser``). Time stamps are simulated time from a fixed
 epoch, and the writer is chunked and indexed with a summary section, so the
 same episode always gives the same bytes and the file opens in Foxglove.
+
+:func:`write_episode_mcap` encodes the messages with :mod:`plugins.scitos.cdr`
+and writes them through the plain ``mcap`` writer, with the full ``ros2msg``
+schemas and ``cdr`` message encoding, so mcap-ros2-support, rosbags and
+Foxglove decode the files. :func:`write_episode_mcap_ros2` writes the same
+records through mcap-ros2-support's dict encoder, about 40x slower; it is
+the reference the tests check our bytes against and the benchmark's
+baseline.
 """
 
 from __future__ import annotations
@@ -13,93 +21,188 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from mcap_ros2.writer import Writer
+from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType
+from mcap.writer import Writer as McapWriter
 
+from plugins.scitos import cdr
 from plugins.scitos.episode import EpisodeLog
 from plugins.scitos.laser import LaserSpec
 from plugins.scitos.ros_msgs import MSGDEFS
 
 EPOCH_NS = 1_700_000_000 * 1_000_000_000  # fixed start of simulated time (2023-11-14)
 LASER_HEIGHT = 0.25  # m above base_link; no horizontal offset: the laser sits at the robot centre
+CHUNK_SIZE = 1024 * 1024  # mcap-ros2-support's default: one or two chunks per episode
+LIBRARY = f"{LIBRARY_IDENTIFIER} narmax-pipe-scitos"
+
+# topic -> message type, in the order of the first message on each topic
+TOPICS = {
+    "/tf_static": "tf2_msgs/msg/TFMessage",
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/ground_truth/pose": "geometry_msgs/msg/PoseStamped",
+    "/scan": "sensor_msgs/msg/LaserScan",
+    "/cmd_vel": "geometry_msgs/msg/Twist",
+}
+
+
+def _yaw_quaternion(theta: float) -> tuple[float, float, float, float]:
+    """``(x, y, z, w)`` of a rotation by ``theta`` about +z."""
+    return (0.0, 0.0, math.sin(theta / 2), math.cos(theta / 2))
+
+
+def _tick_ns(log: EpisodeLog) -> list[int]:
+    """Time stamp (ns) of every scan."""
+    return [EPOCH_NS + round(t * 1e9) for t in log.t.tolist()]
+
+
+def _metadata(log: EpisodeLog, episode: int) -> dict[str, str]:
+    return {"episode": str(episode), "outcome": log.outcome, "simulator": "narmax-pipe scitos"}
+
+
+def write_episode_mcap(
+    path: Path, log: EpisodeLog, laser: LaserSpec, dt: float, episode: int
+) -> Path:
+    """Write ``log`` to ``path`` and return it.
+
+    Parameters
+    ----------
+    path : Path
+        The MCAP file to create.
+    log : EpisodeLog
+        The episode; ``log.ranges`` (n, n_beams) must still hold the scans.
+    laser : LaserSpec
+        Beam geometry for the ``LaserScan`` fields.
+    dt : float
+        Scan period (s), logged as ``scan_time``.
+    episode : int
+        Episode number, stored in the file's ``episode`` metadata record.
+    """
+    path = Path(path)
+    geometry = (
+        laser.angle_min,
+        laser.angle_max,
+        laser.angle_increment,
+        0.0,  # time_increment
+        dt,  # scan_time
+        laser.range_min,
+        laser.range_max,
+    )
+    ranges32 = log.ranges.astype("<f4")  # (n, n_beams): exactly the float32 values driven on
+    with path.open("wb") as fh:
+        writer = McapWriter(fh, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+        writer.start(profile=Profile.ROS2, library=LIBRARY)
+        schema = {
+            name: writer.register_schema(name, SchemaEncoding.ROS2, text.encode())
+            for name, text in MSGDEFS.items()
+        }
+        channel = {
+            topic: writer.register_channel(topic, MessageEncoding.CDR, schema[msgtype])
+            for topic, msgtype in TOPICS.items()
+        }
+        add = writer.add_message
+        t0 = EPOCH_NS
+        static = cdr.tf_message(
+            [
+                (
+                    *divmod(t0, 1_000_000_000),
+                    "base_link",
+                    "laser",
+                    (0.0, 0.0, LASER_HEIGHT),
+                    _yaw_quaternion(0.0),
+                )
+            ]
+        )
+        add(channel["/tf_static"], log_time=t0, publish_time=t0, sequence=0, data=static)
+        ch_tf, ch_pose = channel["/tf"], channel["/ground_truth/pose"]
+        ch_scan, ch_cmd = channel["/scan"], channel["/cmd_vel"]
+        for k, (ns, (x, y, theta), (v, w)) in enumerate(
+            zip(_tick_ns(log), log.pose.tolist(), log.cmd.tolist(), strict=True)
+        ):
+            sec, nanosec = divmod(ns, 1_000_000_000)
+            q = _yaw_quaternion(theta)
+            position = (x, y, 0.0)
+            tf = cdr.tf_message([(sec, nanosec, "map", "base_link", position, q)])
+            add(ch_tf, log_time=ns, publish_time=ns, sequence=k, data=tf)
+            pose = cdr.pose_stamped(sec, nanosec, "map", position, q)
+            add(ch_pose, log_time=ns, publish_time=ns, sequence=k, data=pose)
+            scan = cdr.laser_scan(sec, nanosec, "laser", geometry, ranges32[k].tobytes())
+            add(ch_scan, log_time=ns, publish_time=ns, sequence=k, data=scan)
+            cmd = cdr.twist((v, 0.0, 0.0), (0.0, 0.0, w))
+            add(ch_cmd, log_time=ns, publish_time=ns, sequence=k, data=cmd)
+        writer.add_metadata("episode", _metadata(log, episode))
+        writer.finish()
+    return path
 
 
 def _stamp(ns: int) -> dict:
     return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
 
 
-def _yaw_quaternion(theta: float) -> dict:
-    return {"x": 0.0, "y": 0.0, "z": math.sin(theta / 2), "w": math.cos(theta / 2)}
+def _quaternion_dict(theta: float) -> dict:
+    return dict(zip("xyzw", _yaw_quaternion(theta), strict=True))
 
 
-def write_episode_mcap(
+def write_episode_mcap_ros2(
     path: Path, log: EpisodeLog, laser: LaserSpec, dt: float, episode: int
 ) -> Path:
-    """Write ``log`` to ``path`` and return it."""
+    """The same file as :func:`write_episode_mcap`, encoded by mcap-ros2-support from dicts.
+
+    The reference for our CDR encoder (tests compare the message bytes) and
+    the benchmark's baseline; only the library string in the header differs.
+    """
+    from mcap_ros2.writer import Writer
+
     path = Path(path)
     with path.open("wb") as fh:
-        writer = Writer(fh)
+        writer = Writer(fh, chunk_size=CHUNK_SIZE)
         schemas = {name: writer.register_msgdef(name, text) for name, text in MSGDEFS.items()}
         t0 = EPOCH_NS
-        writer.write_message(
-            "/tf_static",
-            schemas["tf2_msgs/msg/TFMessage"],
-            {
-                "transforms": [
-                    {
-                        "header": {"stamp": _stamp(t0), "frame_id": "base_link"},
-                        "child_frame_id": "laser",
-                        "transform": {
-                            "translation": {"x": 0.0, "y": 0.0, "z": LASER_HEIGHT},
-                            "rotation": _yaw_quaternion(0.0),
-                        },
-                    }
-                ]
-            },
-            log_time=t0,
-            publish_time=t0,
-        )
-        for k in range(len(log.t)):
-            ns = t0 + round(float(log.t[k]) * 1e9)
-            x, y, theta = (float(v) for v in log.pose[k])
-            stamp = _stamp(ns)
+
+        def write(topic: str, message: dict, ns: int, seq: int) -> None:
             writer.write_message(
-                "/tf",
-                schemas["tf2_msgs/msg/TFMessage"],
-                {
-                    "transforms": [
-                        {
-                            "header": {"stamp": stamp, "frame_id": "map"},
-                            "child_frame_id": "base_link",
-                            "transform": {
-                                "translation": {"x": x, "y": y, "z": 0.0},
-                                "rotation": _yaw_quaternion(theta),
-                            },
-                        }
-                    ]
-                },
-                log_time=ns,
-                publish_time=ns,
-                sequence=k,
+                topic, schemas[TOPICS[topic]], message, log_time=ns, publish_time=ns, sequence=seq
             )
-            writer.write_message(
+
+        def transform(ns: int, parent: str, child: str, xyz: tuple, theta: float) -> dict:
+            return {
+                "header": {"stamp": _stamp(ns), "frame_id": parent},
+                "child_frame_id": child,
+                "transform": {
+                    "translation": dict(zip("xyz", xyz, strict=True)),
+                    "rotation": _quaternion_dict(theta),
+                },
+            }
+
+        write(
+            "/tf_static",
+            {"transforms": [transform(t0, "base_link", "laser", (0.0, 0.0, LASER_HEIGHT), 0.0)]},
+            t0,
+            0,
+        )
+        for k, ns in enumerate(_tick_ns(log)):
+            x, y, theta = (float(v) for v in log.pose[k])
+            write(
+                "/tf",
+                {"transforms": [transform(ns, "map", "base_link", (x, y, 0.0), theta)]},
+                ns,
+                k,
+            )
+            write(
                 "/ground_truth/pose",
-                schemas["geometry_msgs/msg/PoseStamped"],
                 {
-                    "header": {"stamp": stamp, "frame_id": "map"},
+                    "header": {"stamp": _stamp(ns), "frame_id": "map"},
                     "pose": {
                         "position": {"x": x, "y": y, "z": 0.0},
-                        "orientation": _yaw_quaternion(theta),
+                        "orientation": _quaternion_dict(theta),
                     },
                 },
-                log_time=ns,
-                publish_time=ns,
-                sequence=k,
+                ns,
+                k,
             )
-            writer.write_message(
+            write(
                 "/scan",
-                schemas["sensor_msgs/msg/LaserScan"],
                 {
-                    "header": {"stamp": stamp, "frame_id": "laser"},
+                    "header": {"stamp": _stamp(ns), "frame_id": "laser"},
                     "angle_min": laser.angle_min,
                     "angle_max": laser.angle_max,
                     "angle_increment": laser.angle_increment,
@@ -110,25 +213,16 @@ def write_episode_mcap(
                     "ranges": log.ranges[k].astype("float32").tolist(),
                     "intensities": [],
                 },
-                log_time=ns,
-                publish_time=ns,
-                sequence=k,
+                ns,
+                k,
             )
             v, w = (float(c) for c in log.cmd[k])
-            writer.write_message(
+            write(
                 "/cmd_vel",
-                schemas["geometry_msgs/msg/Twist"],
-                {
-                    "linear": {"x": v, "y": 0.0, "z": 0.0},
-                    "angular": {"x": 0.0, "y": 0.0, "z": w},
-                },
-                log_time=ns,
-                publish_time=ns,
-                sequence=k,
+                {"linear": {"x": v, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": w}},
+                ns,
+                k,
             )
-        writer.add_metadata(
-            "episode",
-            {"episode": str(episode), "outcome": log.outcome, "simulator": "narmax-pipe scitos"},
-        )
+        writer.add_metadata("episode", _metadata(log, episode))
         writer.finish()
     return path
