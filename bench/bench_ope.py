@@ -1,0 +1,177 @@
+"""Benchmark: our OPE (regressors + FROLS on a TSQR R factor) against SysIdentPy 0.9 FROLS.
+
+Both run in this process on identical data, end to end from the raw series
+(each builds its own candidate matrix), SysIdentPy with its least-squares
+estimator. Printed: wall time of each (best of ``--repeat``), the ratio
+SysIdentPy / ours, and whether the selected terms (in order) and the
+coefficients agree. Cases:
+
+* paper: 2,000 samples, 11 sector inputs, no lags, degree 2 (78 candidates);
+* narx: 20,000 samples, 11 inputs, input and output lags 1..2, degree 2
+  (325 candidates);
+
+each for a fixed term count and for AIC over 30 terms. Targets (issue 5):
+10x at a fixed term count, 20x with a criterion.
+
+    /work/venv/bin/python bench/bench_ope.py [--quick] [--repeat N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+import warnings
+from pathlib import Path
+
+# one BLAS thread for both contenders: OpenBLAS's threads collapse (20x slower QRs measured) on a
+# loaded 2-core machine, and a process pool, not BLAS threads, is how chunks run in parallel
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+import polars as pl  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from pipeline import SimpleContext, Table  # noqa: E402
+from plugins.narmax.model import Model  # noqa: E402
+from plugins.narmax.plugin import OpeParams, RegressorsParams, run_ope, run_regressors  # noqa: E402
+from plugins.narmax.terms import format_term  # noqa: E402
+
+
+def paper_data(n: int, rng: np.random.Generator) -> tuple[pl.DataFrame, dict]:
+    """Correlated sector ranges and a polynomial steering command with noise."""
+    base = rng.uniform(0.5, 4.0, (n, 1))
+    u = np.clip(base + 0.6 * rng.standard_normal((n, 11)).cumsum(axis=1) / 3, 0.05, 4.0)
+    w = (
+        -0.7 + 0.67 * u[:, 0] - 0.11 * u[:, 1] + 0.37 * u[:, 2] + 0.83 * u[:, 10]
+        + 0.012 * u[:, 0] * u[:, 1] - 0.09 * u[:, 3] * u[:, 10] + 0.02 * u[:, 6] * u[:, 10]
+        + 0.05 * rng.standard_normal(n)
+    )  # fmt: skip
+    cols = {f"u{i + 1}": u[:, i] for i in range(11)}
+    reg = {"inputs": list(cols), "output": "w", "degree": 2}
+    return pl.DataFrame({**cols, "w": w}), reg
+
+
+def narx_data(n: int, rng: np.random.Generator) -> tuple[pl.DataFrame, dict]:
+    """A stable 11-input NARX system with cross terms and noise."""
+    u = rng.uniform(-1, 1, (n, 11))
+    y = np.zeros(n)
+    e = 0.02 * rng.standard_normal(n)
+    for k in range(2, n):
+        y[k] = (
+            0.5 * y[k - 1] - 0.2 * y[k - 2] + 0.4 * u[k - 1, 0] - 0.3 * u[k - 2, 3] + 0.25 * u[k - 1, 7]
+            + 0.1 * y[k - 1] * u[k - 1, 1] - 0.15 * u[k - 1, 4] * u[k - 2, 9] + 0.05 * y[k - 2] ** 2 + e[k]
+        )  # fmt: skip
+    cols = {f"x{i + 1}": u[:, i] for i in range(11)}
+    reg = {"inputs": list(cols), "output": "y", "degree": 2, "input_lags": [1, 2], "output_lags": 2}
+    return pl.DataFrame({**cols, "y": y}), reg
+
+
+def run_ours(df: pl.DataFrame, reg: dict, ope: dict) -> tuple[Model, float, float]:
+    ctx = SimpleContext()
+    t0 = time.perf_counter()
+    regs = run_regressors({"data": Table(df)}, RegressorsParams(**reg), ctx)
+    t1 = time.perf_counter()
+    out = run_ope({"regressors": regs}, OpeParams(**ope), ctx)
+    t2 = time.perf_counter()
+    return Model.from_table(out["model"]), t2 - t0, t2 - t1
+
+
+def run_sysidentpy(df: pl.DataFrame, reg: dict, **kw) -> tuple[list[str], np.ndarray, float]:
+    from sysidentpy.basis_function import Polynomial
+    from sysidentpy.model_structure_selection import FROLS
+    from sysidentpy.parameter_estimation import LeastSquares
+
+    inputs, out = reg["inputs"], reg["output"]
+    X, y = df.select(inputs).to_numpy(), df[out].to_numpy().reshape(-1, 1)
+    static = not reg.get("output_lags", 0) and reg.get("input_lags", 0) == 0
+    if static:
+        # SysIdentPy has no lag-0 inputs: feed x'(k) = u(k+1) with lag 1, so x'(k-1) = u(k) on
+        # rows 1..N-1 (the caller fits ours on the same rows)
+        X = np.vstack([X[1:], X[-1:]])
+        model = FROLS(xlag=[[1]] * len(inputs), ylag=1, basis_function=Polynomial(degree=reg["degree"]),
+                      estimator=LeastSquares(), model_type="NFIR", **kw)
+    else:
+        model = FROLS(xlag=[list(reg["input_lags"])] * len(inputs), ylag=reg["output_lags"],
+                      basis_function=Polynomial(degree=reg["degree"]), estimator=LeastSquares(), **kw)
+    shift = 1 if static else 0
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model.fit(X=X, y=y)
+    elapsed = time.perf_counter() - t0
+    names = {1: out, **{i + 2: name for i, name in enumerate(inputs)}}
+    terms = [
+        format_term([(names[int(c) // 1000], int(c) % 1000 - shift) for c in sorted(row) if c])
+        for row in model.final_model
+    ]
+    return terms, model.theta.ravel(), elapsed
+
+
+def compare(label: str, df, reg, ope: dict, sid: dict, repeat: int) -> dict:
+    ours_t, ope_t, sid_t = [], [], []
+    static = not reg.get("output_lags", 0) and reg.get("input_lags", 0) == 0
+    for _ in range(repeat):
+        m, t, t_ope = run_ours(df.slice(1) if static else df, reg, ope)
+        ours_t.append(t)
+        ope_t.append(t_ope)
+        terms, theta, ts = run_sysidentpy(df, reg, **sid)
+        sid_t.append(ts)
+    same_terms = list(m.terms) == terms
+    k = min(len(terms), len(m.terms))
+    prefix = sum(a == b for a, b in zip(m.terms[:k], terms[:k], strict=True))
+    dcoef = float(np.max(np.abs(m.coefficients - theta))) if same_terms else float("nan")
+    row = {
+        "case": label,
+        "ours_s": min(ours_t),
+        "ours_ope_s": min(ope_t),
+        "sysidentpy_s": min(sid_t),
+        "ratio": min(sid_t) / min(ours_t),
+        "terms": f"{len(m.terms)} vs {len(terms)}",
+        "same_terms": same_terms,
+        "common_prefix": prefix,
+        "max_coef_diff": dcoef,
+    }
+    print(
+        f"{label:<28} ours {row['ours_s']:7.3f}s (ope {row['ours_ope_s']:6.3f}s)  sysidentpy {row['sysidentpy_s']:7.3f}s"
+        f"  ratio {row['ratio']:6.1f}x  terms {row['terms']:<9} same order: {same_terms!s:<5}"
+        f" (prefix {prefix})  max|dcoef| {dcoef:.1e}",
+        flush=True,
+    )
+    return row
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="smaller data, one repeat")
+    ap.add_argument("--repeat", type=int, default=None)
+    args = ap.parse_args()
+    repeat = args.repeat or (1 if args.quick else 3)
+    rng = np.random.default_rng(0)
+    n_paper, n_narx = (2000, 4000) if args.quick else (2000, 20000)
+    paper, paper_reg = paper_data(n_paper, rng)
+    narx, narx_reg = narx_data(n_narx, rng)
+    run_ours(paper.slice(0, 200), paper_reg, {"criterion": "n_terms", "n_terms": 3})  # warm-up (imports)
+    run_sysidentpy(paper.slice(0, 200), paper_reg, order_selection=False, n_terms=3)
+    print(f"OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}")
+    print(f"paper: {n_paper} x 78 candidates; narx: {n_narx} x 325 candidates; best of {repeat}")
+    rows = [
+        compare("paper, 15 terms", paper, paper_reg, {"criterion": "n_terms", "n_terms": 15},
+                {"order_selection": False, "n_terms": 15}, repeat),
+        compare("paper, aic over 30", paper, paper_reg, {"criterion": "aic", "max_terms": 30},
+                {"order_selection": True, "n_info_values": 30, "info_criteria": "aic"}, repeat),
+        compare(f"narx {n_narx}, 15 terms", narx, narx_reg, {"criterion": "n_terms", "n_terms": 15},
+                {"order_selection": False, "n_terms": 15}, repeat),
+        compare(f"narx {n_narx}, aic over 30", narx, narx_reg, {"criterion": "aic", "max_terms": 30},
+                {"order_selection": True, "n_info_values": 30, "info_criteria": "aic"}, repeat),
+    ]  # fmt: skip
+    fixed = [r["ratio"] for r in rows if "terms" in r["case"].split(",")[1]]
+    crit = [r["ratio"] for r in rows if "aic" in r["case"]]
+    print(f"fixed term count: ratio {min(fixed):.1f}x..{max(fixed):.1f}x (target 10x)")
+    print(f"information criterion: ratio {min(crit):.1f}x..{max(crit):.1f}x (target 20x)")
+
+
+if __name__ == "__main__":
+    main()
