@@ -223,7 +223,7 @@ def select_model(
             "output": output,
             "term": names[a.candidate],
             "alias_of": None if a.alias_of is None else names[a.alias_of],
-            "combination": " + ".join(f"{c:.6g}*{names[j]}" for j, c in a.combination.items()) or "0",
+            "combination": _combination(a.combination, names),
             "step": a.step,
         }
         for a in fwd.aliases
@@ -245,6 +245,15 @@ def select_model(
         aliases=aliases,
         warnings=warnings,
     )
+
+
+def _combination(combo: dict[int, float], names: Sequence[str]) -> str:
+    """``0.1*1 + 0.025*d(k-1) - 0.25*alpha(k)``: an alias as a combination of chosen terms."""
+    text = ""
+    for j, c in combo.items():
+        mag = f"{abs(c):.6g}*{names[j]}"
+        text += (("-" if c < 0 else "") + mag) if not text else (f" - {mag}" if c < 0 else f" + {mag}")
+    return text or "0"
 
 
 def _path_rows(output, names, n_samples, fwd, back, yy, k_star, backward_chosen) -> list[dict]:
