@@ -51,7 +51,10 @@ def plot_validation(predictions: pl.DataFrame, path: Path, title: str | None = N
                 _mark_starts(ax, part)
                 actual_drawn = True
             style, color, label = _STYLE[mode]
-            ax.plot(x, part["predicted"].to_numpy(), style, color=color, lw=1.2, label=label)
+            predicted = part["predicted"].to_numpy().astype(np.float64)
+            predicted[~np.isfinite(predicted)] = np.nan  # a diverged free run: draw what is finite
+            ax.plot(x, predicted, style, color=color, lw=1.2, label=label)
+        _limit_to_actual(ax, rows)
         ax.set_ylabel(out)
         ax.legend(loc="upper right", fontsize="small", ncols=len(modes) + 1)
     axes[-1].set_xlabel("sample (validation episodes chained)")
@@ -72,3 +75,21 @@ def _mark_starts(ax, part: pl.DataFrame) -> None:
     gap = np.r_[False, np.diff(k) != 1]
     for x in np.flatnonzero(new_episode | gap):
         ax.axvline(x, color="0.8", lw=0.8, zorder=0)
+
+
+def _limit_to_actual(ax, rows: pl.DataFrame) -> None:
+    """Keep the real values readable when predictions run far away (or diverge)."""
+    actual = rows.get_column("actual").to_numpy().astype(np.float64)
+    predicted = rows.get_column("predicted").to_numpy().astype(np.float64)
+    actual = actual[np.isfinite(actual)]
+    if actual.size == 0:
+        return
+    lo, hi = float(actual.min()), float(actual.max())
+    span = max(hi - lo, 1e-9)
+    lo, hi = lo - 0.5 * span, hi + 0.5 * span
+    finite = predicted[np.isfinite(predicted)]
+    if finite.size and finite.min() >= lo and finite.max() <= hi and finite.size == predicted.size:
+        return
+    ax.set_ylim(lo, hi)
+    ax.text(0.01, 0.95, "predictions leave the plotted range", transform=ax.transAxes, fontsize="small",
+            va="top", color="tab:red")
