@@ -21,19 +21,19 @@ from typing import NamedTuple
 
 import numpy as np
 
-# encapsulation id -> (little endian, max alignment)
-_ENCAPSULATIONS: dict[bytes, tuple[bool, int]] = {
-    b"\x00\x01": (True, 8),  # CDR_LE
-    b"\x00\x00": (False, 8),  # CDR_BE
-    b"\x00\x07": (True, 4),  # PLAIN_CDR2_LE
-    b"\x00\x06": (False, 4),  # PLAIN_CDR2_BE
+# second byte of the encapsulation id (the first is 0) -> (little endian, max alignment)
+_ENCAPSULATIONS: dict[int, tuple[bool, int]] = {
+    0x01: (True, 8),  # CDR_LE
+    0x00: (False, 8),  # CDR_BE
+    0x07: (True, 4),  # PLAIN_CDR2_LE
+    0x06: (False, 4),  # PLAIN_CDR2_BE
 }
 
 _LE = {
     "stamp": struct.Struct("<iiI"),  # sec, nanosec, frame_id length
     "scan": struct.Struct("<7fI"),  # angle_min .. range_max, ranges count
-    "d1": struct.Struct("<d"),
-    "d7": struct.Struct("<7d"),
+    "twist": struct.Struct("<d32xd"),  # linear.x, (linear.y, .z, angular.x, .y), angular.z
+    "d7": struct.Struct("<7d"),  # position x y z, orientation x y z w
     "u32": struct.Struct("<I"),
 }
 _BE = {k: struct.Struct(">" + s.format[1:]) for k, s in _LE.items()}
@@ -53,6 +53,7 @@ class Scan(NamedTuple):
     range_min: float
     range_max: float
     ranges: np.ndarray  # (beams,) float32 view into the payload, file byte order
+    offset: int = -1  # byte offset of the ranges in the payload (-1: not a view of one)
 
 
 class Pose2D(NamedTuple):
@@ -65,21 +66,21 @@ class Pose2D(NamedTuple):
 
 
 def _layout(payload: bytes) -> tuple[dict[str, struct.Struct], bool, int]:
-    try:
-        little, max_align = _ENCAPSULATIONS[bytes(payload[:2])]
-    except KeyError:
+    """Structs for the payload's byte order, and its max alignment, from the encapsulation id."""
+    enc = _ENCAPSULATIONS.get(payload[1]) if len(payload) >= 4 and payload[0] == 0 else None
+    if enc is None:
         raise CdrError(
             f"unsupported CDR encapsulation {bytes(payload[:4]).hex(' ')} "
             "(expected 00 01 / 00 00 for XCDR1 or 00 07 / 00 06 for plain XCDR2)"
-        ) from None
+        )
+    little, max_align = enc
     return (_LE if little else _BE), little, max_align
 
 
 def _align(offset: int, size: int, max_align: int) -> int:
     """Align a payload offset (body starts at byte 4) to ``min(size, max_align)``."""
     a = min(size, max_align)
-    body = offset - 4
-    return 4 + ((body + a - 1) // a) * a
+    return 4 + ((offset - 4 + a - 1) // a) * a
 
 
 def _header(payload: bytes, s: dict[str, struct.Struct]) -> tuple[float, int]:
@@ -98,7 +99,7 @@ def decode_scan(payload: bytes) -> Scan:
     try:
         s, little, _ = _layout(payload)
         stamp, off = _header(payload, s)
-        off = _align(off, 4, 4)
+        off = (off + 3) & ~3  # align 4 (the body starts at 4, itself aligned)
         amin, _amax, ainc, _tinc, _st, rmin, rmax, count = s["scan"].unpack_from(payload, off)
         off += 32
         ranges = np.frombuffer(payload, dtype=_F32[little], count=count, offset=off)
@@ -108,7 +109,36 @@ def decode_scan(payload: bytes) -> Scan:
         raise CdrError(
             f"truncated or malformed LaserScan payload ({len(payload)} bytes): {exc}"
         ) from None
-    return Scan(stamp, amin, ainc, rmin, rmax, ranges)
+    return Scan(stamp, amin, ainc, rmin, rmax, ranges, off)
+
+
+def stack_ranges(scans: list[Scan]) -> np.ndarray:
+    """The ranges of many scans as one native float32 array, shape (n, beams).
+
+    Scans from one channel usually have payloads of one size with the ranges
+    at one offset; then the payloads are joined and the ranges read as one
+    strided view, a single copy instead of one small array per scan.
+    """
+    first = scans[0]
+    size, off, dtype = len(first.ranges.base or b""), first.offset, first.ranges.dtype
+    uniform = off >= 0 and all(
+        s.offset == off
+        and s.ranges.dtype == dtype
+        and s.ranges.base is not None
+        and len(s.ranges.base) == size
+        for s in scans
+    )
+    if not uniform:
+        return np.stack([s.ranges for s in scans]).astype(np.float32, copy=False)
+    joined = b"".join(s.ranges.base for s in scans)
+    view = np.ndarray(
+        (len(scans), len(first.ranges)),
+        dtype=dtype,
+        buffer=joined,
+        offset=off,
+        strides=(size, dtype.itemsize),
+    )
+    return view.astype(np.float32)
 
 
 def decode_twist(payload: bytes) -> tuple[float, float]:
@@ -121,9 +151,7 @@ def decode_twist(payload: bytes) -> tuple[float, float]:
 
 
 def _twist_at(payload: bytes, s: dict[str, struct.Struct], off: int) -> tuple[float, float]:
-    vx = s["d1"].unpack_from(payload, off)[0]
-    wz = s["d1"].unpack_from(payload, off + 40)[0]
-    return vx, wz
+    return s["twist"].unpack_from(payload, off)
 
 
 def decode_twist_stamped(payload: bytes) -> tuple[float, float]:

@@ -1,4 +1,4 @@
-"""Read one CSV log into a Parquet part with polars: episode, t, ranges, and the other columns.
+"""Read one CSV log into an Arrow IPC part with polars: episode, t, ranges, and the other columns.
 
 Ranges come either as one list-valued column (JSON ``[0.5, 0.6]``, or values
 separated by spaces, commas or semicolons) or as wide per-beam columns
@@ -210,7 +210,7 @@ def _read(job: CsvJob, rep: CsvReport) -> None:
         table = table.filter(pl.Series(keep))
     rep.rows = table.height
     rep.episodes = table["episode"].n_unique()
-    table.write_parquet(job.part)
+    table.write_ipc(job.part)
     rep.part = job.part
 
 
@@ -245,7 +245,7 @@ def _no_return(
 
 
 def read_csv_file(job: CsvJob) -> CsvReport:
-    """Read one CSV file into the Parquet part ``job.part``; problems go in the report."""
+    """Read one CSV file into the Arrow IPC part ``job.part``; problems go in the report."""
     rep = CsvReport(source=job.path)
     try:
         _read(job, rep)

@@ -72,7 +72,7 @@ def ingest_csv(inputs: dict[str, Table], params: IngestCsvParams, ctx: StageCont
     scratch = Path(ctx.scratch_dir)
     scratch.mkdir(parents=True, exist_ok=True)
     jobs = [
-        CsvJob(str(f), stem, str(scratch / f"csv-{i:06d}.parquet"), options)
+        CsvJob(str(f), stem, str(scratch / f"csv-{i:06d}.arrow"), options)
         for i, (f, stem) in enumerate(zip(files, episode_stems(files), strict=True))
     ]
     reports = ctx.map(read_csv_file, jobs, desc="ingest.csv")
@@ -102,7 +102,7 @@ def ingest_csv(inputs: dict[str, Table], params: IngestCsvParams, ctx: StageCont
         ctx.warn(f"{dropped} rows with NaN/inf ranges dropped (no_return: drop)")
     if not read:
         raise DataError(f"none of the {len(reports)} files could be read", source=params.path)
-    frames = [pl.scan_parquet(r.part) for r in read]
+    frames = [pl.scan_ipc(r.part) for r in read]
     return Table(
         pl.concat(frames, how="diagonal_relaxed"),
         meta={"kind": "ingest.scans", "beams": read[0].beams},

@@ -1,10 +1,10 @@
-"""Read one ROS 2 MCAP file into a Parquet part: one row per scan.
+"""Read one ROS 2 MCAP file into an Arrow IPC part: one row per scan.
 
 ``read_mcap_file`` is the per-file unit of work of ``ingest.mcap``; it is a
 module-level function of a picklable job so that the engine can run it in a
 process pool. It streams: scans are buffered in chunks of ``chunk_rows``,
-matched to the command and pose in force, and written as one Parquet row
-group per chunk, so memory stays bounded whatever the file's size.
+matched to the command and pose in force, and written as one record batch
+per chunk, so memory stays bounded whatever the file's size.
 
 Commands and poses are matched on MCAP log times (the recorder's clock). A
 command logged at exactly a scan's log time counts as in force for that scan
@@ -27,12 +27,18 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.parquet as pq
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, SeekingReader
 
 from plugins.ingest import align
-from plugins.ingest.cdr import CMD_TYPES, POSE_TYPES, SCAN_TYPES, CdrError, canonical_type
+from plugins.ingest.cdr import (
+    CMD_TYPES,
+    POSE_TYPES,
+    SCAN_TYPES,
+    CdrError,
+    canonical_type,
+    stack_ranges,
+)
 from plugins.ingest.json_msgs import decode_pose_json, decode_scan_json, decode_twist_json
 
 SCAN, CMD, POSE, MARKER = "scan", "cmd", "pose", "marker"
@@ -87,6 +93,10 @@ class FileReport:
     where: str | None = None
 
 
+class _OutOfOrder(Exception):
+    """A file read in file order turned out not to be in log-time order."""
+
+
 class _Problem(Exception):
     def __init__(self, message: str, where: str | None = None):
         super().__init__(message)
@@ -122,19 +132,27 @@ class _Series:
         self.t: list[int] = []
         self.values: list[tuple] = []
         self.dropped = 0  # how many were trimmed from the front
+        self._t: np.ndarray | None = None  # self.t as an array, between arrays() and trim()
 
     def arrays(self) -> tuple[np.ndarray, list[tuple]]:
-        t = np.asarray(self.t, dtype=np.int64)
-        if len(t) > 1 and np.any(np.diff(t) < 0):  # file-order streaming may be unsorted
+        t = np.array(self.t, dtype=np.int64)
+        if len(t) > 1 and np.any(t[1:] < t[:-1]):  # file-order streaming may be unsorted
             order = np.argsort(t, kind="stable")
-            self.t = t[order].tolist()
             self.values = [self.values[i] for i in order]
             t = t[order]
+            self.t = t.tolist()
+        self._t = t
         return t, self.values
 
     def trim(self, before: int) -> None:
         """Forget entries older than the latest one at or before ``before``."""
-        k = int(np.searchsorted(np.asarray(self.t, dtype=np.int64), before, side="right")) - 1
+        t = (
+            self._t
+            if self._t is not None and len(self._t) == len(self.t)
+            else np.array(self.t, dtype=np.int64)
+        )
+        self._t = None
+        k = int(np.searchsorted(t, before, side="right")) - 1
         if k > 0:
             del self.t[:k]
             del self.values[:k]
@@ -148,7 +166,8 @@ class _Collector:
         self.job = job
         self.opt = job.options
         self.report = report
-        self.pending: list[tuple[int, object]] = []  # (log time ns, Scan)
+        self.pending: list[object] = []  # Scan tuples
+        self.pending_t: list[int] = []  # their log times (ns)
         self.cmds = _Series()
         self.poses = _Series()
         self.markers = _Series()
@@ -159,7 +178,7 @@ class _Collector:
         self.prev_scan_t: int | None = None
         self.gap_episode = 0
         self.episode_names: set[str] = set()
-        self.writer: pq.ParquetWriter | None = None
+        self.writer: pa.ipc.RecordBatchFileWriter | None = None
         self.zero_stamps = 0
 
     # -- matching and writing -------------------------------------------------
@@ -199,9 +218,9 @@ class _Collector:
         if not self.pending:
             return
         opt, rep = self.opt, self.report
-        lt = np.fromiter((p[0] for p in self.pending), dtype=np.int64, count=len(self.pending))
-        scans = [p[1] for p in self.pending]
-        ranges = np.stack([s.ranges for s in scans]).astype(np.float32, copy=False)  # (k, beams)
+        lt = np.array(self.pending_t, dtype=np.int64)
+        scans = self.pending
+        ranges = stack_ranges(scans)  # (k, beams)
         rmax = np.array([s.range_max for s in scans], dtype=np.float64)
         rmin = np.array([s.range_min for s in scans], dtype=np.float64)
         keep = None
@@ -226,9 +245,10 @@ class _Collector:
         if keep is not None:
             lt, ranges, rmax = lt[keep], ranges[keep], rmax[keep]
             scans = [s for s, k in zip(scans, keep, strict=True) if k]
+        last = int(self.pending_t[-1])
         self._write(lt, scans, ranges, rmax)
-        last = int(self.pending[-1][0])
-        self.pending.clear()
+        self.pending = []
+        self.pending_t.clear()
         for series in (self.cmds, self.poses):
             series.trim(last - self.look)
         if opt.episodes == "marker":
@@ -239,7 +259,9 @@ class _Collector:
         opt, rep = self.opt, self.report
         n, beams = ranges.shape
         if self.writer is None:
-            self.writer = pq.ParquetWriter(self.job.part, schema(beams), compression="lz4")
+            # Arrow IPC, not Parquet: writing a 682-float list column to Parquet costs ~20x more
+            # (repetition levels per value), and the part is only read back once, by the engine
+            self.writer = pa.ipc.new_file(self.job.part, schema(beams))
         if n == 0:
             return
         if opt.time_source == "header":
@@ -328,21 +350,35 @@ def _decoders(roles: tuple[str, ...], schema_obj, channel) -> tuple[tuple[str, o
 
 
 def _consume(
-    messages, collector: _Collector, roles, report: FileReport, counter: list[int]
+    messages,
+    collector: _Collector,
+    roles,
+    report: FileReport,
+    counter: list[int],
+    check_order: bool = False,
 ) -> None:
-    """The hot loop: dispatch each message by channel, decode, buffer, flush chunks."""
+    """The hot loop: dispatch each message by channel, decode, buffer, flush chunks.
+
+    With ``check_order`` a message earlier than the one before raises
+    ``_OutOfOrder`` (the caller then rereads the file in log-time order).
+    """
     opt = collector.opt
     handlers: dict[int, tuple] = {}
-    pending = collector.pending
+    pending_t = collector.pending_t
     cmds, poses, markers = collector.cmds, collector.poses, collector.markers
     chunk, look = opt.chunk_rows, collector.look
     beams = opt.beams
+    prev = -1 if check_order else -(2**63)
     for i, (schema_obj, channel, msg) in enumerate(messages):
         h = handlers.get(channel.id)
         if h is None:
             h = handlers[channel.id] = _decoders(roles[channel.topic], schema_obj, channel)
         lt = msg.log_time
-        if pending and len(pending) >= chunk and lt > pending[-1][0] + look:
+        if lt < prev:
+            raise _OutOfOrder
+        if check_order:
+            prev = lt
+        if len(pending_t) >= chunk and lt > pending_t[-1] + look:
             collector.flush()
         for role, fn in h:
             try:
@@ -355,7 +391,8 @@ def _consume(
                             f"scan has {len(scan.ranges)} beams, expected {beams}",
                             where=f"message {i} (log time {lt / 1e9:.9f} s) on {channel.topic}",
                         )
-                    pending.append((lt, scan))
+                    collector.pending.append(scan)
+                    pending_t.append(lt)
                 elif role == CMD:
                     cmds.t.append(lt)
                     cmds.values.append(fn(msg.data))
@@ -402,8 +439,24 @@ def _recovering(stream, report: FileReport, f, size: int, counter: list[int]):
         )
 
 
-def _messages(f, size: int, opt: McapOptions, roles, report: FileReport, counter: list[int]):
-    """Pick the reader: indexed (log-time order), streaming (unindexed), or recovering (damaged)."""
+def _chunks_in_order(summary) -> bool:
+    """Whether the chunks, in file order, cover successive log-time ranges (the usual case)."""
+    chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    return all(
+        b.message_start_time >= a.message_end_time for a, b in zip(chunks, chunks[1:], strict=False)
+    )
+
+
+def _messages(
+    f, size: int, opt: McapOptions, roles, report: FileReport, counter: list[int], sort: bool
+):
+    """Pick the reader: indexed, streaming (unindexed), or recovering (damaged).
+
+    Returns the message iterator and whether its order must be checked. An
+    indexed file whose chunks follow each other in time is read in file order,
+    which spares the reader's log-time heap (half its time); ``sort`` forces
+    the heap (after a file turned out to be out of order inside a chunk).
+    """
     try:
         reader = SeekingReader(f)
     except McapError as exc:
@@ -420,16 +473,17 @@ def _messages(f, size: int, opt: McapOptions, roles, report: FileReport, counter
             ) from None
         f.seek(0)
         stream = NonSeekingReader(f).iter_messages(topics=list(roles), log_time_order=False)
-        return _recovering(stream, report, f, size, counter)
+        return _recovering(stream, report, f, size, counter), False
     if summary is not None and summary.chunk_indexes:
         _check_topics({c.topic for c in summary.channels.values()}, opt)
-        return reader.iter_messages(topics=list(roles), log_time_order=True)
+        fast = not sort and _chunks_in_order(summary)
+        return reader.iter_messages(topics=list(roles), log_time_order=not fast), fast
     # unindexed file: stream it in file order rather than sorting it all in memory
     f.seek(0)
-    return NonSeekingReader(f).iter_messages(topics=list(roles), log_time_order=False)
+    return NonSeekingReader(f).iter_messages(topics=list(roles), log_time_order=False), False
 
 
-def _read(job: McapJob, report: FileReport) -> None:
+def _read(job: McapJob, report: FileReport, sort: bool = False) -> None:
     opt = job.options
     size = os.path.getsize(job.path)
     if size == 0:
@@ -438,9 +492,9 @@ def _read(job: McapJob, report: FileReport) -> None:
     collector = _Collector(job, report)
     counter = [0]
     with open(job.path, "rb") as f:
-        messages = _messages(f, size, opt, roles, report, counter)
+        messages, check_order = _messages(f, size, opt, roles, report, counter, sort)
         try:
-            _consume(messages, collector, roles, report, counter)
+            _consume(messages, collector, roles, report, counter, check_order)
             collector.flush()
         except _CORRUPT as exc:
             raise _Problem(
@@ -465,7 +519,7 @@ def _read(job: McapJob, report: FileReport) -> None:
 
 
 def read_mcap_file(job: McapJob) -> FileReport:
-    """Read one MCAP file into the Parquet part ``job.part``.
+    """Read one MCAP file into the Arrow IPC part ``job.part``.
 
     Returns a ``FileReport``; a data problem (corrupt file, missing topic,
     wrong beam count, ...) is reported in its ``error``/``where`` fields and
@@ -473,7 +527,11 @@ def read_mcap_file(job: McapJob) -> FileReport:
     """
     report = FileReport(source=job.path)
     try:
-        _read(job, report)
+        try:
+            _read(job, report)
+        except _OutOfOrder:
+            report = FileReport(source=job.path)
+            _read(job, report, sort=True)
     except _Problem as p:
         report.error, report.where, report.part = p.message, p.where, None
         with contextlib.suppress(FileNotFoundError):

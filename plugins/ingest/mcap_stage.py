@@ -3,7 +3,9 @@
 Per-file reading is ``mcap_reader.read_mcap_file`` run through ``ctx.map``
 (a process pool in real runs); this module resolves the files, turns each
 file's report into errors, warnings and metrics, and returns a lazy scan over
-the Parquet parts the workers wrote.
+the parts the workers wrote. The parts are Arrow IPC files, not Parquet: they
+are written once and read once (by the engine, streaming them into its
+Parquet cache), and IPC writes the 682-float ranges column ~20x faster.
 """
 
 from __future__ import annotations
@@ -89,7 +91,7 @@ class IngestMcapParams(Params):
         "with the streaming reader, warned) instead of skipping it.",
     )
     chunk_rows: int = Field(
-        4096, gt=0, description="Scans per Parquet row group; bounds each worker's memory."
+        4096, gt=0, description="Scans buffered before a write; bounds each worker's memory."
     )
 
     @model_validator(mode="after")
@@ -156,7 +158,7 @@ def ingest_mcap(inputs: dict[str, Table], params: IngestMcapParams, ctx: StageCo
     scratch = Path(ctx.scratch_dir)
     scratch.mkdir(parents=True, exist_ok=True)
     jobs = [
-        McapJob(str(f), stem, str(scratch / f"mcap-{i:06d}.parquet"), options)
+        McapJob(str(f), stem, str(scratch / f"mcap-{i:06d}.arrow"), options)
         for i, (f, stem) in enumerate(zip(files, episode_stems(files), strict=True))
     ]
     reports = ctx.map(read_mcap_file, jobs, desc="ingest.mcap")
@@ -187,7 +189,7 @@ def ingest_mcap(inputs: dict[str, Table], params: IngestMcapParams, ctx: StageCo
     parts = [r.part for r in read if r.part]
     beams = read[0].beams
     meta = {"kind": "ingest.scans", "beams": beams, "topics": params.topics.model_dump()}
-    return Table(pl.scan_parquet(parts), meta=meta)
+    return Table(pl.scan_ipc(parts), meta=meta)
 
 
 def _check_beams(reports: list[FileReport], expected: int | None) -> None:

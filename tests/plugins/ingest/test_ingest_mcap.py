@@ -13,6 +13,7 @@ import pytest
 from pydantic import ValidationError
 
 from pipeline import DataError, SimpleContext, Table
+from plugins.ingest import mcap_reader
 from plugins.ingest.mcap_stage import IngestMcapParams, ingest_mcap
 
 DATA = Path(__file__).parents[2] / "data" / "ingest"
@@ -228,3 +229,38 @@ def test_per_file_work_runs_in_a_process_pool(tmp_path, bags):
     table = ingest_mcap({}, IngestMcapParams(path=str(tmp_path / "p*.mcap")), ctx)
     df = table.df.collect()
     assert df.height == 12 and df["episode"].unique().sort().to_list() == ["p0", "p1", "p2"]
+
+
+def test_messages_out_of_log_time_order_are_read_sorted(tmp_path, bags, monkeypatch):
+    # the same log written with scans and commands in a shuffled order inside one chunk
+    ordered = bags.raw(tmp_path / "ordered.mcap", n=8)
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    with open(ordered, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        messages = list(reader.iter_messages())
+    order = np.random.default_rng(5).permutation(len(messages))
+    with open(tmp_path / "shuffled.mcap", "wb") as out:
+        w = Writer(out)
+        w.start(profile="ros2", library="tests")
+        for schema in summary.schemas.values():
+            w.register_schema(schema.name, schema.encoding, schema.data)
+        for ch in summary.channels.values():
+            w.register_channel(ch.topic, ch.message_encoding, ch.schema_id)
+        for i in order:
+            _, ch, m = messages[i]
+            w.add_message(ch.id, log_time=m.log_time, data=m.data, publish_time=m.publish_time)
+        w.finish()
+    a, _ = run(tmp_path, path=str(ordered), topics={"pose": None})
+    calls = []
+    read = mcap_reader._read
+    monkeypatch.setattr(
+        mcap_reader,
+        "_read",
+        lambda job, rep, sort=False: calls.append(sort) or read(job, rep, sort),
+    )
+    b, _ = run(tmp_path, path=str(tmp_path / "shuffled.mcap"), topics={"pose": None})
+    assert a.drop("source").equals(b.drop("source").with_columns(episode=pl.lit("ordered")))
+    assert calls == [False, True]  # read in file order, found out of order, reread sorted
