@@ -124,24 +124,29 @@ def _best_pair(
     """
     best = (-1, -1)
     best_d = np.inf
-    for i_r in rights:
-        for i_l in lefts[lefts > i_r]:
-            ex, ey = px[i_l] - px[i_r], py[i_l] - py[i_r]
-            width = np.hypot(ex, ey)
+    # jamb coordinates as Python floats (the same IEEE arithmetic, without numpy scalar overhead)
+    lefts_list = lefts.tolist()
+    for i_r in rights.tolist():
+        xr, yr = float(px[i_r]), float(py[i_r])
+        for i_l in lefts_list:
+            if i_l <= i_r:
+                continue
+            xl, yl = float(px[i_l]), float(py[i_l])
+            ex, ey = xl - xr, yl - yr
+            width = float(np.hypot(ex, ey))
             if not (min_width <= width <= max_width):
                 continue
             # signed distance of the robot (origin) from the line R -> L: > 0 on the approach side
-            if (ex * -py[i_r] - ey * -px[i_r]) / width <= 0.0:
+            if (ex * -yr - ey * -xr) / width <= 0.0:
                 continue
             between = slice(i_r + 1, i_l)
             m = valid[between]
-            side = (ex * (py[between][m] - py[i_r]) - ey * (px[between][m] - px[i_r])) / width
-            if np.any(side > -beyond):
+            side = (ex * (py[between][m] - yr) - ey * (px[between][m] - xr)) / width
+            if (side > -beyond).any():
                 continue
-            cx, cy = 0.5 * (px[i_r] + px[i_l]), 0.5 * (py[i_r] + py[i_l])
-            dist = np.hypot(cx, cy)
+            dist = np.hypot(0.5 * (xr + xl), 0.5 * (yr + yl))
             if dist < best_d:
-                best, best_d = (int(i_r), int(i_l)), dist
+                best, best_d = (i_r, i_l), dist
     return best
 
 
@@ -231,8 +236,13 @@ def detect_doors(
     if not (0 < min_width <= max_width):
         raise ValueError(f"need 0 < min_width <= max_width. Got {min_width}, {max_width}")
     n, n_beams = r.shape
-    valid = (r <= range_max) & (r >= range_min) & (r > 0)  # NaN and inf compare False
     cos_a, sin_a = _beam_directions(float(angle_min), float(angle_increment), n_beams)
+    if single:
+        # the closed loop's path (one scan per tick): the same arithmetic with scalars
+        return _detect_one(
+            r[0], range_max, range_min, cos_a, sin_a, jump, min_width, max_width, fit_beams, beyond
+        )
+    valid = (r <= range_max) & (r >= range_min) & (r > 0)  # NaN and inf compare False
     rz = np.where(valid, r, 0.0)
     px, py = rz * cos_a, rz * sin_a  # (n, B)
 
@@ -284,8 +294,6 @@ def detect_doors(
         out["beta"][hit] = wrap_angle(centre_bearing - normal_bearing)
         out["d1"][hit] = np.hypot(left[:, 0], left[:, 1])
         out["d2"][hit] = np.hypot(right[:, 0], right[:, 1])
-    if single:
-        return {k: v[0] for k, v in out.items()}
     return out
 
 
@@ -355,4 +363,144 @@ def _refine_jambs(
     n_beams = r.shape[1]
     right = on_line(raw_r, np.minimum(id_r + 1, n_beams - 1))
     left = on_line(raw_l, np.maximum(id_l - 1, 0))
+    return right, left
+
+
+# Single-scan path. A closed loop calls detect_doors once per tick, where numpy's per-call
+# overhead on (1, n_beams) and (1, 2*fit_beams) arrays cost ~10x the arithmetic. The functions
+# below do the same operations, in the same order, on Python floats (IEEE double, as numpy's
+# float64: +, -, *, / and comparisons give the same bits), keep numpy's ufuncs for the
+# transcendental functions and its pairwise sums for the line fit, so their results are
+# bit for bit those of the batch path (tests/plugins/laser/test_door_detection.py checks it).
+
+
+def _detect_one(
+    r: np.ndarray,
+    range_max: float,
+    range_min: float,
+    cos_a: np.ndarray,
+    sin_a: np.ndarray,
+    jump: float,
+    min_width: float,
+    max_width: float,
+    fit_beams: int,
+    beyond: float,
+) -> dict[str, np.ndarray]:
+    """:func:`detect_doors` for one scan ``r`` (n_beams,): the same dict of 0-d results."""
+    valid = (r <= range_max) & (r >= range_min) & (r > 0)
+    rz = np.where(valid, r, 0.0)
+    px, py = rz * cos_a, rz * sin_a
+    rr = np.where(valid, r, 1e9)
+    step = rr[1:] - rr[:-1]
+    rights = np.flatnonzero(valid[:-1] & (step > jump))
+    lefts = np.flatnonzero(valid[1:] & (-step > jump)) + 1
+    i_r = i_l = -1
+    if rights.size and lefts.size:
+        i_r, i_l = _best_pair(px, py, valid, rights, lefts, min_width, max_width, beyond)
+    nan = np.float64(np.nan)
+    out = {
+        "detected": np.bool_(i_r >= 0),
+        "d": nan,
+        "alpha": nan,
+        "beta": nan,
+        "d1": nan,
+        "d2": nan,
+        "id1": np.int64(i_l),
+        "id2": np.int64(i_r),
+    }
+    if i_r < 0:
+        return out
+    smooth = valid[:-1] & valid[1:] & (np.abs(step) <= jump)  # (B-1,)
+    (rx, ry), (lx, ly) = _refine_one(r, smooth, px, py, cos_a, sin_a, i_r, i_l, fit_beams)
+    cx, cy = 0.5 * (rx + lx), 0.5 * (ry + ly)
+    ex, ey = lx - rx, ly - ry
+    normal_bearing = np.arctan2(-ex, ey)
+    centre_bearing = np.arctan2(cy, cx)
+    out["d"] = np.hypot(cx, cy)
+    out["alpha"] = -centre_bearing
+    out["beta"] = wrap_angle(centre_bearing - normal_bearing)[()]
+    out["d1"] = np.hypot(lx, ly)
+    out["d2"] = np.hypot(rx, ry)
+    return out
+
+
+def _run_length(cont: list[bool], count: int) -> int:
+    """Beams in a wall window: the jamb plus the leading run of ``True`` in ``cont``, at most ``count``."""
+    try:
+        run = cont.index(False)
+    except ValueError:
+        run = len(cont)
+    return min(1 + run, count)
+
+
+@functools.lru_cache(maxsize=8)
+def _window_offsets(fit_beams: int) -> tuple[np.ndarray, np.ndarray]:
+    """Beam offsets of the right (going clockwise) and left wall windows, and a 0/1 template."""
+    steps = np.arange(fit_beams)
+    return np.concatenate([-steps, steps]), np.zeros(2 * fit_beams)
+
+
+def _refine_one(
+    r: np.ndarray,
+    smooth: np.ndarray,
+    px: np.ndarray,
+    py: np.ndarray,
+    cos_a: np.ndarray,
+    sin_a: np.ndarray,
+    i_r: int,
+    i_l: int,
+    fit_beams: int,
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """:func:`_refine_jambs` for one scan: the right and left jamb points ``(x, y)``."""
+    n_beams = r.size
+    # the wall windows of _wall_windows: from each jamb (a valid beam) outwards while the next
+    # beam is valid and within ``jump``; cont[i] says beams i and i+1 are such neighbours
+    n_r = _run_length(smooth[max(i_r - fit_beams, 0) : i_r].tolist()[::-1], fit_beams)
+    n_l = _run_length(smooth[i_l : i_l + fit_beams].tolist(), fit_beams)
+    offsets, zeros = _window_offsets(fit_beams)
+    base = np.full(2 * fit_beams, i_r)
+    base[fit_beams:] = i_l
+    idx = np.clip(base + offsets, 0, n_beams - 1)  # (2F,) as in _wall_windows
+    w = zeros.copy()
+    w[:n_r] = 1.0
+    w[fit_beams : fit_beams + n_l] = 1.0
+    qx, qy = px[idx], py[idx]
+    cnt = w.sum()
+    mx = (w * qx).sum() / cnt
+    my = (w * qy).sum() / cnt
+    dx, dy = qx - mx, qy - my
+    sxx = (w * dx**2).sum()
+    syy = (w * dy**2).sum()
+    sxy = (w * dx * dy).sum()
+    raw_r = (float(px[i_r]), float(py[i_r]))
+    raw_l = (float(px[i_l]), float(py[i_l]))
+    weak = n_r < 2 or n_l < 2
+    if weak:  # too few wall points for a trustworthy line: the jamb chord
+        phi = np.arctan2(raw_l[1] - raw_r[1], raw_l[0] - raw_r[0])
+        mx, my = 0.5 * (raw_r[0] + raw_l[0]), 0.5 * (raw_r[1] + raw_l[1])
+    else:
+        phi = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+    ux, uy, mx, my = float(np.cos(phi)), float(np.sin(phi)), float(mx), float(my)
+
+    def on_line(jamb: tuple[float, float], next_beam: int) -> tuple[float, float]:
+        t_hit = (jamb[0] - mx) * ux + (jamb[1] - my) * uy
+        hit = (mx + t_hit * ux, my + t_hit * uy)
+        if weak:
+            return hit
+        bx, by = float(cos_a[next_beam]), float(sin_a[next_beam])
+        nxl, nyl = -uy, ux
+        denom = bx * nxl + by * nyl
+        if abs(denom) < 1e-9:
+            return hit
+        s = (mx * nxl + my * nyl) / denom
+        if not s > 0:
+            return hit
+        cross = (s * bx, s * by)
+        t_cross = (cross[0] - mx) * ux + (cross[1] - my) * uy
+        if not abs(t_cross - t_hit) < 0.2:
+            return hit
+        return (0.5 * (hit[0] + cross[0]), 0.5 * (hit[1] + cross[1]))
+
+    right = on_line(raw_r, min(i_r + 1, n_beams - 1))
+    left = on_line(raw_l, max(i_l - 1, 0))
     return right, left

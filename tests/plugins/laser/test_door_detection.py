@@ -96,3 +96,32 @@ def test_bad_shapes_and_widths_are_rejected():
             min_width=2.0,
             max_width=1.0,
         )
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{}, {"fit_beams": 2, "range_min": 0.02}, {"jump": 0.15, "beyond": 0.3, "max_width": 3.0}],
+)
+def test_single_scan_path_gives_the_batch_results_bit_for_bit(kwargs):
+    # the closed loop calls detect_doors per scan, door.features on batches: same bits
+    rng = np.random.default_rng(11)
+    scans = []
+    for name in ("door", "two_doors"):
+        world = load_world(name)
+        for region in ("A", "B"):
+            for p in world.regions[region].sample(rng, 40):
+                scans.append(scan(world.segments, p, SPEC, rng))
+        for _ in range(60):  # anywhere, any heading: doors passed, walls only, nothing at all
+            p = (rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-np.pi, np.pi))
+            scans.append(scan(world.segments, p, SPEC, rng))
+    ranges = np.stack(scans)
+    ranges[0, 100:110] = np.nan
+    ranges[1, 300] = -1.0
+    batch = detect_doors(ranges, SPEC.angle_min, SPEC.angle_increment, SPEC.range_max, **kwargs)
+    assert 0.3 < batch["detected"].mean() < 1.0
+    for i, r in enumerate(ranges):
+        one = detect_doors(r, SPEC.angle_min, SPEC.angle_increment, SPEC.range_max, **kwargs)
+        assert one.keys() == batch.keys()
+        for key, value in one.items():
+            assert value.shape == () and value.dtype == batch[key].dtype
+            assert np.array_equal(value, batch[key][i], equal_nan=True), (i, key)
