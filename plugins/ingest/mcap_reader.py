@@ -21,13 +21,11 @@ from __future__ import annotations
 
 import contextlib
 import os
-import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, SeekingReader
 
 from plugins.ingest import align
@@ -423,14 +421,35 @@ def _check_topics(topics_in_file: set[str], opt: McapOptions) -> None:
         )
 
 
-_CORRUPT = (McapError, EOFError, struct.error, ValueError, OSError)
+class _ReaderFailure(Exception):
+    """The mcap library failed on the file's bytes; ``__cause__`` is its exception."""
+
+
+def _guarded(stream):
+    """Yield the reader's messages, turning any exception it raises into ``_ReaderFailure``.
+
+    On damaged input the library raises many types (McapError, EndOfFile,
+    struct.error, zstd/lz4 errors, KeyError for a record naming an unknown
+    channel, ...); catching them here, around the reader only, keeps errors of
+    our own code from being mistaken for damage.
+    """
+    it = iter(stream)
+    while True:
+        try:
+            item = next(it)
+        except StopIteration:
+            return
+        except Exception as exc:
+            raise _ReaderFailure(f"{type(exc).__name__}: {exc}") from exc
+        yield item
 
 
 def _recovering(stream, report: FileReport, f, size: int, counter: list[int]):
     """Yield from the streaming reader until the file's damage, then note where it stopped."""
     try:
-        yield from stream
-    except _CORRUPT as exc:
+        yield from _guarded(stream)
+    except _ReaderFailure as exc:
+        exc = exc.__cause__
         report.partial = True
         report.notes.append(
             f"{report.source}: truncated or corrupt at or before byte offset {f.tell()} of {size} "
@@ -458,9 +477,12 @@ def _messages(
     the heap (after a file turned out to be out of order inside a chunk).
     """
     try:
-        reader = SeekingReader(f)
-    except McapError as exc:
-        raise _Problem(f"not an MCAP file ({exc})", where="byte offset 0") from None
+        # chunk CRCs checked: a flipped byte in a chunk is an error, not a silently wrong range
+        reader = SeekingReader(f, validate_crcs=True)
+    except Exception as exc:  # bad magic, or too short to hold one
+        raise _Problem(
+            f"not an MCAP file ({type(exc).__name__}: {exc})", where="byte offset 0"
+        ) from None
     try:
         summary = reader.get_summary()
     except Exception as exc:  # mcap raises several types here (McapError, EndOfFile, struct.error)
@@ -472,15 +494,20 @@ def _messages(
                 where=f"end of file (byte offset {size})",
             ) from None
         f.seek(0)
-        stream = NonSeekingReader(f).iter_messages(topics=list(roles), log_time_order=False)
+        stream = NonSeekingReader(f, validate_crcs=True).iter_messages(
+            topics=list(roles), log_time_order=False
+        )
         return _recovering(stream, report, f, size, counter), False
     if summary is not None and summary.chunk_indexes:
         _check_topics({c.topic for c in summary.channels.values()}, opt)
         fast = not sort and _chunks_in_order(summary)
-        return reader.iter_messages(topics=list(roles), log_time_order=not fast), fast
+        return _guarded(reader.iter_messages(topics=list(roles), log_time_order=not fast)), fast
     # unindexed file: stream it in file order rather than sorting it all in memory
     f.seek(0)
-    return NonSeekingReader(f).iter_messages(topics=list(roles), log_time_order=False), False
+    stream = NonSeekingReader(f, validate_crcs=True).iter_messages(
+        topics=list(roles), log_time_order=False
+    )
+    return _guarded(stream), False
 
 
 def _read(job: McapJob, report: FileReport, sort: bool = False) -> None:
@@ -496,10 +523,10 @@ def _read(job: McapJob, report: FileReport, sort: bool = False) -> None:
         try:
             _consume(messages, collector, roles, report, counter, check_order)
             collector.flush()
-        except _CORRUPT as exc:
+        except _ReaderFailure as exc:
             raise _Problem(
-                f"corrupt MCAP data ({type(exc).__name__}: {exc})",
-                where=f"after message {counter[0]} (byte offset {f.tell()})",
+                f"corrupt MCAP data ({exc})",
+                where=f"after message {counter[0]} (read up to byte offset {f.tell()})",
             ) from None
         finally:
             collector.close()
