@@ -112,6 +112,7 @@ def _print_summary(summary: dict[str, Any]) -> None:
 def stages(
     name: Annotated[str | None, typer.Argument(help="Show one stage type.")] = None,
     as_json: Annotated[bool, typer.Option("--json")] = False,
+    markdown: Annotated[bool, typer.Option("--markdown", help="Print the reference as Markdown.")] = False,
 ) -> None:
     """Every registered stage type: params with types, defaults and docs, and its plugin."""
     try:
@@ -119,11 +120,14 @@ def stages(
     except PipeError as exc:
         _fail(exc)
         return
-    from pipeline.docs import describe_stage
+    from pipeline.docs import describe_stage, stages_markdown
 
     selected = [registry[name]] if name in registry else sorted(registry.values(), key=lambda s: s.name)
     if name and name not in registry:
         _fail(ConfigError(f"unknown stage type {name!r}"))
+    if markdown:
+        print(stages_markdown(selected))
+        return
     docs = [describe_stage(s) for s in selected]
     if as_json:
         print(json.dumps(docs, indent=1, default=str))

@@ -1,0 +1,64 @@
+"""The README's tutorial and commands are true: its plugin code runs, its config runs."""
+
+from __future__ import annotations
+
+import re
+import shutil
+from pathlib import Path
+
+import polars as pl
+
+from pipeline.config import load_pipeline
+from pipeline.plugins import PluginManager
+from pipeline.runner import Runner
+
+ROOT = Path(__file__).resolve().parents[2]
+README = (ROOT / "README.md").read_text()
+
+
+def block_after(marker: str) -> str:
+    match = re.search(re.escape(marker) + r"\s*```\w*\n(.*?)```", README, re.S)
+    assert match, f"README has no code block after {marker!r}"
+    return match.group(1)
+
+
+def test_tutorial_files_are_the_readme_blocks():
+    assert block_after("<!-- tutorial: smooth_plugin.py -->") == (ROOT / "docs/tutorial/smooth_plugin.py").read_text()
+    assert block_after("<!-- tutorial: smoothed.yaml -->") == (ROOT / "docs/tutorial/smoothed.yaml").read_text()
+
+
+def test_tutorial_pipeline_runs(tmp_path):
+    project = tmp_path / "project"
+    project.mkdir()
+    (project / "pyproject.toml").touch()
+    for name in ("smooth_plugin.py", "smoothed.yaml"):
+        shutil.copy(ROOT / "docs/tutorial" / name, project / name)
+    pm = PluginManager(load_entry_points=False)
+    pipeline = load_pipeline(project / "smoothed.yaml", pm)
+    summary = Runner(pipeline, pm).run()
+    assert [s["status"] for s in summary["stages"]] == ["run"] * 4
+    runner = Runner(pipeline, pm)
+    key = {p.stage_id: p.key for p in runner.plan()}["smooth_d"]
+    df = runner.cache.load(key, "out").df
+    assert "d_smooth" in df.columns
+    first = df.filter(pl.col("episode") == df["episode"][0])
+    d = first["d"][:4]
+    assert d.null_count() == 0  # the robot sees the door from its start
+    assert abs(first["d_smooth"][3] - d.mean()) < 1e-12
+    assert first["d_smooth"][0] == d[0]
+
+
+def test_readme_commands_match_ci():
+    ci = (ROOT / ".ci" / "run").read_text()
+    install = re.search(r'^pip install -e "\.\[test\]"$', ci, re.M)
+    assert install and 'pip install -e ".[test]"' in README
+    assert "python -m pytest -q" in ci and "python -m pytest -q" in README
+    assert "pipe run configs/door_simplified.yaml" in README
+
+
+def test_stage_reference_is_current():
+    from pipeline.docs import stages_markdown
+
+    current = stages_markdown(list(PluginManager(load_entry_points=False).stages.values()))
+    assert (ROOT / "docs" / "stages.md").read_text().strip() == current.strip(), (
+        "docs/stages.md is stale: regenerate it with `pipe stages --markdown > docs/stages.md`")
