@@ -21,14 +21,16 @@ class LaserSpec:
     """Beam geometry and noise of the scanner."""
 
     n_beams: int = 682
-    angle_increment: float = 2.0 * np.pi / 1024.0
+    # LaserScan carries its angles as float32: the beams are where the published values put
+    # them, so a controller and a reader of the log compute identical features from a scan
+    angle_increment: float = float(np.float32(2.0 * np.pi / 1024.0))
     range_min: float = 0.02
     range_max: float = 4.0
     noise: float = 0.01  # Gaussian range noise sigma (m)
 
     @property
     def angle_min(self) -> float:
-        return -0.5 * (self.n_beams - 1) * self.angle_increment
+        return float(np.float32(-0.5 * (self.n_beams - 1) * self.angle_increment))
 
     @property
     def angle_max(self) -> float:
