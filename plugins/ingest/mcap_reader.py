@@ -176,6 +176,7 @@ class _Collector:
         self.prev_scan_t: int | None = None
         self.gap_episode = 0
         self.episode_names: set[str] = set()
+        self.handlers: dict[int, tuple] = {}  # channel id -> ((role, decode function), ...)
         self.writer: pa.ipc.RecordBatchFileWriter | None = None
         self.zero_stamps = 0
 
@@ -361,7 +362,7 @@ def _consume(
     ``_OutOfOrder`` (the caller then rereads the file in log-time order).
     """
     opt = collector.opt
-    handlers: dict[int, tuple] = {}
+    handlers = collector.handlers
     pending_t = collector.pending_t
     cmds, poses, markers = collector.cmds, collector.poses, collector.markers
     chunk, look = opt.chunk_rows, collector.look
@@ -538,6 +539,14 @@ def _read(job: McapJob, report: FileReport, sort: bool = False) -> None:
             f"no messages on the cmd topic {opt.cmd_topic!r}; set topics.cmd to null to read scans only"
         )
     report.episodes = len(collector.episode_names)
+    if report.beams_no_return and any(
+        fn is decode_scan_json for h in collector.handlers.values() for _, fn in h
+    ):
+        report.notes.append(
+            f"{job.path}: {opt.scan_topic} is JSON-encoded, and JSON cannot carry NaN or inf: "
+            f"its {report.beams_no_return} non-finite ranges come from NaN/Infinity tokens or "
+            "nulls (read as NaN), so no-return beams may not be told from invalid ones"
+        )
     if collector.zero_stamps:
         report.notes.append(
             f"{job.path}: {collector.zero_stamps} scans have a zero header stamp; used their log time"

@@ -264,3 +264,21 @@ def test_messages_out_of_log_time_order_are_read_sorted(tmp_path, bags, monkeypa
     b, _ = run(tmp_path, path=str(tmp_path / "shuffled.mcap"), topics={"pose": None})
     assert a.drop("source").equals(b.drop("source").with_columns(episode=pl.lit("ordered")))
     assert calls == [False, True]  # read in file order, found out of order, reread sorted
+
+
+def test_json_scans_with_no_returns_say_that_json_cannot_carry_them(tmp_path, bags, monkeypatch):
+    from tests.plugins.ingest import conftest
+
+    real = conftest.ranges_of
+
+    def with_gaps(k, beams=682):
+        r = real(k, beams).copy()
+        r[:3] = np.inf  # written as null by the JSON writer
+        return r
+
+    monkeypatch.setattr(conftest, "ranges_of", with_gaps)
+    path = conftest.write_raw(tmp_path / "json_nr.mcap", n=3, json_scans=True)
+    df, ctx = run(tmp_path, path=str(path), topics={"pose": None})
+    assert np.isnan(df["ranges"].to_numpy()[:, :3]).all()  # null -> NaN, not a made-up range
+    assert ctx.metrics["beams_no_return"] == 9
+    assert any("JSON cannot carry NaN or inf" in w for w in ctx.warnings)
