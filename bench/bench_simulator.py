@@ -6,8 +6,10 @@ Prints, for 23 region-A episodes of the hard-wired controller (the paper's
 training set), the wall time with MCAP logging on and off, episodes/s and
 scans/s, the share of the time spent in ray casting and door detection, the
 speed-up of the vectorised ray caster over a per-beam Python loop (the
-baseline, measured in the same run on a subset of beams), and the scaling
-with 1 vs 2 worker processes (concurrent.futures).
+baseline, measured in the same run on a subset of beams), the cost of
+writing the 23 MCAP logs with our CDR encoder against mcap-ros2-support's
+dict encoder (the baseline, same logs, same run), and the scaling with 1 vs
+2 worker processes (concurrent.futures).
 """
 
 from __future__ import annotations
@@ -25,8 +27,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from plugins.laser.door import detect_doors  # noqa: E402
-from plugins.scitos.episode import EpisodeSettings  # noqa: E402
+from plugins.scitos.episode import EpisodeSettings, run_episode  # noqa: E402
 from plugins.scitos.laser import LaserSpec, cast_rays, scan  # noqa: E402
+from plugins.scitos.mcap_log import write_episode_mcap, write_episode_mcap_ros2  # noqa: E402
 from plugins.scitos.robot import RobotSpec  # noqa: E402
 from plugins.scitos.simulate import ControllerSpec, plan_jobs, simulate_episode  # noqa: E402
 from plugins.scitos.world import load_world  # noqa: E402
@@ -88,6 +91,41 @@ def main() -> None:
         f"  MCAP logs  : {t_log:.3f} s  {23 / t_log:7.1f} episodes/s  {scans / t_log:8.0f} scans/s"
     )
 
+    print(
+        f"  logging    : {1e3 * (t_log - t_nolog) / 23:.1f} ms per episode "
+        f"({100 * (t_log - t_nolog) / t_log:.0f}% of the run with logs)"
+    )
+
+    # the MCAP writers alone, on the same episode logs (scans kept)
+    jobs = plan_jobs(world, "door", None, "A", 23, 0, spec, laser, robot, settings, None)
+    logs = [
+        run_episode(
+            world,
+            np.array(j.start),
+            spec.build(laser),
+            np.random.default_rng(j.noise_seed),
+            laser,
+            robot,
+            settings,
+        )
+        for j in jobs
+    ]
+    with tempfile.TemporaryDirectory() as tmp:
+
+        def write_all(writer):
+            return [
+                writer(Path(tmp) / f"e{i}.mcap", lg, laser, settings.dt, i)
+                for i, lg in enumerate(logs)
+            ]
+
+        t_ours, _ = best_of(lambda: write_all(write_episode_mcap), repeat)
+        t_ref, _ = best_of(lambda: write_all(write_episode_mcap_ros2), 1)
+    print(
+        f"MCAP writing, 23 episodes: ours (struct/numpy CDR + mcap) {1e3 * t_ours:.0f} ms "
+        f"({1e3 * t_ours / 23:.1f} ms/episode), mcap-ros2-support {1e3 * t_ref:.0f} ms "
+        f"({1e3 * t_ref / 23:.1f} ms/episode) -> {t_ref / t_ours:.1f}x"
+    )
+
     # shares of the per-scan work, measured on the poses the episodes visited
     poses = np.concatenate([r.log.pose for r in results])[:: 4 if args.quick else 1]
     rng = np.random.default_rng(0)
@@ -96,7 +134,14 @@ def main() -> None:
     )
     t_det, _ = best_of(
         lambda: [
-            detect_doors(r, laser.angle_min, laser.angle_increment, laser.range_max) for r in ranges
+            detect_doors(
+                r,
+                laser.angle_min,
+                laser.angle_increment,
+                laser.range_max,
+                range_min=laser.range_min,
+            )
+            for r in ranges
         ],
         repeat,
     )
