@@ -175,7 +175,10 @@ def _read(job: CsvJob, rep: CsvReport) -> None:
         raise _Problem("no data rows (only a header)")
     for old, _new in opt.columns:
         _need(df, old, "renamed")
-    df = df.rename(dict(opt.columns))
+    try:
+        df = df.rename(dict(opt.columns))
+    except pl.exceptions.PolarsError as exc:  # e.g. a rename onto an existing column
+        raise _Problem(f"cannot apply the column renames {dict(opt.columns)}: {exc}") from None
     out: list[pl.Series] = []
     if opt.episode is not None:
         _need(df, opt.episode, "episode")

@@ -30,7 +30,8 @@ def ranges_matrix(df: pl.DataFrame, column: str = "ranges") -> np.ndarray:
         row = int(col.is_null().arg_true()[0])
         raise ValueError(f"column {column!r} is null in row {row}")
     if isinstance(col.dtype, pl.Array):
-        return np.asarray(col.to_numpy(), dtype=np.float32).reshape(df.height, -1)
+        width = col.dtype.size
+        return np.asarray(col.to_numpy(), dtype=np.float32).reshape(df.height, width)
     if not isinstance(col.dtype, pl.List):
         raise ValueError(f"column {column!r} has type {col.dtype}, expected a list of ranges")
     lengths = col.list.len()

@@ -168,10 +168,11 @@ def door_features_stage(
             cols[k][block] = res[k]
     detected = cols["detected"]
     missing = ~detected
-    series = [pl.Series("detected", detected)]
-    for k in FEATURES[:-1]:
+    series = [
         # undetected scans are flagged and left null: no made-up distances or angles
-        series.append(pl.Series(k, cols[k]).scatter(np.flatnonzero(missing), None))
+        pl.Series(k, cols[k]).scatter(np.flatnonzero(missing), None)
+        for k in FEATURES[:-1]
+    ] + [pl.Series("detected", detected)]
     result = df.drop(params.column) if params.drop_ranges else df
     result = result.with_columns(series)
     _report(ctx, df, detected)

@@ -132,3 +132,20 @@ def test_bad_input(region_a):
         )
     with pytest.raises(ValidationError, match="min_width must be <= max_width"):
         DoorFeaturesParams(min_width=2.0, max_width=1.0)
+
+
+def test_an_empty_table_gives_empty_feature_columns():
+    schema = {"episode": pl.String, "ranges": pl.Array(pl.Float32, 682), "angle_min": pl.Float64}
+    schema |= {"angle_increment": pl.Float64, "range_max": pl.Float64}
+    feats, ctx = _features(Table(pl.DataFrame(schema=schema)))
+    assert feats.height == 0 and feats.columns[-8:] == [
+        "d1",
+        "d2",
+        "id1",
+        "id2",
+        "d",
+        "alpha",
+        "beta",
+        "detected",
+    ]
+    assert ctx.metrics["scans"] == 0 and ctx.warnings == []
