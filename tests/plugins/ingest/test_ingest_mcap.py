@@ -85,7 +85,9 @@ def test_latest_and_nearest_command(tmp_path, bags):
     assert latest["v"][0] is None and latest["v"][5] == pytest.approx(0.04)
     assert ctx.metrics["scans_without_cmd"] == 1
     assert any("no command in force" in w for w in ctx.warnings)
-    nearest, _ = run(tmp_path, path=str(path), cmd_match="nearest", cmd_tolerance=0.03)
+    nearest, _ = run(
+        tmp_path, path=str(path), cmd_match="nearest", cmd_tolerance=0.03, chunk_rows=2
+    )
     np.testing.assert_allclose(nearest["v"].to_numpy(), 0.01 * np.arange(10))
     tight, _ = run(tmp_path, path=str(path), cmd_match="nearest", cmd_tolerance=0.01)
     assert tight["v"].null_count() == 10
@@ -282,3 +284,18 @@ def test_json_scans_with_no_returns_say_that_json_cannot_carry_them(tmp_path, ba
     assert np.isnan(df["ranges"].to_numpy()[:, :3]).all()  # null -> NaN, not a made-up range
     assert ctx.metrics["beams_no_return"] == 9
     assert any("JSON cannot carry NaN or inf" in w for w in ctx.warnings)
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        {"cmd_match": "nearest", "cmd_tolerance": 0.03},
+        {"cmd_match": "latest"},
+        {"episodes": "marker", "marker_topic": "/episode_start"},
+    ],
+)
+def test_small_chunks_give_the_same_rows_as_one_chunk(tmp_path, bags, params):
+    folder = bags.rosbags(tmp_path / "rec", n=40, marker_every=7)
+    whole, _ = run(tmp_path, path=str(folder), **params)
+    chunked, _ = run(tmp_path, path=str(folder), chunk_rows=3, **params)
+    assert whole.height == 40 and chunked.equals(whole)
