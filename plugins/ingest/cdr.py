@@ -169,8 +169,22 @@ def _pose_at(payload: bytes, s: dict[str, struct.Struct], off: int, stamp: float
     return Pose2D(stamp, x, y, yaw(qx, qy, qz, qw))
 
 
+_STAMP_LE, _D7_LE = _LE["stamp"], _LE["d7"]
+_atan2 = math.atan2
+
+
 def decode_pose_stamped(payload: bytes) -> Pose2D:
     """Planar pose of a geometry_msgs/msg/PoseStamped (also PoseWithCovarianceStamped)."""
+    if payload[:2] == b"\x00\x01":  # XCDR1 little endian, by far the most common: inlined
+        try:
+            sec, nsec, n = _STAMP_LE.unpack_from(payload, 4)
+            off = 16 + n
+            off += -(off - 4) % 8  # align 8 relative to the body
+            x, y, _z, qx, qy, qz, qw = _D7_LE.unpack_from(payload, off)
+        except struct.error as exc:
+            raise CdrError(f"truncated PoseStamped payload ({len(payload)} bytes): {exc}") from None
+        theta = _atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        return Pose2D(sec + nsec * 1e-9, x, y, theta)
     s, _, max_align = _layout(payload)
     try:
         stamp, off = _header(payload, s)
