@@ -117,9 +117,11 @@ def clearance(segments: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     -------
     np.ndarray, shape (n,)
     """
-    p = np.stack([np.asarray(x, float), np.asarray(y, float)], axis=-1)[:, None, :]  # (n, 1, 2)
-    a, b = segments[None, :, :2], segments[None, :, 2:]  # (1, m, 2)
-    e = b - a
-    t = np.clip(((p - a) * e).sum(-1) / (e * e).sum(-1), 0.0, 1.0)  # (n, m)
-    closest = a + t[..., None] * e
-    return np.sqrt(((p - closest) ** 2).sum(-1)).min(axis=1)
+    x = np.asarray(x, dtype=np.float64)[:, None]  # (n, 1)
+    y = np.asarray(y, dtype=np.float64)[:, None]
+    ax, ay = segments[:, 0], segments[:, 1]  # (m,)
+    ex, ey = segments[:, 2] - ax, segments[:, 3] - ay
+    px, py = x - ax, y - ay  # (n, m)
+    t = np.minimum(np.maximum((px * ex + py * ey) / (ex * ex + ey * ey), 0.0), 1.0)
+    dx, dy = px - t * ex, py - t * ey
+    return np.sqrt((dx * dx + dy * dy).min(axis=1))

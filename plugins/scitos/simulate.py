@@ -14,6 +14,7 @@ which worker ran it.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -28,7 +29,7 @@ from plugins.scitos.laser import LaserSpec
 from plugins.scitos.mcap_log import write_episode_mcap
 from plugins.scitos.metrics import median_ci
 from plugins.scitos.robot import RobotSpec
-from plugins.scitos.world import World, load_world
+from plugins.scitos.world import World, load_world, scenario_path
 
 
 @dataclass(frozen=True)
@@ -130,10 +131,23 @@ def plan_jobs(
     ]
 
 
+def _mtime_ns(scenario: str) -> int:
+    """Modification time of the scenario file, so an edited file is loaded afresh."""
+    return scenario_path(scenario).stat().st_mtime_ns
+
+
+@functools.lru_cache(maxsize=8)
+def _cached_world(
+    scenario: str, door_width: float | tuple[float, ...] | None, mtime_ns: int
+) -> World:
+    """:func:`load_world` once per process and scenario file version (parsing YAML costs ~3 ms,
+    as much as simulating 10 ticks); callers never modify a World."""
+    return load_world(scenario, list(door_width) if isinstance(door_width, tuple) else door_width)
+
+
 def simulate_episode(job: EpisodeJob) -> EpisodeResult:
     """Run one episode (and write its MCAP log when the job names a path)."""
-    # loading the world and compiling the models take about a millisecond: not worth a cache
-    world = load_world(job.scenario, job.door_width)
+    world = _cached_world(job.scenario, job.door_width, _mtime_ns(job.scenario))
     controller = job.controller.build(job.laser)
     log = run_episode(
         world,
