@@ -11,7 +11,7 @@ same episode always gives the same bytes and the file opens in Foxglove.
 and writes them through the plain ``mcap`` writer, with the full ``ros2msg``
 schemas and ``cdr`` message encoding, so mcap-ros2-support, rosbags and
 Foxglove decode the files. :func:`write_episode_mcap_ros2` writes the same
-records through mcap-ros2-support's dict encoder, about 40x slower; it is
+records through mcap-ros2-support's dict encoder, about 10x slower; it is
 the reference the tests check our bytes against and the benchmark's
 baseline.
 """
