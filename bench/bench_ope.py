@@ -69,8 +69,21 @@ def narx_data(n: int, rng: np.random.Generator) -> tuple[pl.DataFrame, dict]:
     return pl.DataFrame({**cols, "y": y}), reg
 
 
-def run_ours(df: pl.DataFrame, reg: dict, ope: dict) -> tuple[Model, float, float]:
-    ctx = SimpleContext()
+class PoolContext(SimpleContext):
+    """A context whose map runs on the engine's process executor (TSQR chunks in parallel)."""
+
+    def __init__(self, jobs: int):
+        super().__init__()
+        from pipeline.executors import ProcessExecutor
+
+        self.executor = ProcessExecutor(jobs)
+
+    def map(self, fn, items, desc: str = ""):
+        return self.executor.map(fn, items)
+
+
+def run_ours(df: pl.DataFrame, reg: dict, ope: dict, ctx: SimpleContext | None = None) -> tuple[Model, float, float]:
+    ctx = ctx or SimpleContext()
     t0 = time.perf_counter()
     regs = run_regressors({"data": Table(df)}, RegressorsParams(**reg), ctx)
     t1 = time.perf_counter()
@@ -110,11 +123,11 @@ def run_sysidentpy(df: pl.DataFrame, reg: dict, **kw) -> tuple[list[str], np.nda
     return terms, model.theta.ravel(), elapsed
 
 
-def compare(label: str, df, reg, ope: dict, sid: dict, repeat: int) -> dict:
+def compare(label: str, df, reg, ope: dict, sid: dict, repeat: int, ctx=None) -> dict:
     ours_t, ope_t, sid_t = [], [], []
     static = not reg.get("output_lags", 0) and reg.get("input_lags", 0) == 0
     for _ in range(repeat):
-        m, t, t_ope = run_ours(df.slice(1) if static else df, reg, ope)
+        m, t, t_ope = run_ours(df.slice(1) if static else df, reg, ope, ctx)
         ours_t.append(t)
         ope_t.append(t_ope)
         terms, theta, ts = run_sysidentpy(df, reg, **sid)
@@ -167,6 +180,12 @@ def main() -> None:
         compare(f"narx {n_narx}, aic over 30", narx, narx_reg, {"criterion": "aic", "max_terms": 30},
                 {"order_selection": True, "n_info_values": 30, "info_criteria": "aic"}, repeat),
     ]  # fmt: skip
+    pool = PoolContext(2)
+    pool.map(abs, [1, 2])  # start the workers outside the timing
+    rows.append(compare(f"narx {n_narx}, 15 terms, 2 procs", narx, narx_reg,
+                        {"criterion": "n_terms", "n_terms": 15, "chunk_rows": (n_narx + 1) // 2},
+                        {"order_selection": False, "n_terms": 15}, repeat, ctx=pool))  # fmt: skip
+    pool.executor.close()
     fixed = [r["ratio"] for r in rows if "terms" in r["case"].split(",")[1]]
     crit = [r["ratio"] for r in rows if "aic" in r["case"]]
     print(f"fixed term count: ratio {min(fixed):.1f}x..{max(fixed):.1f}x (target 10x)")

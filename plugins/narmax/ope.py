@@ -43,29 +43,34 @@ STOPPING_RULES = ("err_tol", "n_terms", *CRITERIA)
 PRUNING = ("none", "backward")
 
 
+BATCH_CHUNKS = 8  # chunks converted to numpy and sent to the executor at a time
+
+
 @dataclass(frozen=True)
 class Chunk:
-    """Rows ``offset .. offset + height`` of the candidate table, as a picklable work item."""
+    """Rows ``offset .. offset + len(values)`` of ``[X Y]``: a picklable work item."""
 
     offset: int
-    df: pl.DataFrame
-    columns: tuple[str, ...]
-    source: str = "regressor table"
+    values: np.ndarray  # (rows, M + n_outputs) float64
 
 
 def chunk_r_factor(chunk: Chunk) -> np.ndarray:
-    """R factor of one chunk of ``[X Y]`` (module level, so it can run in a process pool)."""
-    a = chunk.df.select(chunk.columns).to_numpy().astype(np.float64, copy=False)
+    """R factor of one chunk (module level and numpy only, so it runs in a forked process pool)."""
+    return chunk_r(chunk.values)
+
+
+def _chunk(df: pl.DataFrame, columns: Sequence[str], offset: int, rows: int, source: str) -> Chunk:
+    a = df.slice(offset, rows).select(columns).to_numpy().astype(np.float64, copy=False)
     bad = ~np.isfinite(a)
     if bad.any():
         row, col = np.argwhere(bad)[0]
         raise DataError(
-            f"column {chunk.columns[col]!r} is {a[row, col]} (NaN, infinite or null); "
+            f"column {columns[col]!r} is {a[row, col]} (NaN, infinite or null); "
             "narmax.regressors drops such rows, other producers must too",
-            source=chunk.source,
-            where=f"row {chunk.offset + row}",
+            source=source,
+            where=f"row {offset + row}",
         )
-    return chunk_r(a)
+    return Chunk(offset, a)
 
 
 def r_factor(
@@ -73,11 +78,24 @@ def r_factor(
     columns: Sequence[str],
     chunk_rows: int,
     map_fn: Callable[[Callable, list], list] | None = None,
+    source: str = "regressor table",
 ) -> np.ndarray:
-    """The R factor of ``df[columns]`` from chunks of ``chunk_rows`` rows (``map_fn`` runs them)."""
-    chunks = [Chunk(o, df.slice(o, chunk_rows), tuple(columns)) for o in range(0, max(df.height, 1), chunk_rows)]
-    rs = (map_fn or (lambda f, xs: [f(x) for x in xs]))(chunk_r_factor, chunks)
-    return combine_r(rs)
+    """The R factor of ``df[columns]`` from chunks of ``chunk_rows`` rows.
+
+    The table is converted to numpy here, ``BATCH_CHUNKS`` chunks at a time
+    (bounded extra memory), and the chunks' QRs run through ``map_fn`` (the
+    stage's ``ctx.map``); workers see only numpy arrays, never polars, which
+    is not safe to use after ``fork``. Each batch's R factors are merged at
+    once, so at most ``BATCH_CHUNKS + 1`` R factors are alive.
+    """
+    run = map_fn or (lambda f, xs: [f(x) for x in xs])
+    columns = list(columns)
+    offsets = list(range(0, max(df.height, 1), chunk_rows))
+    merged: list[np.ndarray] = []
+    for b in range(0, len(offsets), BATCH_CHUNKS):
+        batch = [_chunk(df, columns, o, chunk_rows, source) for o in offsets[b : b + BATCH_CHUNKS]]
+        merged = [combine_r([*merged, *run(chunk_r_factor, batch)])]
+    return merged[0]
 
 
 @dataclass(frozen=True)

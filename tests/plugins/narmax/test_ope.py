@@ -121,3 +121,31 @@ def test_params_are_checked_up_front():
     with pytest.raises(ValueError, match="both inputs and outputs"):
         RegressorsParams(inputs=["y"], output="y")
 
+
+
+class PoolContext(SimpleContext):
+    """SimpleContext whose map runs on the engine's process executor."""
+
+    def map(self, fn, items, desc=""):
+        from pipeline.executors import ProcessExecutor
+
+        ex = ProcessExecutor(2)
+        try:
+            return ex.map(fn, items)
+        finally:
+            ex.close()
+
+
+def test_tsqr_chunks_on_the_process_executor(narx, true_narx, tmp_path):
+    regs = run_regressors({"data": Table(narx)}, RegressorsParams(**NARX), SimpleContext())
+    out = run_ope({"regressors": regs}, OpeParams(criterion="bic", chunk_rows=100), PoolContext())
+    assert set(Model.from_table(out["model"]).terms) == set(true_narx)
+
+
+def test_ope_rejects_nan_naming_the_row(narx):
+    from pipeline import DataError
+
+    regs = run_regressors({"data": Table(narx)}, RegressorsParams(**NARX), SimpleContext())
+    bad = regs.df.with_columns(pl.when(pl.col("k") == 50).then(float("nan")).otherwise(pl.col("u(k-1)")).alias("u(k-1)"))
+    with pytest.raises(DataError, match="row 48: column 'u\\(k-1\\)' is nan"):
+        run_ope({"regressors": regs.with_df(bad)}, OpeParams(), SimpleContext())
