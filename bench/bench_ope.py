@@ -14,6 +14,23 @@ each for a fixed term count and for AIC over 30 terms. Targets (issue 5):
 10x at a fixed term count, 20x with a criterion.
 
     /work/venv/bin/python bench/bench_ope.py [--quick] [--repeat N]
+
+Measured on the shared 2-core machine (loaded by other jobs, so +-50%), full
+run, best of 2; terms identical and in the same order in every case,
+coefficients within 1e-14:
+
+    paper, 15 terms          ours 0.023 s   sysidentpy  0.032 s    1.4x
+    paper, aic over 30       ours 0.021 s   sysidentpy  0.904 s   43.5x
+    narx 20000, 15 terms     ours 0.629 s   sysidentpy  2.243 s    3.6x
+    narx 20000, aic over 30  ours 0.664 s   sysidentpy 59.353 s   89.3x
+
+The criterion target holds (SysIdentPy refits the whole ERR pass for every
+model size: O(n_info^2) passes over the data; ours is one pass). The
+fixed-count target does not: a full R factor costs ``2 N M^2`` flops, a
+k-term FROLS on X costs about ``8 N M k``; with k = 15 of M = 325 that is
+about 5x fewer flops for SysIdentPy, which our BLAS-3 QR wins back only
+partly. The R factor pays for itself once several outputs, criteria or
+pruning passes share it.
 """
 
 from __future__ import annotations

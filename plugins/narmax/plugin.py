@@ -134,7 +134,7 @@ def run_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
     shared.update(criterion=params.criterion, prune=params.prune,
                   **({"err_tol": params.err_tol} if params.criterion == "err_tol" else {}),
                   **({"n_terms_param": params.n_terms} if params.criterion == "n_terms" else {}),
-                  max_terms=params.max_terms)
+                  max_terms=params.max_terms, n_candidates=len(meta["candidates"]))
     model = models_to_table(models, shared)
     path = pl.DataFrame([r for s in selections for r in s.path], schema=PATH_SCHEMA)
     aliases = pl.DataFrame([a for s in selections for a in s.aliases], schema=ALIAS_SCHEMA)
