@@ -26,7 +26,10 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
+from mcap.data_stream import ReadDataStream
 from mcap.reader import NonSeekingReader, SeekingReader
+from mcap.records import Chunk, Message
+from mcap.stream_reader import breakup_chunk
 
 from plugins.ingest import align
 from plugins.ingest.cdr import (
@@ -177,6 +180,7 @@ class _Collector:
         self.gap_episode = 0
         self.episode_names: set[str] = set()
         self.handlers: dict[int, tuple] = {}  # channel id -> ((role, decode function), ...)
+        self.last_lt: int | None = None  # log time of the last message read
         self.writer: pa.ipc.RecordBatchFileWriter | None = None
         self.zero_stamps = 0
 
@@ -301,6 +305,27 @@ class _Collector:
         self.writer.write_table(pa.Table.from_arrays(cols, schema=schema(beams)))
         rep.scans += n
 
+    def drop_unsettled(self) -> None:
+        """After a cut-off read, drop the scans whose command or pose may lie beyond the cut.
+
+        A scan is settled once a message later than it (plus the matching
+        tolerance) has been read: its command and pose, logged no later, were
+        read too. Flushed scans are settled by construction; the pending ones
+        logged at the cut may have lost a command logged at the same time.
+        """
+        if self.last_lt is None or not self.pending:
+            return
+        keep = [k for k, t in enumerate(self.pending_t) if t + self.look < self.last_lt]
+        dropped = len(self.pending) - len(keep)
+        if dropped:
+            self.pending = [self.pending[k] for k in keep]
+            self.pending_t[:] = [self.pending_t[k] for k in keep]
+            self.report.scans_dropped += dropped
+            self.report.notes.append(
+                f"{self.report.source}: dropped the last {dropped} scans read before the cut: "
+                "the command or pose logged with them may have been cut off"
+            )
+
     def close(self) -> None:
         if self.writer is not None:
             self.writer.close()
@@ -368,6 +393,7 @@ def _consume(
     chunk, look = opt.chunk_rows, collector.look
     beams = opt.beams
     prev = -1 if check_order else -(2**63)
+    lt = None
     for i, (schema_obj, channel, msg) in enumerate(messages):
         h = handlers.get(channel.id)
         if h is None:
@@ -407,6 +433,7 @@ def _consume(
                 ) from None
         counter[0] = i + 1
     report.beams = beams
+    collector.last_lt = lt
 
 
 def _check_topics(topics_in_file: set[str], opt: McapOptions) -> None:
@@ -459,6 +486,27 @@ def _recovering(stream, report: FileReport, f, size: int, counter: list[int]):
         )
 
 
+def _file_order_messages(f, summary, topics: list[str]):
+    """Messages of ``topics``, chunk by chunk in file order, one chunk in memory at a time.
+
+    What ``SeekingReader.iter_messages(log_time_order=False)`` promises, but
+    that queues every chunk's messages behind the remaining chunk indexes and
+    so holds the whole file in memory before the first message comes out.
+    Chunks are CRC-checked; chunks that index none of the wanted channels
+    are not read.
+    """
+    wanted = {cid for cid, ch in summary.channels.items() if ch.topic in topics}
+    for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+        if index.message_index_offsets and not wanted & index.message_index_offsets.keys():
+            continue
+        f.seek(index.chunk_start_offset + 1 + 8)  # opcode and record length
+        chunk = Chunk.read(ReadDataStream(f))
+        for record in breakup_chunk(chunk, validate_crc=True):
+            if isinstance(record, Message) and record.channel_id in wanted:
+                channel = summary.channels[record.channel_id]
+                yield summary.schemas.get(channel.schema_id), channel, record
+
+
 def _chunks_in_order(summary) -> bool:
     """Whether the chunks, in file order, cover successive log-time ranges (the usual case)."""
     chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
@@ -473,9 +521,10 @@ def _messages(
     """Pick the reader: indexed, streaming (unindexed), or recovering (damaged).
 
     Returns the message iterator and whether its order must be checked. An
-    indexed file whose chunks follow each other in time is read in file order,
-    which spares the reader's log-time heap (half its time); ``sort`` forces
-    the heap (after a file turned out to be out of order inside a chunk).
+    indexed file whose chunks follow each other in time is read chunk by chunk
+    in file order, which spares the reader's log-time heap (half its time);
+    ``sort`` forces the heap (after a file turned out to be out of order
+    inside a chunk).
     """
     try:
         # chunk CRCs checked: a flipped byte in a chunk is an error, not a silently wrong range
@@ -501,8 +550,9 @@ def _messages(
         return _recovering(stream, report, f, size, counter), False
     if summary is not None and summary.chunk_indexes:
         _check_topics({c.topic for c in summary.channels.values()}, opt)
-        fast = not sort and _chunks_in_order(summary)
-        return _guarded(reader.iter_messages(topics=list(roles), log_time_order=not fast)), fast
+        if not sort and _chunks_in_order(summary):
+            return _guarded(_file_order_messages(f, summary, list(roles))), True
+        return _guarded(reader.iter_messages(topics=list(roles), log_time_order=True)), False
     # unindexed file: stream it in file order rather than sorting it all in memory
     f.seek(0)
     stream = NonSeekingReader(f, validate_crcs=True).iter_messages(
@@ -523,6 +573,8 @@ def _read(job: McapJob, report: FileReport, sort: bool = False) -> None:
         messages, check_order = _messages(f, size, opt, roles, report, counter, sort)
         try:
             _consume(messages, collector, roles, report, counter, check_order)
+            if report.partial:
+                collector.drop_unsettled()
             collector.flush()
         except _ReaderFailure as exc:
             raise _Problem(

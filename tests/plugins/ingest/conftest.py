@@ -156,11 +156,16 @@ def write_raw(
     little_endian: bool = True,
     json_scans: bool = False,
     gaps: dict[int, int] | None = None,
+    chunked: bool = True,
 ) -> Path:
-    """A bag written with mcap's plain writer: rosbags-serialised CDR (either byte order) or JSON scans."""
+    """A bag written with mcap's plain writer: rosbags-serialised CDR (either byte order) or JSON scans.
+
+    Chunked (several chunks, so reading crosses chunk boundaries) or not (every message a
+    top-level record, as some recorders write).
+    """
     gaps = gaps or {}
     with open(path, "wb") as f:
-        w = RawWriter(f)
+        w = RawWriter(f, chunk_size=16_384, use_chunking=chunked)
         w.start(profile="ros2", library="tests")
         ids = {}
         for topic, typ in (("/scan", SCAN_T), ("/cmd_vel", TWIST_T)):

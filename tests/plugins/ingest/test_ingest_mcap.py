@@ -299,3 +299,41 @@ def test_small_chunks_give_the_same_rows_as_one_chunk(tmp_path, bags, params):
     whole, _ = run(tmp_path, path=str(folder), **params)
     chunked, _ = run(tmp_path, path=str(folder), chunk_rows=3, **params)
     assert whole.height == 40 and chunked.equals(whole)
+
+
+def test_indexed_files_are_streamed_chunk_by_chunk(tmp_path, bags):
+    # memory stays bounded: the first message comes out before the rest of the file is read
+    from mcap.reader import make_reader
+
+    path = bags.raw(tmp_path / "long.mcap", n=60)
+    size = path.stat().st_size
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()
+        assert len(summary.chunk_indexes) > 4 and mcap_reader._chunks_in_order(summary)
+        messages = mcap_reader._file_order_messages(f, summary, ["/scan", "/cmd_vel"])
+        first = next(messages)
+        assert first[1].topic == "/scan" and f.tell() < size / 4
+        assert 1 + sum(1 for _ in messages) == 120
+
+
+def test_a_cut_between_a_scan_and_its_command_drops_that_scan(tmp_path, bags):
+    # unchunked: every record readable up to the cut; cut right after the 6th scan, before the
+    # command logged at the same time: that scan must not get the 5th scan's command
+    from mcap.records import Message
+    from mcap.stream_reader import StreamReader
+
+    path = bags.raw(tmp_path / "flat.mcap", n=10, chunked=False)
+    data = path.read_bytes()
+    with open(path, "rb") as f:
+        scans, cut = 0, None
+        for record in StreamReader(f).records:
+            if isinstance(record, Message) and record.channel_id == 1:  # /scan (registered first)
+                scans += 1
+                if scans == 6:
+                    cut = f.tell()
+                    break
+    (tmp_path / "cut.mcap").write_bytes(data[:cut])
+    df, ctx = run(tmp_path, path=str(tmp_path / "cut.mcap"), topics={"pose": None}, on_error="skip")
+    assert df.height == 5 and df["v"].to_list() == pytest.approx([0.0, 0.01, 0.02, 0.03, 0.04])
+    assert ctx.metrics["scans_dropped"] == 1 and ctx.metrics["files_partial"] == 1
+    assert any("command or pose" in w for w in ctx.warnings)
