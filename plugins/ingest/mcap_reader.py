@@ -411,6 +411,11 @@ def _consume(
                     scan = fn(msg.data)
                     if beams is None:
                         beams = report.beams = len(scan.ranges)
+                        if not beams:
+                            raise _Problem(
+                                "scan has no ranges",
+                                where=f"message {i} (log time {lt / 1e9:.9f} s) on {channel.topic}",
+                            )
                     elif len(scan.ranges) != beams:
                         raise _Problem(
                             f"scan has {len(scan.ranges)} beams, expected {beams}",
@@ -553,12 +558,17 @@ def _messages(
         if not sort and _chunks_in_order(summary):
             return _guarded(_file_order_messages(f, summary, list(roles))), True
         return _guarded(reader.iter_messages(topics=list(roles), log_time_order=True)), False
-    # unindexed file: stream it in file order rather than sorting it all in memory
+    # unindexed file: stream it in file order (checked) rather than sorting it all in memory;
+    # only a file found out of order is read again, sorted in memory (it has no index)
     f.seek(0)
     stream = NonSeekingReader(f, validate_crcs=True).iter_messages(
-        topics=list(roles), log_time_order=False
+        topics=list(roles), log_time_order=sort
     )
-    return _guarded(stream), False
+    if sort:
+        report.notes.append(
+            f"{report.source}: unindexed and not in log-time order: read sorted, in memory"
+        )
+    return _guarded(stream), not sort
 
 
 def _read(job: McapJob, report: FileReport, sort: bool = False) -> None:

@@ -233,8 +233,9 @@ def test_per_file_work_runs_in_a_process_pool(tmp_path, bags):
     assert df.height == 12 and df["episode"].unique().sort().to_list() == ["p0", "p1", "p2"]
 
 
-def test_messages_out_of_log_time_order_are_read_sorted(tmp_path, bags, monkeypatch):
-    # the same log written with scans and commands in a shuffled order inside one chunk
+@pytest.mark.parametrize("chunked", [True, False])
+def test_messages_out_of_log_time_order_are_read_sorted(tmp_path, bags, monkeypatch, chunked):
+    # the same log written with scans and commands shuffled (inside one chunk, or unindexed)
     ordered = bags.raw(tmp_path / "ordered.mcap", n=8)
     from mcap.reader import make_reader
     from mcap.writer import Writer
@@ -245,7 +246,7 @@ def test_messages_out_of_log_time_order_are_read_sorted(tmp_path, bags, monkeypa
         messages = list(reader.iter_messages())
     order = np.random.default_rng(5).permutation(len(messages))
     with open(tmp_path / "shuffled.mcap", "wb") as out:
-        w = Writer(out)
+        w = Writer(out, use_chunking=chunked)
         w.start(profile="ros2", library="tests")
         for schema in summary.schemas.values():
             w.register_schema(schema.name, schema.encoding, schema.data)
@@ -263,9 +264,10 @@ def test_messages_out_of_log_time_order_are_read_sorted(tmp_path, bags, monkeypa
         "_read",
         lambda job, rep, sort=False: calls.append(sort) or read(job, rep, sort),
     )
-    b, _ = run(tmp_path, path=str(tmp_path / "shuffled.mcap"), topics={"pose": None})
+    b, ctx = run(tmp_path, path=str(tmp_path / "shuffled.mcap"), topics={"pose": None})
     assert a.drop("source").equals(b.drop("source").with_columns(episode=pl.lit("ordered")))
     assert calls == [False, True]  # read in file order, found out of order, reread sorted
+    assert chunked or any("unindexed and not in log-time order" in w for w in ctx.warnings)
 
 
 def test_json_scans_with_no_returns_say_that_json_cannot_carry_them(tmp_path, bags, monkeypatch):
