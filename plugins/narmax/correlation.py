@@ -48,7 +48,6 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
 
 #: The tests, in the order they are reported; ``ee`` needs no input.
 TESTS: tuple[str, ...] = ("ee", "ue", "e_eu", "u2e", "u2e2")
@@ -153,6 +152,8 @@ def _join(segments: Sequence[np.ndarray], gap: int) -> np.ndarray:
 
 
 def _judge(test: str, name: str | None, lags: np.ndarray, values: np.ndarray, n: int) -> CorrelationTest:
+    from scipy import stats  # imported when used: keeps start-up light
+
     band = 1.96 / math.sqrt(n) if n > 0 else math.nan
     tested = ~((lags == 0) & (test == "ee")) & np.isfinite(values)
     n_lags = int(tested.sum())

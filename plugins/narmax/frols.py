@@ -37,7 +37,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
 
 ALIAS_TOL = 1e-10
 _TIE = 1e-12
@@ -199,6 +198,8 @@ def least_squares(A: np.ndarray, b: np.ndarray, cols: Sequence[int], n_samples: 
     cols : sequence of int, the chosen candidates
     n_samples : int, rows of the original data (for the degrees of freedom)
     """
+    import scipy.linalg  # imported when used: keeps start-up light
+
     cols = list(cols)
     k = len(cols)
     b = np.asarray(b, dtype=np.float64).reshape(-1)

@@ -14,7 +14,6 @@ from collections.abc import Sequence
 
 import numpy as np
 import polars as pl
-from scipy import stats
 
 #: The columns of a metrics row, in order (after the grouping columns).
 METRIC_COLUMNS: tuple[str, ...] = (
@@ -59,6 +58,8 @@ def regression_metrics(actual: np.ndarray, predicted: np.ndarray) -> dict[str, f
     -----
     e = actual - predicted throughout.
     """
+    from scipy import stats  # imported when used: keeps start-up light
+
     y = np.asarray(actual, dtype=float).ravel()
     yhat = np.asarray(predicted, dtype=float).ravel()
     if y.shape != yhat.shape:

@@ -18,14 +18,16 @@ import keyword
 import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import polars as pl
-import sympy
 
 from pipeline import DataError, Table
 from plugins.narmax.terms import CONSTANT, Factor, Term, format_term, parse_term
+
+if TYPE_CHECKING:
+    import sympy
 
 MODEL_KIND = "narmax.model"
 MODEL_COLUMNS = ("output", "term", "coefficient", "std_error", "err", "order")
@@ -184,6 +186,8 @@ class Model:
         with the coefficient's decimal repr (0.025 -> 1/40), for exact
         symbolic work such as a Lyapunov derivative.
         """
+        import sympy  # only the stability analysis needs it: keep it out of start-up
+
         syms: dict[tuple[str, int], sympy.Symbol] = {
             r: sympy.Symbol(symbol_name(*r), real=True) for r in self.regressors
         }

@@ -20,7 +20,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 
 @dataclass(frozen=True)
@@ -33,6 +32,8 @@ class BackwardStep:
 
 
 def _fit(A: np.ndarray, b: np.ndarray, cols: list[int]) -> tuple[np.ndarray, np.ndarray, float]:
+    import scipy.linalg  # imported when used: keeps start-up light
+
     S = A[:, cols]
     scale = np.linalg.norm(S, axis=0)
     scale[scale == 0] = 1.0

@@ -12,8 +12,6 @@ from pathlib import Path
 
 import numpy as np
 import polars as pl
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 _STYLE = {"free_run": ("--", "tab:red", "free run"), "one_step": (":", "tab:blue", "one step ahead")}
 
@@ -35,6 +33,11 @@ def plot_validation(predictions: pl.DataFrame, path: Path, title: str | None = N
     pathlib.Path
         ``path``.
     """
+    from matplotlib.backends.backend_agg import (
+        FigureCanvasAgg,  # imported when drawing: light start-up
+    )
+    from matplotlib.figure import Figure
+
     outputs = predictions.get_column("output").unique(maintain_order=True).to_list()
     modes = [m for m in ("one_step", "free_run") if m in set(predictions.get_column("mode").to_list())]
     fig = Figure(figsize=(10, 2.6 * max(1, len(outputs))), layout="constrained")

@@ -9,7 +9,6 @@ samples below the median is Binomial(n, 1/2).
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
 
 
 def median_ci(values: np.ndarray, confidence: float = 0.95) -> tuple[float, float, float]:
@@ -30,6 +29,8 @@ def median_ci(values: np.ndarray, confidence: float = 0.95) -> tuple[float, floa
         ``B ~ Binomial(n, 1/2)``. NaN bounds when ``n`` is too small for the
         requested coverage (n < 6 at 95%); all NaN for no values.
     """
+    from scipy import stats  # imported when used: keeps start-up light
+
     x = np.sort(np.asarray(values, dtype=np.float64))
     x = x[~np.isnan(x)]
     n = x.size
@@ -47,6 +48,8 @@ def median_ci(values: np.ndarray, confidence: float = 0.95) -> tuple[float, floa
 
 def mann_whitney(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     """Two-sided Mann-Whitney U test: ``(U of a, p-value)``; NaNs when a side is empty."""
+    from scipy import stats  # imported when used: keeps start-up light
+
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
     a, b = a[~np.isnan(a)], b[~np.isnan(b)]

@@ -5,13 +5,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from plugins.scitos.world import World  # noqa: E402
+from plugins.scitos.world import World
 
 
 def plot_trajectories(
@@ -27,7 +23,14 @@ def plot_trajectories(
     ``paths`` are (n_i, 3) pose arrays; an episode that did not succeed has
     its end marked with a red cross and its path drawn in red.
     """
-    fig, ax = plt.subplots(figsize=(6, 6), dpi=110)
+    # the object API, not pyplot: no global state, safe in threads, imported only when drawing
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Circle
+
+    fig = Figure(figsize=(6, 6), dpi=110)
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
     for x1, y1, x2, y2 in world.segments:
         ax.plot([x1, x2], [y1, y2], color="black", lw=3, solid_capstyle="butt")
     for door in world.doors:
@@ -39,7 +42,7 @@ def plot_trajectories(
         ax.plot(p[:, 0], p[:, 1], lw=0.9, color="tab:blue" if ok else "tab:red", alpha=0.8)
         ax.plot(p[0, 0], p[0, 1], "o", ms=3, color="tab:green")
         ax.add_patch(
-            plt.Circle((p[0, 0], p[0, 1]), robot_radius, fill=False, lw=0.3, color="tab:green")
+            Circle((p[0, 0], p[0, 1]), robot_radius, fill=False, lw=0.3, color="tab:green")
         )
         if not ok:
             ax.plot(p[-1, 0], p[-1, 1], "x", ms=8, color="tab:red")
@@ -51,5 +54,4 @@ def plot_trajectories(
     ax.grid(True, lw=0.3)
     fig.tight_layout()
     fig.savefig(out, metadata={"Software": None})
-    plt.close(fig)
     return out

@@ -39,8 +39,6 @@ from plugins.stability.roa import estimate_roa
 from plugins.stability.search import confirm, near_origin, search
 from plugins.stability.vdot import Derivation, compile_separable, derive
 
-SELECT_RULES = ("smallest_pass", "smallest_certified", "largest_pass")
-
 
 @dataclass(frozen=True)
 class Settings:

@@ -27,26 +27,8 @@ from tokenize import TokenError
 import sympy as sp
 from sympy.parsing.sympy_parser import convert_xor, standard_transformations
 
-STATE_NAMES: tuple[str, ...] = ("d", "alpha", "beta")
-INPUT_NAMES: tuple[str, ...] = ("v", "omega")
-
-#: Plant presets: state -> right-hand side (strings parsed with sympy).
-PLANT_PRESETS: dict[str, dict[str, str]] = {
-    "paper": {
-        "d": "-v*cos(alpha)",
-        "alpha": "omega",
-        "beta": "-v*sin(alpha)/d",
-    },
-    "unicycle": {
-        "d": "-v*cos(alpha)",
-        "alpha": "omega + v*sin(alpha)/d",
-        "beta": "-v*sin(alpha)/d",
-    },
-}
-
-#: The paper's candidate controller (Table 3): the v model of Table 2 without its
-#: constant and with the denominator 40 replaced by the free parameter K.
-PAPER_CONTROLLER: dict[str, str] = {"v": "d/K", "omega": "beta/2 - alpha/4"}
+from plugins.stability.presets import INPUT_NAMES, PLANT_PRESETS, STATE_NAMES
+from plugins.stability.presets import PAPER_CONTROLLER as PAPER_CONTROLLER  # re-exported
 
 
 def symbol(name: str) -> sp.Symbol:

@@ -4,12 +4,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+import polars as pl
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import polars as pl  # noqa: E402
+
+def _figure(**kw) -> Figure:
+    """A figure of matplotlib's object API: no pyplot global state, safe when stages run in threads."""
+    fig = Figure(**kw)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def plot_vdot_slices(
@@ -22,7 +27,8 @@ def plot_vdot_slices(
     al = np.linspace(*bounds[1], n)
     be = np.linspace(*bounds[2], n)
     a2, b2 = np.meshgrid(al, be, indexing="ij")
-    fig, axes = plt.subplots(1, len(d_values), figsize=(4.2 * len(d_values), 3.8), squeeze=False)
+    fig = _figure(figsize=(4.2 * len(d_values), 3.8))
+    axes = fig.subplots(1, len(d_values), squeeze=False)
     for ax, d in zip(axes[0], d_values, strict=True):
         z = np.asarray(vdot_on(np.full(a2.size, d), a2.ravel(), b2.ravel())).reshape(a2.shape)
         lim = float(np.nanmax(np.abs(z))) or 1.0
@@ -36,14 +42,14 @@ def plot_vdot_slices(
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
-    plt.close(fig)
     return path
 
 
 def plot_sweep(sweep: pl.DataFrame, name: str, chosen: float | None, tol: float, path: Path) -> Path:
     """Violation fraction and max V-dot against the swept parameter."""
     x = sweep[name].to_numpy()
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.8))
+    fig = _figure(figsize=(10, 3.8))
+    ax1, ax2 = fig.subplots(1, 2)
     ax1.plot(x, sweep["fraction"].to_numpy(), "o-", ms=3)
     ax1.set_xlabel(name)
     ax1.set_ylabel("fraction of grid points with dV/dt > tol")
@@ -58,5 +64,4 @@ def plot_sweep(sweep: pl.DataFrame, name: str, chosen: float | None, tol: float,
     ax2.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
-    plt.close(fig)
     return path
