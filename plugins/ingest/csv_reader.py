@@ -196,6 +196,13 @@ def _read(job: CsvJob, rep: CsvReport) -> None:
         if t.is_null().any():
             row = int(t.is_null().arg_true()[0])
             raise _Problem("empty time value", where=f"{_line(row)}, column {opt.time!r}")
+        finite = np.isfinite(t.to_numpy())
+        if not finite.all():
+            row = int(np.flatnonzero(~finite)[0])
+            raise _Problem(
+                f"time value {t[row]} is not a finite number",
+                where=f"{_line(row)}, column {opt.time!r}",
+            )
         out.append(t.alias("t"))
         used.add(opt.time)
     keep = np.ones(df.height, dtype=bool)

@@ -87,6 +87,7 @@ def test_bad_files_name_file_line_and_column(tmp_path):
     write(tmp_path / "nocol.csv", "time,ranges\n0,1 2\n")
     write(tmp_path / "empty.csv", "")
     write(tmp_path / "header.csv", "t,ranges\n")
+    write(tmp_path / "inftime.csv", "t,ranges\n0,1 2\ninf,1 2\n")
     write(tmp_path / "clash.csv", "t,time,ranges\n0,1,1 2\n")
     write(tmp_path / "good.csv", "t,ranges\n0,1 2\n")
     cases = {
@@ -96,6 +97,7 @@ def test_bad_files_name_file_line_and_column(tmp_path):
         "nocol.csv": r"nocol.csv, column 't': no time column 't' \(columns: time, ranges\)",
         "empty.csv": r"empty.csv: empty file",
         "header.csv": r"header.csv: no data rows",
+        "inftime.csv": r"inftime.csv, line 3, column 't': time value inf is not a finite number",
     }
     with pytest.raises(
         DataError, match=r"clash.csv: cannot apply the column renames \{'time': 't'\}"
@@ -107,7 +109,7 @@ def test_bad_files_name_file_line_and_column(tmp_path):
     df, ctx = run(
         tmp_path, path=str(tmp_path / "*.csv"), ranges="ranges", time="t", on_error="skip", beams=2
     )
-    assert df.height == 2 and ctx.metrics["files_skipped"] == 6  # good.csv, and clash.csv unrenamed
+    assert df.height == 2 and ctx.metrics["files_skipped"] == 7  # good.csv, and clash.csv unrenamed
     assert all(any(name in w for w in ctx.warnings) for name in cases)
     with pytest.raises(DataError, match="no files match"):
         run(tmp_path, path=str(tmp_path / "missing_*.csv"))
