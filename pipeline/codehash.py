@@ -28,17 +28,36 @@ def _top(name: str) -> str:
 
 @cache
 def _origin(name: str) -> Path | None:
+    """The source file of module ``name``, found on disk without importing it (or its parents)."""
     module = sys.modules.get(name)
     file = getattr(module, "__file__", None) if module is not None else None
     if file is None:
-        try:
-            spec = importlib.util.find_spec(name)
-        except (ImportError, ValueError):
-            return None
-        file = spec.origin if spec is not None else None
-    if not file or not file.endswith(".py"):
+        top, _, rest = name.partition(".")
+        roots = _package_roots(top)
+        if not rest:
+            return next((r / "__init__.py" for r in roots if (r / "__init__.py").is_file()), None)
+        for root in roots:
+            base = root.joinpath(*rest.split("."))
+            for candidate in (base.with_suffix(".py"), base / "__init__.py"):
+                if candidate.is_file():
+                    return candidate
+        return None
+    if not file.endswith(".py"):
         return None
     return Path(file)
+
+
+@cache
+def _package_roots(top: str) -> tuple[Path, ...]:
+    module = sys.modules.get(top)
+    paths = getattr(module, "__path__", None)
+    if paths is None:
+        try:
+            spec = importlib.util.find_spec(top)
+        except (ImportError, ValueError):
+            return ()
+        paths = spec.submodule_search_locations if spec is not None else None
+    return tuple(Path(p) for p in paths or ())
 
 
 def _is_package(name: str) -> bool:
@@ -51,15 +70,16 @@ def _read(path: Path) -> bytes:
     return path.read_bytes()
 
 
-def _imports(name: str) -> set[str]:
+@cache
+def _imports(name: str) -> frozenset[str]:
     """Modules of the same top-level package that ``name``'s source imports anywhere."""
     path = _origin(name)
     if path is None:
-        return set()
+        return frozenset()
     try:
         tree = ast.parse(_read(path))
     except SyntaxError:
-        return set()
+        return frozenset()
     package = name if _is_package(name) else name.rpartition(".")[0]
     found: set[str] = set()
     for node in ast.walk(tree):
@@ -76,7 +96,7 @@ def _imports(name: str) -> set[str]:
             for alias in node.names:  # "from pkg import module" imports a module
                 found.add(f"{base}.{alias.name}")
     top = _top(name)
-    return {m for m in found if m and _top(m) == top and _origin(m) is not None}
+    return frozenset(m for m in found if m and _top(m) == top and _origin(m) is not None)
 
 
 def module_closure(root: str) -> list[str]:
@@ -97,10 +117,11 @@ def module_closure(root: str) -> list[str]:
 DATA_SUFFIXES = (".yaml", ".yml", ".json", ".csv", ".txt")
 
 
-def _package_data(name: str) -> list[Path]:
+@cache
+def _package_data(name: str) -> tuple[Path, ...]:
     """Data files shipped inside a package folder (scenarios, message definitions...)."""
     if not _is_package(name):
-        return []
+        return ()
     folder = _origin(name).parent
     out = []
     for path in sorted(folder.rglob("*")):
@@ -109,7 +130,7 @@ def _package_data(name: str) -> list[Path]:
             rel_dirs = path.relative_to(folder).parents
             if not any((folder / d / "__init__.py").exists() for d in rel_dirs if str(d) != "."):
                 out.append(path)
-    return out
+    return tuple(out)
 
 
 def code_hash(spec: StageSpec) -> str:

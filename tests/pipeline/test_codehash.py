@@ -24,6 +24,9 @@ def make_package(root, lib_body: str) -> None:
 def spec_hash() -> str:
     codehash._origin.cache_clear()
     codehash._read.cache_clear()
+    codehash._imports.cache_clear()
+    codehash._package_data.cache_clear()
+    codehash._package_roots.cache_clear()
     sys.modules.pop("hashpkg.plugin", None)
     module = importlib.import_module("hashpkg.plugin")
     return codehash.code_hash(StageSpec("h.run", module.run))
