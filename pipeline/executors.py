@@ -35,10 +35,15 @@ class SerialExecutor:
 
 
 class ProcessExecutor:
-    """A process pool (fork start method, so plugins loaded from file paths resolve in workers).
+    """A process pool of ``forkserver`` workers.
 
-    Items are submitted individually and gathered in order; the first failure
-    cancels what has not started and is re-raised in the caller.
+    Not ``fork``: forking a process whose polars (or OpenBLAS) thread pool is
+    running can deadlock the child. Workers are forked from a clean server
+    process instead, and import what they need: stage functions by module
+    name, and plugins loaded from a file path again by path (their module
+    names are stable), so pickled references to their functions resolve.
+    Items are submitted individually and gathered in order; the first
+    failure cancels what has not started and is re-raised in the caller.
     """
 
     def __init__(self, jobs: int):
@@ -47,8 +52,13 @@ class ProcessExecutor:
 
     def _get_pool(self) -> ProcessPoolExecutor:
         if self._pool is None:
+            from pipeline.plugins import PATH_PLUGINS, load_path_plugins
+
             self._pool = ProcessPoolExecutor(
-                max_workers=self.jobs, mp_context=multiprocessing.get_context("fork")
+                max_workers=self.jobs,
+                mp_context=multiprocessing.get_context("forkserver"),
+                initializer=load_path_plugins,
+                initargs=(dict(PATH_PLUGINS),),
             )
         return self._pool
 

@@ -49,6 +49,10 @@ class DuplicateStageError(PipeError):
     exit_code = 2
 
 
+#: Plugins imported from a file path, by module name: worker processes load them again.
+PATH_PLUGINS: dict[str, str] = {}
+
+
 def _module_from_path(path: Path) -> ModuleType:
     """Import a plugin from a file path under a stable, path-derived module name.
 
@@ -71,7 +75,14 @@ def _module_from_path(path: Path) -> ModuleType:
     except BaseException:
         del sys.modules[name]
         raise
+    PATH_PLUGINS[name] = str(path)
     return module
+
+
+def load_path_plugins(paths: dict[str, str]) -> None:
+    """Import plugins by path in a fresh worker process, under the names the parent gave them."""
+    for path in paths.values():
+        _module_from_path(Path(path))
 
 
 def import_plugin(ref: str, base_dir: Path | None = None) -> ModuleType:
