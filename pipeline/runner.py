@@ -148,8 +148,15 @@ class Runner:
             name: [ref_key(r) for r in bound] if isinstance(bound, list) else ref_key(bound)
             for name, bound in sorted(node.inputs.items())
         }
+        external = ""
+        if node.spec.fingerprint is not None:
+            try:
+                external = node.spec.fingerprint(node.params)
+            except PipeError as exc:  # e.g. no files match: the stage runs and reports it
+                external = f"unavailable: {exc}"
         recipe = {
             "format": CACHE_FORMAT,
+            "external": external,
             "type": node.type,
             "version": node.spec.version,
             "code": code_hash(node.spec),

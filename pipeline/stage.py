@@ -74,6 +74,10 @@ class StageSpec:
     doc: str = ""
     plugin: str = ""  # filled in by the registry: the plugin that registered it
     code_modules: tuple[str, ...] = ()  # extra modules whose source goes into the cache key
+    #: For stages that read outside data named by their params (files, folders, globs): returns a
+    #: string that changes when that data changes (e.g. paths, sizes and mtimes). Evaluated when
+    #: the run is planned and made part of the cache key, so new or edited files rerun the stage.
+    fingerprint: Callable[[Any], str] | None = None
 
     @property
     def input_specs(self) -> tuple[Input, ...]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import glob
+import hashlib
 from pathlib import Path
 
 from pipeline import DataError
@@ -51,3 +52,14 @@ def _common_parts(parts: list[tuple[str, ...]]) -> tuple[str, ...]:
             break
         common.append(level[0])
     return tuple(common)
+
+
+def fingerprint_paths(path: str | None, pattern: str) -> str:
+    """A digest of the files ``path`` names (path, size, mtime): the cache reruns ingest when they change."""
+    if path is None:
+        return ""
+    h = hashlib.sha256()
+    for f in resolve_paths(path, pattern):
+        st = f.stat()
+        h.update(f"{f.resolve()}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
+    return h.hexdigest()

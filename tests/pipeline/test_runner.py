@@ -166,3 +166,29 @@ def test_lifecycle_hooks_are_called(pm, write_config):
         pm.unregister(name)
     assert calls == [("before_run", 2), ("before", "a", False), ("after", "a", "run"), ("before", "b", False),
                      ("error", "b", "ZeroDivisionError"), ("after_run", False)]
+
+
+def test_fingerprint_of_outside_data_is_part_of_the_key(pm, write_config, tmp_path):
+    from pipeline import StageSpec
+
+    data = tmp_path / "data.txt"
+    data.write_text("1")
+    spec = pm.stages["toy.numbers"]
+
+    class Fingerprinted:
+        from pipeline import hookimpl
+
+        @hookimpl
+        def pipe_register_stages(self, register):
+            register(StageSpec("toy.external", spec.func, spec.params, doc="Reads a file.",
+                               fingerprint=lambda params: data.read_text()))
+
+    name = pm.register(Fingerprinted(), name="fingerprinted")
+    try:
+        path = write_config("name: f\nstages:\n  - {id: a, uses: toy.external}\n")
+        assert statuses(run(pm, path)) == {"a": "run"}
+        assert statuses(run(pm, path)) == {"a": "hit"}
+        data.write_text("2")
+        assert statuses(run(pm, path)) == {"a": "run"}
+    finally:
+        pm.unregister(name)
