@@ -31,6 +31,9 @@ class EpisodeSettings:
     max_time: float = 60.0
     pass_distance: float = 0.5  # m past the last door line
     substeps: int = 5
+    # Gaussian sigma added to (v, omega) before the limits: a demonstrator's variability, the
+    # excitation that makes the effect of actions identifiable from closed-loop data
+    command_noise: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass
@@ -87,7 +90,11 @@ def run_episode(
         t = k * settings.dt
         ranges = scan(world.segments, pose, laser, rng)
         c = controller.command(ranges, k)
-        v, w = limit_command(c.v, c.omega, robot)
+        v, w = c.v, c.omega
+        if settings.command_noise != (0.0, 0.0):
+            v += rng.normal(0.0, settings.command_noise[0])
+            w += rng.normal(0.0, settings.command_noise[1])
+        v, w = limit_command(v, w, robot)
         controller.commit(v, w)
         door = doors[min(next_door, len(doors) - 1)]
         truth = ground_truth_features(pose[0], pose[1], pose[2], door.centre, door.normal)

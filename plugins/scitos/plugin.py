@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
 import polars as pl
@@ -48,6 +48,12 @@ class SimulateParams(Params):
         "so a controller with v = 0 at the door centre passes the door (the paper uses 0.1).",
     )
     noise: float = Field(0.01, ge=0, description="Gaussian range noise sigma (m).")
+    command_noise: tuple[Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]] = Field(
+        (0.0, 0.0),
+        description="Gaussian sigma added to the commanded (v m/s, omega rad/s) before the limits: a "
+        "demonstrator's variability. Closed-loop commands are exact functions of the scan, so models "
+        "of how actions change perception (Table 5) need this excitation to be identifiable.",
+    )
     dt: float = Field(0.25, gt=0, description="Control and logging period (s).")
     max_time: float = Field(60.0, gt=0, description="Timeout of an episode (s).")
     pass_distance: float = Field(
@@ -109,7 +115,8 @@ def simulate(inputs: dict, params: SimulateParams, ctx) -> dict:
         alpha_max=params.alpha_max,
     )
     settings = EpisodeSettings(
-        dt=params.dt, max_time=params.max_time, pass_distance=params.pass_distance
+        dt=params.dt, max_time=params.max_time, pass_distance=params.pass_distance,
+        command_noise=tuple(params.command_noise),
     )
     spec = ControllerSpec(params.controller, tuple(models), params.v_equilibrium)
     try:

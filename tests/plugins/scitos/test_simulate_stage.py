@@ -3,6 +3,7 @@
 from pathlib import Path
 
 import numpy as np
+import polars as pl
 import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
@@ -172,3 +173,22 @@ def test_compare_gives_u_test_and_medians(hardwired, tmp_path):
     assert res["n_a"][0] == 23 and res["n_b"][0] == 23
     assert 0.0 <= res["p_value"][0] <= 1.0
     assert res["ci_low_a_cm"][0] <= res["median_a_cm"][0] <= res["ci_high_a_cm"][0]
+
+
+def test_command_noise_excites_the_commands_deterministically(tmp_path):
+    base = {"episodes": 2, "seed": 4, "log": False, "plot": False}
+
+    def ticks(**extra):
+        out = simulate({}, SimulateParams(**base, **extra), SimpleContext(files_dir=tmp_path))
+        t = out["ticks"].df.filter(pl.col("detected"))
+        return t["v"].to_numpy(), t["d"].to_numpy()
+
+    v, d = ticks()
+    assert np.allclose(v, d / 40 + 0.1, rtol=0, atol=1e-12)  # noise-free: exactly the hard-wired law
+    noisy_v, noisy_d = ticks(command_noise=(0.03, 0.15))
+    residual = noisy_v - (noisy_d / 40 + 0.1)
+    assert 0.01 < residual.std() < 0.06  # the commands now carry the demonstrator's variability
+    again_v, _ = ticks(command_noise=(0.03, 0.15))
+    assert np.array_equal(noisy_v, again_v)
+    with pytest.raises(ValueError):
+        SimulateParams(command_noise=(-0.1, 0.0))
