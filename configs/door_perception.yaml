@@ -78,3 +78,62 @@ stages:
   - id: sighted_vs_blind
     uses: scitos.compare
     inputs: {a: sighted_runs.episodes, b: blind_runs.episodes}
+
+  # --- the report -----------------------------------------------------------------------------
+  - id: report
+    uses: report.markdown
+    inputs:
+      tables: [perception.model, perception.aliases, validate.metrics, validate.plot, controller.model,
+               blind_runs.summary, blind_runs.plot, sighted_runs.summary, sighted_vs_blind]
+    with:
+      title: "Perception models and blind door traversal (Tables 5-6, Figures 16-17)"
+      intro: >
+        Reproduces section 4.3 of the paper in the built-in simulator: linear models of how d, alpha and
+        beta change with the robot's actions, validated in free run (fed only the real commands, reset
+        from real data at each episode start), then used in place of the laser after the first scan.
+      compare:
+        - {quantity: "d model: coefficient of d(k-1)", paper: 1.05, note: "Table 5",
+           value: {table: perception.model, column: coefficient, where: {output: d, term: "d(k-1)"}}}
+        - {quantity: "d model: coefficient of v(k-1)", paper: -2.25, note: "Table 5",
+           value: {table: perception.model, column: coefficient, where: {output: d, term: "v(k-1)"}}}
+        - {quantity: "alpha model: coefficient of alpha(k-1)", paper: 1.03, note: "Table 5",
+           value: {table: perception.model, column: coefficient, where: {output: alpha, term: "alpha(k-1)"}}}
+        - {quantity: "alpha model: coefficient of omega(k-1)", paper: 0.3, note: "Table 5",
+           value: {table: perception.model, column: coefficient, where: {output: alpha, term: "omega(k-1)"}}}
+        - {quantity: "beta model: coefficient of beta(k-1)", paper: 0.96, note: "Table 5",
+           value: {table: perception.model, column: coefficient, where: {output: beta, term: "beta(k-1)"}}}
+        - {quantity: "beta model: coefficient of alpha(k-1)", paper: -0.1, note: "Table 5",
+           value: {table: perception.model, column: coefficient, where: {output: beta, term: "alpha(k-1)"}}}
+        - {quantity: "free run: MAE of d", paper: 0.081, unit: m, note: "Table 6, +-0.010",
+           value: {table: validate.metrics, column: mae, where: {output: d}}}
+        - {quantity: "free run: MAE of alpha", paper: 0.095, unit: rad, note: "Table 6, +-0.003",
+           value: {table: validate.metrics, column: mae, where: {output: alpha}}}
+        - {quantity: "free run: MAE of beta", paper: 0.117, unit: rad, note: "Table 6, +-0.003",
+           value: {table: validate.metrics, column: mae, where: {output: beta}}}
+        - {quantity: "free run: Spearman of d", paper: 0.951, note: "Table 6",
+           value: {table: validate.metrics, column: spearman, where: {output: d}}}
+        - {quantity: "free run: Spearman of alpha", paper: 0.963, note: "Table 6",
+           value: {table: validate.metrics, column: spearman, where: {output: alpha}}}
+        - {quantity: "free run: Spearman of beta", paper: 0.757, note: "Table 6",
+           value: {table: validate.metrics, column: spearman, where: {output: beta}}}
+        - {quantity: "blind traversal: success rate", paper: 1.0, note: "Figure 17",
+           value: {table: blind_runs.summary, column: success_rate}}
+        - {quantity: "blind traversal: median deviation", paper: 5.456, unit: cm, note: "section 4.3.1",
+           value: {table: blind_runs.summary, column: median_deviation_cm}}
+        - {quantity: "same starts with the laser: median deviation", note: "sighted controller, same 23 starts",
+           value: {table: sighted_runs.summary, column: median_deviation_cm}}
+      sections:
+        - title: "Perception models (Table 5)"
+          text: >
+            Learned from 23 hard-wired runs whose commands carry Gaussian noise (sigma 0.03 m/s, 0.15 rad/s):
+            without it, v(k-1) and omega(k-1) are exact linear functions of d, alpha and beta at k-1 and
+            OPE reports them as aliases (see the config's header).
+          equations: [perception.model]
+          tables: [perception.model, perception.aliases]
+        - title: "Free-run validation (Table 6, Figure 16)"
+          tables: [validate.metrics]
+          figures: [validate.plot]
+        - title: "Blind traversal (Figure 17)"
+          equations: [controller.model]
+          tables: [blind_runs.summary, sighted_runs.summary, sighted_vs_blind]
+          figures: [blind_runs.plot]

@@ -59,3 +59,48 @@ stages:
   - id: hardwired_vs_model
     uses: scitos.compare
     inputs: {a: hardwired_A.episodes, b: model_A.episodes}
+
+  # --- the report -----------------------------------------------------------------------------
+  - id: report
+    uses: report.markdown
+    inputs:
+      tables: [omega_model.model, omega_model.path, imitation.metrics, imitation.plot, train_runs.plot,
+               hardwired_A.summary, model_A.summary, model_A.plot, hardwired_B.summary, model_B.summary,
+               model_B.plot, hardwired_vs_model]
+    with:
+      title: "Door traversal from 11 coarse-coded laser sectors (Table 1)"
+      intro: >
+        Reproduces section 3 of the paper in the built-in simulator: omega modelled from the 11
+        coarse-coded laser sectors with a regression-less degree-2 polynomial (78 candidates), selected
+        by OPE with the BIC, then driven in closed loop with the hard-wired v, inside the training
+        region A and outside it (region B). Nothing is tuned to match the paper.
+      compare:
+        - {quantity: "omega model: number of terms", paper: 49, note: "Table 1 (the paper's own stopping rule)",
+           value: {table: omega_model.model, column: term, agg: count}}
+        - {quantity: "Spearman, model vs hard-wired omega (60 runs)", paper: 0.937, note: "section 3.4.1",
+           value: {table: imitation.metrics, column: spearman}}
+        - {quantity: "region A, model: success rate (20 starts)", paper: 1.0, note: "Figure 4: 20/20",
+           value: {table: model_A.summary, column: success_rate}}
+        - {quantity: "region B, model: success rate (16 starts)", paper: 0.9375, note: "Figure 7: 15/16",
+           value: {table: model_B.summary, column: success_rate}}
+        - {quantity: "region B, hard-wired: success rate (16 starts)", paper: 1.0, note: "section 3.5",
+           value: {table: hardwired_B.summary, column: success_rate}}
+        - {quantity: "hard-wired: median deviation (region A)", paper: 2.857, unit: cm, note: "CI [1.429, 4.286]",
+           value: {table: hardwired_A.summary, column: median_deviation_cm}}
+        - {quantity: "model: median deviation (region A)", paper: 3.024, unit: cm, note: "CI [1.559, 7.143]",
+           value: {table: model_A.summary, column: median_deviation_cm}}
+        - {quantity: "U test p, hard-wired vs model (region A)", note: "the paper reports the medians only",
+           value: {table: hardwired_vs_model, column: p_value}}
+      sections:
+        - title: "Identified model (Table 1)"
+          equations: [omega_model.model]
+          tables: [omega_model.model, imitation.metrics]
+          columns: {imitation.metrics: [output, mode, n, mae, rmse, r2, spearman, spearman_p]}
+        - title: "Imitation of the hard-wired controller (section 3.4.1)"
+          figures: [imitation.plot]
+        - title: "Closed loop in region A (Figures 3 and 4)"
+          tables: [hardwired_A.summary, model_A.summary, hardwired_vs_model]
+          figures: [train_runs.plot, model_A.plot]
+        - title: "Generalisation to region B (Figure 7)"
+          tables: [hardwired_B.summary, model_B.summary]
+          figures: [model_B.plot]

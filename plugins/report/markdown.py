@@ -43,6 +43,8 @@ def fmt(value: Any, digits: int = 3) -> str:
     if isinstance(value, float):
         if math.isnan(value):
             return "NaN"
+        if value.is_integer() and abs(value) < 1e6:
+            return str(int(value))  # counts, rates of 1 and chosen values such as K = 10
         if value != 0 and (abs(value) >= 1e5 or abs(value) < 1e-3):
             return f"{value:.{digits}g}"
         return f"{value:.{digits}f}"
