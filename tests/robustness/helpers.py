@@ -8,8 +8,11 @@ that CI runs the same cases every time; a soak explores new ones.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
+import shutil
+import signal
 import subprocess
 import sys
 from functools import cache
@@ -59,14 +62,32 @@ def make_project(folder: Path, config_text: str, name: str = "pipe.yaml") -> Pat
     return cfg
 
 
-def pipe_run(cfg: Path, *args: str, jobs: int = 1) -> subprocess.Popen:
-    """``python -m pipeline run CFG`` in the project folder, as a user runs it."""
-    env = {k: v for k, v in os.environ.items() if k != "PIPE_NO_BUILTINS"}
-    env["PYTHONPATH"] = str(ROOT)
+def snapshot_code(dest: Path) -> Path:
+    """Copy ``pipeline/`` and ``plugins/`` to ``dest``: subprocess runs then use one fixed version of
+    the code (the cache key hashes it), even while the working tree is being edited."""
+    for package in ("pipeline", "plugins"):
+        shutil.copytree(ROOT / package, dest / package, ignore=shutil.ignore_patterns("__pycache__"))
+    return dest
+
+
+def pipe_run(cfg: Path, *args: str, jobs: int = 1, code: Path = ROOT) -> subprocess.Popen:
+    """``python -m pipeline run CFG`` in the project folder, as a user runs it (built-ins the config names).
+
+    ``code`` is the folder holding the ``pipeline`` and ``plugins`` packages to run.
+    """
+    env = {**os.environ, "PYTHONPATH": str(code), "PIPE_NO_BUILTINS": "1"}  # the config names its plugins
     return subprocess.Popen(
         [sys.executable, "-m", "pipeline", "run", str(cfg), "--jobs", str(jobs), *args],
         cwd=cfg.parent, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        start_new_session=True,  # its own process group: the run and its pool workers, killable at once
     )
+
+
+def kill_group(proc: subprocess.Popen) -> None:
+    """SIGKILL a run started by ``pipe_run`` and its pool workers (a power cut), and reap it."""
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(60)
 
 
 def output_digests(cache_dir: Path) -> dict[str, str]:

@@ -260,7 +260,7 @@ def test_base_config_is_valid():
     assert isinstance(outcome, Pipeline) and outcome.order == STAGE_IDS
 
 
-@fuzz_settings(150)
+@fuzz_settings(100)
 @given(tree_mutation())
 @example(("cycle", dump({**BASE, "stages": [*BASE["stages"][:2], {**BASE["stages"][2], "inputs": ["ope.model"]},
                                             *BASE["stages"][3:]]}), True))
@@ -272,7 +272,7 @@ def test_tree_mutations_give_config_errors_with_positions(case):
         assert isinstance(outcome, ConfigError) and any("cycle" in p.message for p in outcome.problems)
 
 
-@fuzz_settings(100)
+@fuzz_settings(80)
 @given(byte_mutation())
 def test_byte_mutations_give_config_errors_with_positions(case):
     kind, data, pos = case

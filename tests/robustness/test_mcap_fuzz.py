@@ -163,13 +163,9 @@ def check_skip_run(clean: dict, which: int, kind: str, data) -> None:
             COUNT["skipped"] += 1
             return
         assert ctx.metrics["files_read"] == 3
-        # a correct partial read: every row it kept is a clean row, and a shortfall is reported;
-        # the last kept scan's command may be lost with the tail (a known bug, tested below)
-        head = got.head(got.height - 1) if got.height < ref.height else got
-        assert head.join(ref, on=got.columns, how="anti", nulls_equal=True).height == 0, (
+        # a correct partial read: every row it kept is a clean row, and a shortfall is reported
+        assert got.join(ref, on=got.columns, how="anti", nulls_equal=True).height == 0, (
             f"{kind} of {victim.name}: rows with numbers not in the clean file")
-        tail = got.tail(1).drop("v", "omega")
-        assert tail.join(ref.drop("v", "omega"), on=tail.columns, how="anti", nulls_equal=True).height == 0
         assert got.height <= ref.height
         COUNT["partial" if got.height < ref.height else "complete"] += 1
         if got.height < ref.height:
@@ -270,12 +266,8 @@ def _cut_after_a_scan(path: Path) -> int:
     return data.find(message.data) + len(message.data)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "plugins/ingest/mcap_reader.py recovery of a truncated file (_recovering/_Collector.flush): "
-    "when the cut falls between a /scan and the /cmd_vel logged at the same time after it, the "
-    "last kept scan is matched (cmd_match: latest) to the previous command, so its v and omega are "
-    "silently wrong (expected: drop, or null v/omega for, scans logged after the last command read)"))
 def test_a_scan_whose_command_was_cut_off_gets_no_stale_command(clean, tmp_path):
+    """Found by this suite (the last kept scan took the previous command), fixed in ingest 649c131."""
     victim = clean["files"][2]
     cut = _cut_after_a_scan(victim)
     (tmp_path / "in").mkdir()
