@@ -109,12 +109,9 @@ def test_documented_behaviours(tmp_path):
     assert dropped.height == 0 and ctx.metrics["rows_dropped"] == 1
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "plugins/ingest/csv_reader.py _read(): the time column goes through _as_float(), which accepts "
-    "'nan' and 'inf' (they cast to float), so a row with t = NaN or inf is ingested silently; "
-    "expected a DataError 'time value is not a finite number' at that line, like an empty time value"))
 @pytest.mark.parametrize("value", ["nan", "inf"])
 def test_a_non_finite_time_is_an_error(tmp_path, value):
+    """Found by this suite ('nan'/'inf' times were ingested silently); fixed in ingest.csv ee818f7."""
     folder = folder_with(tmp_path, {"f.csv": f"t,ranges\n0,\"1 2 3\"\n{value},\"1 2 3\"\n".encode()})
     with pytest.raises(DataError, match="line 3"):
         read(folder)

@@ -136,8 +136,8 @@ def test_all_rows_nan_is_a_clear_error():
     "plugins/narmax (ERR in frols/ope): with values near 1e155 the output's sum of squares y'y "
     "overflows to inf, so every term's ERR (g^2 w'w / y'y) is NaN (null in the model table), the "
     "criteria path is not finite and only the constant is selected (the data are exactly "
-    "1.5*u1(k) + 0.25e155); expected the same model as at unit scale finite ERR, e.g. by scaling columns (or y) before the "
-    "QR, or a DataError naming the overflow"))
+    "1.5*u1(k) + 0.25e155); expected the same model as at unit scale with finite ERR (e.g. by "
+    "scaling columns and y before the QR), or a DataError naming the overflow"))
 def test_huge_magnitudes_give_finite_err():
     rng = np.random.default_rng(0)
     u = rng.uniform(0.5, 2.0, 50) * 1e155
