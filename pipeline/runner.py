@@ -380,4 +380,7 @@ class Runner:
                         shutil.copy2(src, dst)
             shutil.rmtree(target, ignore_errors=True)
             if tmp.exists():
-                os.replace(tmp, target)
+                try:
+                    os.replace(tmp, target)
+                except OSError:  # a concurrent run of the same pipeline linked the same files first
+                    shutil.rmtree(tmp, ignore_errors=True)

@@ -38,7 +38,8 @@ def penalty(name: str, k: np.ndarray, n: int) -> np.ndarray:
     if name == "bic":
         return k * np.log(n)
     if name == "lilc":
-        return 2.0 * k * np.log(np.log(n))
+        with np.errstate(divide="ignore"):  # n = 1: ln ln 1 = -inf, a degenerate but defined penalty
+            return 2.0 * k * np.log(np.log(n))
     if name == "fpe":
         with np.errstate(divide="ignore", invalid="ignore"):
             out = n * np.log((n + k) / (n - k))
