@@ -108,6 +108,7 @@ class Runner:
         self.until = until
         self.progress_ui = Progress(enabled=progress)
         self._tables: dict[tuple[str, str], Table] = {}
+        self._keys: dict[str, str] = {}  # stage id -> cache key, fixed when a run is planned
         self._lock = threading.Lock()
         problems = []
         for sid in self.force - {"*"}:
@@ -168,7 +169,8 @@ class Runner:
     # -- running ------------------------------------------------------------
     def run(self) -> dict[str, Any]:
         started = time.perf_counter()
-        plan = self._plan = self.plan()
+        plan = self.plan()
+        self._keys = {p.stage_id: p.key for p in plan}
         by_id = {p.stage_id: p for p in plan}
         summary: dict[str, Any] = {
             "pipeline": self.pipeline.name,
@@ -268,7 +270,7 @@ class Runner:
 
     def _stage(self, p: PlannedStage, executor) -> dict[str, Any]:
         node = self.pipeline.stages[p.stage_id]
-        keys = {q.stage_id: q.key for q in self.plan_cache}
+        keys = self._keys
         t0 = time.perf_counter()
         cached = p.cached and not p.forced
         self.pm.hook.pipe_before_stage(stage_id=p.stage_id, stage_type=p.stage_type, params=node.params,
@@ -353,12 +355,6 @@ class Runner:
         if missing or extra:
             raise TypeError(f"{node.type} returned outputs {sorted(returned)}, declared {list(declared)}")
         return {name: as_table(returned[name]) for name in declared}
-
-    @property
-    def plan_cache(self) -> list[PlannedStage]:
-        if not hasattr(self, "_plan"):
-            self._plan = self.plan()
-        return self._plan
 
     def _materialise(self, plan: list[PlannedStage]) -> None:
         """Link the files stages produced into the run's output folder, for users to open."""

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Literal
 
 import polars as pl
@@ -10,7 +9,7 @@ from pydantic import Field
 
 from pipeline import DataError, Params, StageContext, Table
 from plugins.ingest.csv_reader import CsvJob, CsvOptions, read_csv_file
-from plugins.ingest.files import episode_stems, resolve_paths
+from plugins.ingest.files import read_files, resolve_paths
 
 
 class IngestCsvParams(Params):
@@ -69,21 +68,8 @@ def ingest_csv(inputs: dict[str, Table], params: IngestCsvParams, ctx: StageCont
     """Read CSV logs (one or many files) into a table; ranges as a fixed-size list column."""
     files = resolve_paths(params.path, params.pattern)
     options = params.options()
-    scratch = Path(ctx.scratch_dir)
-    scratch.mkdir(parents=True, exist_ok=True)
-    jobs = [
-        CsvJob(str(f), stem, str(scratch / f"csv-{i:06d}.arrow"), options)
-        for i, (f, stem) in enumerate(zip(files, episode_stems(files), strict=True))
-    ]
-    reports = ctx.map(read_csv_file, jobs, desc="ingest.csv")
-    read = []
-    for rep in reports:
-        if rep.error is None:
-            read.append(rep)
-        elif params.on_error == "fail":
-            raise DataError(rep.error, source=rep.source, where=rep.where)
-        else:
-            ctx.warn(f"skipped {rep.source}: {rep.where + ': ' if rep.where else ''}{rep.error}")
+    read, _ = read_files(ctx, files, lambda path, stem, part: CsvJob(path, stem, part, options),
+                         read_csv_file, "csv", params.on_error)
     if params.ranges is not None and read:
         ref = params.beams or read[0].beams
         for rep in list(read):
@@ -94,14 +80,14 @@ def ingest_csv(inputs: dict[str, Table], params: IngestCsvParams, ctx: StageCont
                 ctx.warn(f"skipped {rep.source}: {msg}")
                 read.remove(rep)
     ctx.metric("files_read", len(read))
-    ctx.metric("files_skipped", len(reports) - len(read))
+    ctx.metric("files_skipped", len(files) - len(read))
     for k in ("rows", "rows_dropped", "beams_no_return", "episodes"):
         ctx.metric(k, sum(getattr(r, k) for r in read))
     dropped = sum(r.rows_dropped for r in read)
     if dropped:
         ctx.warn(f"{dropped} rows with NaN/inf ranges dropped (no_return: drop)")
     if not read:
-        raise DataError(f"none of the {len(reports)} files could be read", source=params.path)
+        raise DataError(f"none of the {len(files)} files could be read", source=params.path)
     frames = [pl.scan_ipc(r.part) for r in read]
     return Table(
         pl.concat(frames, how="diagonal_relaxed"),

@@ -63,3 +63,34 @@ def fingerprint_paths(path: str | None, pattern: str) -> str:
         st = f.stat()
         h.update(f"{f.resolve()}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
     return h.hexdigest()
+
+
+def read_files(ctx, files: list[Path], make_job, reader, prefix: str, on_error: str,
+               check=None) -> tuple[list, list]:
+    """Read every file on the run's executor, each into its own Arrow part in ``ctx.scratch_dir``.
+
+    ``make_job(path, episode_stem, part_path)`` builds a picklable job for the module-level
+    ``reader``, whose report has ``error``, ``source`` and ``where``; ``check(reports)`` may mark
+    more of them failed (files that disagree with the others). Failed files raise a
+    ``DataError`` with ``on_error: fail``, or are warned about and returned as skipped.
+    Returns ``(read, skipped)`` reports, in file order.
+    """
+    scratch = Path(ctx.scratch_dir)
+    scratch.mkdir(parents=True, exist_ok=True)
+    jobs = [
+        make_job(str(f), stem, str(scratch / f"{prefix}-{i:06d}.arrow"))
+        for i, (f, stem) in enumerate(zip(files, episode_stems(files), strict=True))
+    ]
+    reports = ctx.map(reader, jobs, desc=f"ingest.{prefix}")
+    if check is not None:
+        check(reports)
+    read, skipped = [], []
+    for rep in reports:
+        if rep.error is None:
+            read.append(rep)
+            continue
+        if on_error == "fail":
+            raise DataError(rep.error, source=rep.source, where=rep.where)
+        skipped.append(rep)
+        ctx.warn(f"skipped {rep.source}: {rep.where + ': ' if rep.where else ''}{rep.error}")
+    return read, skipped

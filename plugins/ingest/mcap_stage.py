@@ -17,7 +17,7 @@ import polars as pl
 from pydantic import Field, model_validator
 
 from pipeline import DataError, Params, StageContext, Table
-from plugins.ingest.files import episode_stems, resolve_paths
+from plugins.ingest.files import read_files, resolve_paths
 from plugins.ingest.mcap_reader import FileReport, McapJob, McapOptions, read_mcap_file
 
 
@@ -155,23 +155,10 @@ def ingest_mcap(inputs: dict[str, Table], params: IngestMcapParams, ctx: StageCo
     """Read ROS 2 MCAP logs into one row per scan (episode, t, ranges, v, omega, pose)."""
     files = input_files(inputs.get("files"), params.path, params.pattern)
     options = params.options()
-    scratch = Path(ctx.scratch_dir)
-    scratch.mkdir(parents=True, exist_ok=True)
-    jobs = [
-        McapJob(str(f), stem, str(scratch / f"mcap-{i:06d}.arrow"), options)
-        for i, (f, stem) in enumerate(zip(files, episode_stems(files), strict=True))
-    ]
-    reports = ctx.map(read_mcap_file, jobs, desc="ingest.mcap")
-    _check_beams(reports, params.beams)
-    read, skipped = [], []
-    for rep in reports:
-        if rep.error is None:
-            read.append(rep)
-            continue
-        if params.on_error == "fail":
-            raise DataError(rep.error, source=rep.source, where=rep.where)
-        skipped.append(rep)
-        ctx.warn(f"skipped {rep.source}: {rep.where + ': ' if rep.where else ''}{rep.error}")
+    read, skipped = read_files(
+        ctx, files, lambda path, stem, part: McapJob(path, stem, part, options), read_mcap_file, "mcap",
+        params.on_error, check=lambda reports: _check_beams(reports, params.beams),
+    )
     for rep in read:
         for note in rep.notes:
             ctx.warn(note)
@@ -184,7 +171,7 @@ def ingest_mcap(inputs: dict[str, Table], params: IngestMcapParams, ctx: StageCo
     _warn_counts(ctx, params, totals, read)
     if not read:
         raise DataError(
-            f"none of the {len(reports)} files could be read", source=params.path or "input files"
+            f"none of the {len(files)} files could be read", source=params.path or "input files"
         )
     parts = [r.part for r in read if r.part]
     beams = read[0].beams
