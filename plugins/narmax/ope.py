@@ -174,6 +174,12 @@ def select_model(
         raise ValueError(f"criterion 'n_terms' needs n_terms >= 1. Got {n_terms}")
     warnings: list[str] = []
     m = len(names)
+    # Work in power-of-two column scales: exact in floating point, ERRs unchanged, and no inner
+    # product overflows for data near 1e155 (or underflows near 1e-155); results are scaled back.
+    col_scale = _pow2_scale(np.asarray(A, dtype=np.float64))
+    y_scale = float(_pow2_scale(np.asarray(b, dtype=np.float64).reshape(-1, 1))[0])
+    A = np.asarray(A, dtype=np.float64) / col_scale
+    b = np.asarray(b, dtype=np.float64).reshape(-1) / y_scale
     if criterion == "n_terms":
         depth = max(n_terms, max_terms) if prune == "backward" else n_terms
     else:
@@ -236,33 +242,51 @@ def select_model(
     ls = least_squares(A, b, sel, n_samples)
 
     path = _path_rows(output, names, n_samples, fwd, back, yy, k_star, backward_chosen)
+    y2 = y_scale * y_scale
+    shift = 2.0 * n_samples * np.log(y_scale)  # n ln(sigma2) in the data's units
+    for row in path:
+        row["rss"] *= y2
+        for c in CRITERIA:
+            row[c] += shift
     aliases = [
         {
             "output": output,
             "term": names[a.candidate],
             "alias_of": None if a.alias_of is None else names[a.alias_of],
-            "combination": _combination(a.combination, names),
+            "combination": _combination(
+                {i: c * col_scale[a.candidate] / col_scale[i] for i, c in a.combination.items()}, names
+            ),
             "step": a.step,
         }
         for a in fwd.aliases
     ]
+    unscale = y_scale / col_scale[np.asarray(sel, dtype=np.intp)]
     return Selection(
         output=output,
         terms=[names[i] for i in sel],
         err=np.asarray(err),
-        coefficients=ls.theta,
-        std_errors=ls.std_errors,
-        rss=ls.rss,
-        sigma2=ls.sigma2,
+        coefficients=ls.theta * unscale,
+        std_errors=ls.std_errors * unscale,
+        rss=ls.rss * y2,
+        sigma2=ls.sigma2 * y2,
         n_samples=n_samples,
-        criterion_value=value,
+        criterion_value=None if value is None else value + shift,
         chosen_from="backward" if backward_chosen else "forward",
         stop=fwd.stop,
-        yy=yy,
+        yy=yy * y2,
         path=path,
         aliases=aliases,
         warnings=warnings,
     )
+
+
+def _pow2_scale(A: np.ndarray) -> np.ndarray:
+    """Per column, the power of two at or below its largest magnitude (1 for zero columns)."""
+    with np.errstate(divide="ignore"):
+        big = np.max(np.abs(A), axis=0) if A.size else np.ones(A.shape[1])
+        exp = np.floor(np.log2(big))
+    exp[~np.isfinite(exp)] = 0.0
+    return np.ldexp(1.0, exp.astype(np.int64))
 
 
 def _combination(combo: dict[int, float], names: Sequence[str]) -> str:

@@ -1,7 +1,7 @@
 """Identification (narmax.regressors -> narmax.ope) on degenerate data: never NaN coefficients.
 
 Random tables mix constant columns, duplicated columns, exact linear combinations, NaN and inf
-cells, tiny magnitudes, and fewer rows than candidate terms (huge magnitudes: the xfail below). Promised: a ``DataError``
+cells, tiny and huge magnitudes, and fewer rows than candidate terms. Promised: a ``DataError``
 with a message (no usable rows), or model tables whose coefficients, standard errors and ERR
 values are all finite (a standard error is null, as documented, only when no residual degrees of
 freedom are left), with every skipped candidate or dropped row reported in a warning.
@@ -132,12 +132,6 @@ def test_all_rows_nan_is_a_clear_error():
         identify(df, {"inputs": ["u1"], "output": "y", "degree": 1}, {"criterion": "aic"})
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "plugins/narmax (ERR in frols/ope): with values near 1e155 the output's sum of squares y'y "
-    "overflows to inf, so every term's ERR (g^2 w'w / y'y) is NaN (null in the model table), the "
-    "criteria path is not finite and only the constant is selected (the data are exactly "
-    "1.5*u1(k) + 0.25e155); expected the same model as at unit scale with finite ERR (e.g. by "
-    "scaling columns and y before the QR), or a DataError naming the overflow"))
 def test_huge_magnitudes_give_finite_err():
     rng = np.random.default_rng(0)
     u = rng.uniform(0.5, 2.0, 50) * 1e155
@@ -146,3 +140,8 @@ def test_huge_magnitudes_give_finite_err():
     model = out["model"].df
     assert model.height >= 1
     assert np.isfinite(model.select("coefficient", "err").to_numpy()).all(), model
+    # the same model as at unit scale: power-of-two column scaling inside OPE keeps y'y finite
+    coef = dict(zip(model["term"], model["coefficient"], strict=True))
+    assert set(coef) == {"u1(k)", "1"}, coef
+    assert coef["u1(k)"] == pytest.approx(1.5, rel=1e-10)
+    assert coef["1"] == pytest.approx(0.25e155, rel=1e-10)

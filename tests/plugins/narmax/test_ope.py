@@ -149,3 +149,15 @@ def test_ope_rejects_nan_naming_the_row(narx):
     bad = regs.df.with_columns(pl.when(pl.col("k") == 50).then(float("nan")).otherwise(pl.col("u(k-1)")).alias("u(k-1)"))
     with pytest.raises(DataError, match="row 48: column 'u\\(k-1\\)' is nan"):
         run_ope({"regressors": regs.with_df(bad)}, OpeParams(), SimpleContext())
+
+
+@pytest.mark.parametrize("scale", [1e-150, 1e-3, 1e3, 1e150])
+def test_selection_is_invariant_to_column_units(door, tmp_path, scale):
+    reg = {"inputs": ["d", "alpha", "beta"], "output": ["v", "omega"], "degree": 2}
+    base, _, _ = identify(door, tmp_path, reg, {"criterion": "bic"})
+    scaled, _, _ = identify(door.with_columns(pl.col("d") * scale), tmp_path, reg, {"criterion": "bic"})
+    a, b = models_from_table(base["model"]), models_from_table(scaled["model"])
+    for out in ("v", "omega"):
+        assert a[out].terms == b[out].terms
+        np.testing.assert_allclose(a[out].errs, b[out].errs, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(b["v"].coefficient("d(k)") * scale, a["v"].coefficient("d(k)"), rtol=1e-10)
