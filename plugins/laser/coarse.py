@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from plugins.laser.batch import as_scan_batch
+
 
 def coarse_code(ranges: np.ndarray, sectors: int = 11, range_max: float = 4.0) -> np.ndarray:
     """Average consecutive beams into ``sectors`` equal blocks.
@@ -42,12 +44,7 @@ def coarse_code(ranges: np.ndarray, sectors: int = 11, range_max: float = 4.0) -
         raise ValueError(f"sectors must be a positive integer. Got {sectors}")
     if not range_max > 0:
         raise ValueError(f"range_max must be > 0. Got {range_max}")
-    arr = np.asarray(ranges, dtype=np.float64)
-    single = arr.ndim == 1
-    if single:
-        arr = arr[None, :]
-    if arr.ndim != 2:
-        raise ValueError(f"ranges must have shape (n, beams). Got shape {arr.shape}")
+    arr, single = as_scan_batch(ranges)
     n, beams = arr.shape
     if beams % sectors:
         raise ValueError(

@@ -36,6 +36,8 @@ import functools
 
 import numpy as np
 
+from plugins.laser.batch import as_scan_batch
+
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
     """Wrap angles to ``[-pi, pi)``."""
@@ -227,12 +229,7 @@ def detect_doors(
         m; NaN when not detected); ``id1``, ``id2`` (beam indexes of the left
         and right jamb, -1 when not detected).
     """
-    r = np.asarray(ranges, dtype=np.float64)
-    single = r.ndim == 1
-    if single:
-        r = r[None, :]
-    if r.ndim != 2:
-        raise ValueError(f"ranges must have shape (n_scans, n_beams). Got shape {r.shape}")
+    r, single = as_scan_batch(ranges)
     if not (0 < min_width <= max_width):
         raise ValueError(f"need 0 < min_width <= max_width. Got {min_width}, {max_width}")
     n, n_beams = r.shape

@@ -12,16 +12,11 @@ import sys
 import time
 from pathlib import Path
 
+from tests.robustness.helpers import output_digests
+
 TOY = Path(__file__).with_name("toy_plugin.py")
 
 
-def output_digests(cache: Path) -> dict[str, str]:
-    """Relative path -> sha256 of every stored output (tables and files), manifests excluded."""
-    out = {}
-    for path in sorted((cache / "objects").rglob("*")):
-        if path.is_file() and path.name != "manifest.json":
-            out[str(path.relative_to(cache))] = hashlib.sha256(path.read_bytes()).hexdigest()
-    return out
 
 CONFIG = """name: crash
 plugins: [toy_plugin.py]
