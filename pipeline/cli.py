@@ -87,6 +87,8 @@ def run(
             return
         summary = runner.run()
     except PipeError as exc:
+        if as_json and getattr(exc, "summary", None) is not None:
+            print(json.dumps(exc.summary, indent=1, default=str))
         _fail(exc)
         return
     if as_json:

@@ -210,6 +210,7 @@ class Runner:
             os.replace(tmp, out / "summary.json")
         self.pm.hook.pipe_after_run(pipeline=self.pipeline, summary=summary)
         if error is not None:
+            error.summary = summary  # type: ignore[attr-defined]  (the CLI prints it with --json)
             raise error
         return summary
 

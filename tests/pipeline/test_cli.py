@@ -103,3 +103,12 @@ def test_force_alone_means_every_stage():
     assert cli.normalise_argv(["run", "--force", "c.yaml"]) == ["run", "--force", "*", "c.yaml"]
     assert cli.normalise_argv(["run", "c.yaml", "--force", "--json"]) == ["run", "c.yaml", "--force", "*", "--json"]
     assert cli.normalise_argv(["run", "c.yaml", "--force", "v_model"]) == ["run", "c.yaml", "--force", "v_model"]
+
+
+def test_json_summary_is_printed_for_a_failed_run(invoke, write_config):
+    path = write_config("name: x\nstages:\n  - {id: a, uses: toy.numbers}\n  - {id: b, uses: toy.fail, inputs: [a]}\n")
+    result = invoke("run", str(path), "--json")
+    assert result.exit_code == 1
+    summary = json.loads(result.stdout)
+    assert summary["ok"] is False and "some.mcap, message 7: bad bytes" in summary["error"]
+    assert [(s["id"], s["status"]) for s in summary["stages"]] == [("a", "run"), ("b", "failed")]
