@@ -5,13 +5,12 @@ the Table 5 models: identify on the first half of the episodes, validate the fre
 the second half.
 """
 
-import numpy as np
-import polars as pl
 import pytest
 
 from pipeline.config import load_pipeline
 from pipeline.plugins import PluginManager
 from pipeline.runner import Runner
+from tests.plugins.narmax.conftest import perception_data
 
 CONFIG = """
 name: perception
@@ -36,19 +35,9 @@ stages:
 
 
 def write_logs(folder, n_episodes=8, n=40, seed=0):
-    rng = np.random.default_rng(seed)
     folder.mkdir()
-    for ep in range(n_episodes):
-        v, omega = rng.uniform(0.1, 0.2, n), rng.uniform(-0.3, 0.3, n)
-        d, a, b = np.zeros(n), np.zeros(n), np.zeros(n)
-        d[0], a[0], b[0] = rng.uniform(1.5, 3.0), rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5)
-        for k in range(1, n):
-            d[k] = 0.21 + 1.05 * d[k - 1] - 2.25 * v[k - 1]
-            a[k] = 1.03 * a[k - 1] + 0.3 * omega[k - 1]
-            b[k] = 0.96 * b[k - 1] - 0.1 * a[k - 1]
-        pl.DataFrame({"episode": ep, "d": d, "alpha": a, "beta": b, "v": v, "omega": omega}).write_csv(
-            folder / f"run{ep}.csv"
-        )
+    for ep, frame in perception_data(n_episodes, n, seed=seed).drop("k").group_by("episode", maintain_order=True):
+        frame.write_csv(folder / f"run{ep[0]}.csv")
 
 
 @pytest.fixture
