@@ -66,12 +66,18 @@ class McapOptions:
 
 @dataclass(frozen=True)
 class McapJob:
-    """One file to read: where from, the episode base name, where the part goes."""
+    """One file to read: where from, the episode base name, where the part goes.
+
+    ``label`` is what the ``source`` column records (default: ``path``); for files
+    handed over by an upstream stage it names them without their cache location,
+    so one cache key always holds the same bytes.
+    """
 
     path: str
     stem: str
     part: str
     options: McapOptions = McapOptions()
+    label: str | None = None
 
 
 @dataclass
@@ -300,7 +306,7 @@ class _Collector:
             pa.array([s.angle_min for s in scans], type=pa.float64()),
             pa.array([s.angle_increment for s in scans], type=pa.float64()),
             pa.array(rmax),
-            pa.array([self.job.path] * n, type=pa.string()),
+            pa.array([self.job.label or self.job.path] * n, type=pa.string()),
         ]
         self.writer.write_table(pa.Table.from_arrays(cols, schema=schema(beams)))
         rep.scans += n

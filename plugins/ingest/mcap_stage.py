@@ -121,23 +121,31 @@ class IngestMcapParams(Params):
         )
 
 
-def input_files(files: Table | None, path: str | None, pattern: str) -> list[Path]:
-    """Files from the `files` input's `path` column and/or the `path` parameter."""
-    out: list[Path] = []
+def input_files(files: Table | None, path: str | None, pattern: str) -> dict[Path, str]:
+    """Files from the `files` input's `path` column and/or the `path` parameter, with their labels.
+
+    A file from the `path` parameter is labelled by its path; one handed over by an upstream
+    stage by that stage's output and the file's name (``train_runs.logs/episode_000.mcap``),
+    not by where the cache keeps it.
+    """
+    out: dict[Path, str] = {}
     if files is not None:
         if "path" not in files.df.columns:
             raise DataError(
                 f"the files input has no `path` column (columns: {', '.join(files.df.columns)})",
                 source="input files",
             )
-        out += [Path(p) for p in files.df["path"].drop_nulls().to_list()]
+        prefix = files.source or "files"
+        for p in files.df["path"].drop_nulls().to_list():
+            out.setdefault(Path(p), f"{prefix}/{Path(p).name}")
     if path is not None:
-        out += resolve_paths(path, pattern)
+        for p in resolve_paths(path, pattern):
+            out.setdefault(p, str(p))
     if not out:
         raise DataError(
             "no input: set `path` or bind an upstream table with a `path` column to `files`"
         )
-    return list(dict.fromkeys(out))  # keep order, drop duplicates
+    return out  # insertion order: upstream files first, duplicates dropped
 
 
 _COUNTS = (
@@ -153,10 +161,13 @@ _COUNTS = (
 
 def ingest_mcap(inputs: dict[str, Table], params: IngestMcapParams, ctx: StageContext) -> Table:
     """Read ROS 2 MCAP logs into one row per scan (episode, t, ranges, v, omega, pose)."""
-    files = input_files(inputs.get("files"), params.path, params.pattern)
+    labels = input_files(inputs.get("files"), params.path, params.pattern)
+    files = list(labels)
     options = params.options()
+    by_path = {str(f): label for f, label in labels.items()}
     read, skipped = read_files(
-        ctx, files, lambda path, stem, part: McapJob(path, stem, part, options), read_mcap_file, "mcap",
+        ctx, files, lambda path, stem, part: McapJob(path, stem, part, options, by_path[path]),
+        read_mcap_file, "mcap",
         params.on_error, check=lambda reports: _check_beams(reports, params.beams),
     )
     for rep in read:

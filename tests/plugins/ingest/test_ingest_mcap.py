@@ -339,3 +339,23 @@ def test_a_cut_between_a_scan_and_its_command_drops_that_scan(tmp_path, bags):
     assert df.height == 5 and df["v"].to_list() == pytest.approx([0.0, 0.01, 0.02, 0.03, 0.04])
     assert ctx.metrics["scans_dropped"] == 1 and ctx.metrics["files_partial"] == 1
     assert any("command or pose" in w for w in ctx.warnings)
+
+
+def test_upstream_files_are_labelled_by_stage_not_by_cache_location(tmp_path):
+    """The same logs in two cache folders give identical rows: one key, one content."""
+    import shutil
+
+    from plugins.ingest.mcap_stage import IngestMcapParams, ingest_mcap
+    from plugins.scitos.plugin import SimulateParams, simulate
+
+    sim = simulate({}, SimulateParams(episodes=2, seed=3, plot=False), SimpleContext(files_dir=tmp_path / "sim"))
+    frames = []
+    for where in ("cache_a", "cache_b"):
+        folder = tmp_path / where / "files"
+        folder.mkdir(parents=True)
+        paths = [str(shutil.copy(p, folder)) for p in sim["logs"].df["path"]]
+        files = Table(pl.DataFrame({"path": paths}), files=("path",), source="runs.logs")
+        out = ingest_mcap({"files": files}, IngestMcapParams(), SimpleContext(scratch_dir=tmp_path / where / "s"))
+        frames.append(out.df.collect() if isinstance(out.df, pl.LazyFrame) else out.df)
+    assert frames[0].equals(frames[1])
+    assert frames[0]["source"].unique().sort().to_list() == ["runs.logs/episode_000.mcap", "runs.logs/episode_001.mcap"]
