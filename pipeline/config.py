@@ -398,7 +398,7 @@ def _bind_inputs(node: StageNode, raw: Any, ipath: tuple, nodes: dict[str, Stage
         refs_raw = ref_raw if isinstance(ref_raw, list) else [ref_raw]
         refs: list[Ref] = []
         for k, r in enumerate(refs_raw):
-            p = rpath + (k,) if isinstance(ref_raw, list) and rpath == ipath else rpath
+            p = rpath + (k,) if isinstance(ref_raw, list) else rpath  # a missing path walks up to its parent
             parsed = _parse_ref(r, p, node.id, c)
             if parsed is None:
                 continue

@@ -105,3 +105,10 @@ def test_variables_are_substituted_with_their_type(pm, write_config):
     path.write_text(path.read_text().replace("  - {id: b, uses: toy.numbers, with: {n: '${missing}'}}\n", ""))
     pipeline = load_pipeline(path, pm)
     assert pipeline.stages["a"].params.n == 3 and pipeline.stages["a"].params.start == 1.5
+
+
+def test_bad_reference_inside_a_list_of_a_named_input_points_at_the_item(pm, write_config):
+    path = write_config("name: x\nstages:\n  - {id: a, uses: toy.numbers}\n"
+                        "  - id: s\n    uses: toy.total\n    inputs: {parts: [a, nope]}\n")
+    (msg,) = problems(pm, path)
+    assert msg.startswith(f"{path}:6:25: [stage 's'] input 'parts' refers to unknown stage 'nope'"), msg
