@@ -144,14 +144,20 @@ def damaged_case(draw, kinds: tuple[str, ...]):
 COUNT = {"mcap": 0, "skipped": 0, "partial": 0, "complete": 0}  # outcomes, for the README
 
 
+def write_damaged(victim: Path, work: Path, kind: str, data) -> Path:
+    """A damaged copy of ``victim`` in ``work/in``, beside which the clean files are read."""
+    (work / "in").mkdir()
+    damaged = work / "in" / victim.name
+    damaged.write_bytes(damage(victim.read_bytes(), kind, data.draw))
+    return damaged
+
+
 def check_skip_run(clean: dict, which: int, kind: str, data) -> None:
     files: list[Path] = clean["files"]
     victim = files[which]
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        (work / "in").mkdir()
-        damaged = work / "in" / victim.name
-        damaged.write_bytes(damage(victim.read_bytes(), kind, data.draw))
+        damaged = write_damaged(victim, work, kind, data)
         df, ctx = ingest(files, work, "skip")  # a DataError here (all files unreadable) cannot happen
         for f in files:  # the clean files are untouched by their neighbour's damage
             if f is not victim:
@@ -200,9 +206,7 @@ def test_on_error_fail_names_the_truncated_file(clean, case):
     victim = files[which]
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        (work / "in").mkdir()
-        damaged = work / "in" / victim.name
-        damaged.write_bytes(damage(victim.read_bytes(), kind, data.draw))
+        damaged = write_damaged(victim, work, kind, data)
         try:
             df, _ = ingest(files, work, "fail")
         except DataError as exc:
