@@ -6,14 +6,23 @@ output's energy, ``ERR_i = (w_i . y)^2 / (|w_i|^2 |y|^2)``, then
 orthogonalises the remaining candidates against it. Every quantity involved
 is an inner product of columns of ``[X y]``, so the algorithm gives the same
 selections on any ``[A b]`` with ``A^T A = X^T X``, ``A^T b = X^T y`` and
-``b^T b = y^T y``: in particular on the R factor of a QR of ``[X y]`` (a
-``(M+1) x M`` problem instead of ``N x M``), which is how ``narmax.ope`` calls it.
+``b^T b = y^T y``: on the data themselves, or on the R factor of a QR of
+``[X y]`` (a ``(M+1) x M`` problem instead of ``N x M``); ``narmax.ope``
+does whichever is cheaper.
+
+The implementation is left-looking: it never rewrites the candidate matrix
+(a textbook FROLS orthogonalises every remaining column at every step,
+reading and writing ``N x M`` numbers ``k`` times); each step reads the
+matrix once, ``A^T q``, and downdates the remaining candidates' norms and
+residual correlations from it.
 
 Robustness, unlike a textbook implementation:
 
-* orthogonalisation is modified Gram-Schmidt with one re-orthogonalisation
-  of each chosen direction, so an exactly zero pivot (data that starts at
-  rest) is harmless: there is no Householder sign to take;
+* each chosen direction is orthogonalised by Gram-Schmidt twice, so an
+  exactly zero pivot (data that starts at rest) is harmless: there is no
+  Householder sign to take;
+* downdated quantities are recomputed from the data before they lose more
+  than six digits to cancellation;
 * a candidate whose orthogonal remainder is below ``alias_tol`` of its own
   norm is numerically in the span of the chosen terms (a duplicated or
   constant column, a scaled copy): it is skipped, never chosen, and reported
@@ -40,6 +49,7 @@ import numpy as np
 
 ALIAS_TOL = 1e-10
 _TIE = 1e-12
+_RECOMPUTE = 1e-6  # downdated squared norms below this fraction of their exact value are recomputed
 
 
 @dataclass(frozen=True)
@@ -62,6 +72,17 @@ class ForwardPath:
     yy: float  # y'y, the output's energy
     aliases: list[Alias]
     stop: str  # "max_terms" | "err_tol" | "exhausted" | "zero_output"
+    r: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  # (k, k) R of the chosen columns, in order
+    qy: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (k,) the output along each chosen direction
+
+    def least_squares(self, k: int, n_samples: int) -> LeastSquares:
+        """Coefficients and standard errors of the first ``k`` terms: FROLS's back-substitution.
+
+        The pass's directions are a QR of the chosen columns (``R`` exact
+        inner products, ``Q`` orthonormal to round-off), so this is the
+        least-squares fit without another factorisation.
+        """
+        return _solve_triangular_fit(self.r[:k, :k], self.qy[:k], float(self.rss[k - 1]) if k else self.yy, n_samples)
 
 
 def forward_select(
@@ -72,8 +93,22 @@ def forward_select(
     err_tol: float | None = None,
     allowed: Sequence[int] | None = None,
     alias_tol: float = ALIAS_TOL,
+    norms2: np.ndarray | None = None,
 ) -> ForwardPath:
     """Select up to ``max_terms`` candidates by ERR.
+
+    Left-looking: the candidate columns are never modified. Each step forms
+    the chosen candidate's orthonormal direction ``q`` (classical
+    Gram-Schmidt, twice) and makes one read-only pass ``A^T q`` over the
+    data, from which every remaining candidate's orthogonal norm and its
+    inner product with the residual follow by downdating. A ``k``-term
+    selection therefore costs ``k + 2`` matrix-vector products, whatever
+    the number of rows, instead of rewriting the whole matrix every step.
+    Downdated squared norms lose digits as they shrink; once one falls below
+    ``1e-6`` of its last exact value it is recomputed from the column (the
+    safeguard LAPACK's column-pivoted QR uses), and the residual's inner
+    products are recomputed when the residual energy falls by ``1e-6``, so
+    an alias decision or an ERR is never read off cancelled digits.
 
     Parameters
     ----------
@@ -90,6 +125,8 @@ def forward_select(
         Restrict the selection to these candidates.
     alias_tol : float
         Relative norm below which a candidate's orthogonal remainder counts as zero.
+    norms2 : ndarray, shape (M,), optional
+        The columns' squared norms when the caller has them (saves a pass over ``A``).
 
     Returns
     -------
@@ -97,67 +134,104 @@ def forward_select(
     """
     A = np.asarray(A, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64).reshape(-1)
-    if not (np.isfinite(A).all() and np.isfinite(b).all()):
-        raise ValueError("forward_select: A and b must be finite")
     p, m = A.shape
+    ref2 = np.einsum("ij,ij->j", A, A) if norms2 is None else np.asarray(norms2, dtype=np.float64)
     yy = float(b @ b)
-    idx = np.arange(m) if allowed is None else np.unique(np.asarray(allowed, dtype=np.intp))
-    norm2 = np.einsum("ij,ij->j", A[:, idx], A[:, idx])
-    aliases = [Alias(int(i), None) for i in idx[norm2 == 0.0]]
-    idx, ref2 = idx[norm2 > 0.0], norm2[norm2 > 0.0]
-    W = A[:, idx].copy()
+    if not (np.isfinite(ref2).all() and np.isfinite(yy)):
+        if np.isfinite(A).all() and np.isfinite(b).all():
+            raise ValueError("forward_select: squared column norms overflow; scale the columns first")
+        raise ValueError("forward_select: A and b must be finite")
+    active = np.zeros(m, dtype=bool)
+    active[np.arange(m) if allowed is None else np.asarray(allowed, dtype=np.intp)] = True
+    zero = active & (ref2 == 0.0)
+    aliases = [Alias(int(i), None) for i in np.flatnonzero(zero)]
+    active &= ~zero
+    kmax = max(0, min(int(max_terms), int(active.sum())))
+    # Per candidate: w2, the squared norm of its part orthogonal to the chosen terms (+inf once
+    # chosen, skipped or not allowed, so its score is 0), and num, its inner product with the
+    # residual. Both are downdated each step; ``stale`` is where w2 has lost six digits.
+    w2 = np.where(active, ref2, np.inf)
+    stale = _RECOMPUTE * w2
+    alias2 = (alias_tol * alias_tol) * ref2
+    num = A.T @ b
     r = b.copy()
-    kmax = max(0, min(int(max_terms), idx.size))
-    Q = np.zeros((p, kmax))
+    r_exact = yy
+    Q = np.zeros((p, kmax), order="F")
+    C = np.zeros((kmax, m))  # row l: every candidate's component along direction l
     selected: list[int] = []
     errs: list[float] = []
     rss: list[float] = []
+    qy: list[float] = []
     stop = "max_terms"
     if yy == 0.0:
         stop = "zero_output"
         kmax = 0
     for step in range(kmax):
-        n2 = np.einsum("ij,ij->j", W, W)
-        dep = n2 <= (alias_tol * alias_tol) * ref2
-        if dep.any():
-            aliases += [_alias(A, int(i), selected, step) for i in idx[dep]]
-            keep = ~dep
-            idx, ref2, W, n2 = idx[keep], ref2[keep], W[:, keep], n2[keep]
-        if idx.size == 0:
+        Qs = Q[:, :step]
+        lost = np.flatnonzero(w2 < stale)
+        if lost.size:  # recompute exactly; only then can a candidate be found dependent
+            for j in lost:
+                w = _orthogonal_part(A[:, j], Qs)
+                w2[j] = float(w @ w)
+                stale[j] = _RECOMPUTE * w2[j]
+                num[j] = float(w @ r)
+            dep = lost[w2[lost] <= alias2[lost]]
+            if dep.size:
+                aliases += [_alias(A, int(i), selected, step) for i in dep]
+                w2[dep] = stale[dep] = np.inf
+                active[dep] = False
+        score = num * num / w2  # ERR * y'y; 0 where inactive
+        best = score.max()
+        if best > 0:
+            j = int(np.argmax(score >= best * (1.0 - _TIE)))
+        elif active.any():  # the residual is orthogonal to every candidate left: the first one
+            j = int(np.argmax(active))
+        else:
             stop = "exhausted"
             break
-        num = W.T @ r
-        err = num * num / (n2 * yy)
-        j = int(np.argmax(err >= err.max() * (1.0 - _TIE)))
-        q = W[:, j] / np.sqrt(n2[j])
-        if step:
-            Qs = Q[:, :step]
-            q = q - Qs @ (Qs.T @ q)  # re-orthogonalise: "twice is enough"
-        q /= np.linalg.norm(q)
-        g = float(q @ r)
-        r = r - g * q
+        w = _orthogonal_part(A[:, j], Qs)
+        q = w / np.linalg.norm(w)
         Q[:, step] = q
-        selected.append(int(idx[j]))
+        c = A.T @ q  # the one pass over the data this step: every candidate's component along q
+        C[step] = c
+        g = float(q @ r)
+        r -= g * q
+        w2 -= c * c
+        num -= g * c
+        w2[j] = stale[j] = np.inf
+        active[j] = False
+        selected.append(j)
+        qy.append(g)
         errs.append(g * g / yy)
         rss.append(float(r @ r))
-        keep = np.ones(idx.size, dtype=bool)
-        keep[j] = False
-        idx, ref2, W = idx[keep], ref2[keep], W[:, keep]
-        W -= np.outer(q, q @ W)
+        if rss[-1] < _RECOMPUTE * r_exact:  # the residual shrank: its inner products, afresh
+            num = A.T @ r
+            r_exact = rss[-1]
         if err_tol is not None and rss[-1] <= err_tol * yy:
             stop = "err_tol"
             break
     else:
         if kmax < max_terms and stop != "zero_output":
             stop = "exhausted"
+    sel = np.asarray(selected, dtype=np.intp)
     return ForwardPath(
-        selected=np.asarray(selected, dtype=np.intp),
+        selected=sel,
         err=np.asarray(errs),
         rss=np.asarray(rss),
         yy=yy,
         aliases=aliases,
         stop=stop,
+        r=np.triu(C[: sel.size][:, sel]),
+        qy=np.asarray(qy),
     )
+
+
+def _orthogonal_part(x: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """``x`` minus its projection on the orthonormal columns ``Q`` (Gram-Schmidt twice: "twice is enough")."""
+    if Q.shape[1] == 0:
+        return x.copy()
+    w = x - Q @ (Q.T @ x)
+    return w - Q @ (Q.T @ w)
 
 
 def _alias(A: np.ndarray, i: int, selected: list[int], step: int) -> Alias:
@@ -198,23 +272,33 @@ def least_squares(A: np.ndarray, b: np.ndarray, cols: Sequence[int], n_samples: 
     cols : sequence of int, the chosen candidates
     n_samples : int, rows of the original data (for the degrees of freedom)
     """
-    import scipy.linalg  # imported when used: keeps start-up light
-
     cols = list(cols)
     k = len(cols)
     b = np.asarray(b, dtype=np.float64).reshape(-1)
     if k == 0:
-        rss = float(b @ b)
-        return LeastSquares(np.zeros(0), np.zeros(0), rss, rss / max(n_samples, 1))
+        return _solve_triangular_fit(np.zeros((0, 0)), np.zeros(0), float(b @ b), n_samples)
     S = np.asarray(A, dtype=np.float64)[:, cols]
     scale = np.linalg.norm(S, axis=0)
     scale[scale == 0] = 1.0
+    import scipy.linalg  # imported when used: keeps start-up light
+
     Qs, Rs = np.linalg.qr(S / scale)
-    ts = scipy.linalg.solve_triangular(Rs, Qs.T @ b)
-    resid = b - (S / scale) @ ts
-    rss = float(resid @ resid)
+    qb = Qs.T @ b
+    resid = b - (S / scale) @ scipy.linalg.solve_triangular(Rs, qb)  # the fitted coefficients' residual
+    fit = _solve_triangular_fit(Rs, qb, float(resid @ resid), n_samples)
+    return LeastSquares(fit.theta / scale, fit.std_errors / scale, fit.rss, fit.sigma2)
+
+
+def _solve_triangular_fit(R: np.ndarray, qb: np.ndarray, rss: float, n_samples: int) -> LeastSquares:
+    """Least squares from a QR of the chosen columns: ``theta = R^-1 Q^T b`` and its standard errors."""
+    import scipy.linalg  # imported when used: keeps start-up light
+
+    k = R.shape[0]
+    if k == 0:
+        return LeastSquares(np.zeros(0), np.zeros(0), rss, rss / max(n_samples, 1))
+    theta = scipy.linalg.solve_triangular(R, qb)
     dof = n_samples - k
     sigma2 = rss / dof if dof > 0 else float("nan")
-    rinv = scipy.linalg.solve_triangular(Rs, np.eye(k))
-    se = np.sqrt(sigma2 * np.einsum("ij,ij->i", rinv, rinv)) / scale
-    return LeastSquares(ts / scale, se, rss, sigma2)
+    rinv = scipy.linalg.solve_triangular(R, np.eye(k))
+    se = np.sqrt(sigma2 * np.einsum("ij,ij->i", rinv, rinv))
+    return LeastSquares(theta, se, rss, sigma2)

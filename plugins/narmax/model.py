@@ -73,7 +73,7 @@ class Model:
     errs: np.ndarray | None = None
     meta: Mapping[str, Any] = field(default_factory=dict)
     _factors: tuple[Term, ...] = field(init=False, repr=False)
-    _eval: Callable[[Mapping], Any] = field(init=False, repr=False)
+    _eval: Callable[[Mapping], Any] | None = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         terms = tuple(self.terms)
@@ -94,7 +94,7 @@ class Model:
                 set_(self, name, value)
         set_(self, "meta", dict(self.meta))
         set_(self, "_factors", tuple(parse_term(t) for t in terms))
-        set_(self, "_eval", self._compile())
+        set_(self, "_eval", None)  # compiled on first evaluate: most models are only stored and printed
 
     # ------------------------------------------------------------------ structure
 
@@ -142,6 +142,8 @@ class Model:
         -------
         A float for scalar inputs, else an array of the broadcast shape.
         """
+        if self._eval is None:
+            object.__setattr__(self, "_eval", self._compile())
         try:
             return self._eval(values)
         except KeyError as exc:

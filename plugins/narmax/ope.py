@@ -27,7 +27,7 @@ Stopping rules (``criterion``):
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -60,16 +60,8 @@ def chunk_r_factor(chunk: Chunk) -> np.ndarray:
 
 
 def _chunk(df: pl.DataFrame, columns: Sequence[str], offset: int, rows: int, source: str) -> Chunk:
-    a = df.slice(offset, rows).select(columns).to_numpy().astype(np.float64, copy=False)
-    bad = ~np.isfinite(a)
-    if bad.any():
-        row, col = np.argwhere(bad)[0]
-        raise DataError(
-            f"column {columns[col]!r} is {a[row, col]} (NaN, infinite or null); "
-            "narmax.regressors drops such rows, other producers must too",
-            source=source,
-            where=f"row {offset + row}",
-        )
+    a = df.slice(offset, rows)[list(columns)].to_numpy().astype(np.float64, copy=False)
+    _check_finite(a, columns, offset, source)
     return Chunk(offset, a)
 
 
@@ -114,6 +106,7 @@ class Selection:
     chosen_from: str  # "forward" or "backward"
     stop: str
     yy: float = 0.0  # the output's energy y'y
+    algorithm: str = "tsqr"  # the forward pass's algorithm (see choose_algorithm)
     path: list[dict[str, Any]] = field(default_factory=list)
     aliases: list[dict[str, Any]] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
@@ -127,6 +120,7 @@ class Selection:
             "criterion_value": self.criterion_value,
             "chosen_from": self.chosen_from,
             "forward_stop": self.stop,
+            "algorithm": self.algorithm,
             "unexplained": self.unexplained,
         }
 
@@ -174,19 +168,26 @@ def select_model(
         raise ValueError(f"criterion 'n_terms' needs n_terms >= 1. Got {n_terms}")
     warnings: list[str] = []
     m = len(names)
-    # Work in power-of-two column scales: exact in floating point, ERRs unchanged, and no inner
-    # product overflows for data near 1e155 (or underflows near 1e-155); results are scaled back.
-    col_scale = _pow2_scale(np.asarray(A, dtype=np.float64))
-    y_scale = float(_pow2_scale(np.asarray(b, dtype=np.float64).reshape(-1, 1))[0])
-    A = np.asarray(A, dtype=np.float64) / col_scale
-    b = np.asarray(b, dtype=np.float64).reshape(-1) / y_scale
+    A = np.asarray(A, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64).reshape(-1)
+    norms2 = np.einsum("ij,ij->j", A, A)
+    if _in_safe_range(norms2, A) and _in_safe_range(np.array([b @ b]), b.reshape(-1, 1)):
+        col_scale, y_scale = np.ones(m), 1.0
+    else:
+        # Work in power-of-two column scales: exact in floating point, so the results are those
+        # of the unscaled problem, but no inner product overflows for data near 1e155 (or
+        # underflows near 1e-155); results are scaled back. (A copy, so only when needed.)
+        col_scale = _pow2_scale(A)
+        y_scale = float(_pow2_scale(b.reshape(-1, 1))[0])
+        A, b = A / col_scale, b / y_scale
+        norms2 = None
     if criterion == "n_terms":
         depth = max(n_terms, max_terms) if prune == "backward" else n_terms
     else:
         depth = max_terms
     depth = min(depth, m)
     early = err_tol if criterion == "err_tol" and prune == "none" else None
-    fwd = forward_select(A, b, depth, err_tol=early, alias_tol=alias_tol)
+    fwd = forward_select(A, b, depth, err_tol=early, alias_tol=alias_tol, norms2=norms2)
     yy = fwd.yy
     k_fwd = fwd.selected.size
     if fwd.stop == "zero_output":
@@ -237,9 +238,10 @@ def select_model(
     if backward_chosen:  # order the pruned subset by ERR among itself
         ordered = forward_select(A, b, len(chosen), allowed=chosen, alias_tol=alias_tol)
         sel, err = ordered.selected, ordered.err
-    else:
+        ls = least_squares(A, b, sel, n_samples)
+    else:  # a prefix of the forward pass: its own QR gives the fit
         sel, err = fwd.selected[:k_star], fwd.err[:k_star]
-    ls = least_squares(A, b, sel, n_samples)
+        ls = fwd.least_squares(k_star, n_samples)
 
     path = _path_rows(output, names, n_samples, fwd, back, yy, k_star, backward_chosen)
     y2 = y_scale * y_scale
@@ -278,6 +280,23 @@ def select_model(
         aliases=aliases,
         warnings=warnings,
     )
+
+
+_SAFE = (2.0**-400, 2.0**400)  # squared norms here keep every product of two inner products finite
+
+
+def _in_safe_range(norms2: np.ndarray, A: np.ndarray) -> bool:
+    """Whether the squared norms of ``A``'s columns are finite and well inside the float64 range.
+
+    A zero squared norm is safe only for a column that is exactly zero (not one that underflowed).
+    """
+    if not np.isfinite(norms2).all():
+        return False
+    zero = norms2 == 0.0
+    if zero.any() and A[:, zero].any():
+        return False
+    nz = norms2[~zero]
+    return bool(nz.size == 0 or (nz.min() >= _SAFE[0] and nz.max() <= _SAFE[1]))
 
 
 def _pow2_scale(A: np.ndarray) -> np.ndarray:
@@ -354,6 +373,69 @@ PATH_SCHEMA = {
 ALIAS_SCHEMA = {"output": pl.String, "term": pl.String, "alias_of": pl.String, "combination": pl.String, "step": pl.Int64}
 
 
+ALGORITHMS = ("auto", "tsqr", "direct")
+
+# Cost model behind algorithm="auto" (seconds on one core, measured with bench/bench_ope.py; it
+# only decides speed, never results): a forward step of the direct algorithm reads the N x M
+# candidate matrix once, memory-bound, plus a fixed Python/numpy overhead; the TSQR path is a
+# compute-bound Householder QR of [X Y], then forward passes on an (M + o) x M factor.
+_SECONDS_PER_ELEMENT_READ = 0.4e-9
+_SECONDS_PER_STEP = 30e-6
+_SECONDS_PER_QR_FLOP = 0.05e-9
+
+
+def choose_algorithm(
+    n_rows: int, n_candidates: int, n_outputs: int, *, algorithm: str = "auto", chunk_rows: int = 50_000,
+    criterion: str = "aic", n_terms: int | None = None, max_terms: int = 30, prune: str = "none", **_: Any,
+) -> str:
+    """Which forward-pass algorithm ``identify`` runs: ``"tsqr"`` or ``"direct"``.
+
+    ``direct`` (left-looking FROLS on the candidate matrix itself, see
+    ``frols.py``) costs one pass over ``N x M`` numbers per selected term and
+    output; ``tsqr`` costs a QR of ``[X Y]`` (``2 N (M + o)^2`` flops) shared
+    by every output, criterion and pruning pass, and is the one that runs
+    chunk by chunk in bounded memory. ``auto`` takes ``direct`` only when the
+    table is a single chunk, there is no pruning, and the cost model says it
+    is cheaper: few terms out of many candidates. Both give the same terms
+    and coefficients to round-off (tested).
+    """
+    if algorithm not in ALGORITHMS:
+        raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}. Got {algorithm!r}")
+    if algorithm != "auto":
+        return algorithm
+    if prune != "none" or n_rows > chunk_rows:
+        return "tsqr"
+    depth = min(n_terms if criterion == "n_terms" and n_terms else max_terms, n_candidates)
+    steps = n_outputs * (depth + 2)
+    direct = steps * (n_rows * n_candidates * _SECONDS_PER_ELEMENT_READ + _SECONDS_PER_STEP)
+    tsqr = 2.0 * n_rows * (n_candidates + n_outputs) ** 2 * _SECONDS_PER_QR_FLOP + steps * _SECONDS_PER_STEP
+    return "direct" if direct < tsqr else "tsqr"
+
+
+def dense_columns(df: pl.DataFrame, columns: Sequence[str], source: str = "regressor table") -> np.ndarray:
+    """``df[columns]`` as one column-major float64 array (no copy when the table already is one).
+
+    Raises :class:`DataError` naming the row and column of the first NaN,
+    infinite or null value.
+    """
+    a = np.asarray(df[list(columns)].to_numpy(order="fortran"), dtype=np.float64)  # df[...]: far cheaper than select
+    if not np.isfinite(np.einsum("ij,ij->j", a, a)).all():  # one cheap pass; the exact check only then
+        _check_finite(a, columns, 0, source)
+    return a
+
+
+def _check_finite(a: np.ndarray, columns: Sequence[str], offset: int, source: str) -> None:
+    bad = ~np.isfinite(a)
+    if bad.any():
+        row, col = np.argwhere(bad)[0]
+        raise DataError(
+            f"column {columns[col]!r} is {a[row, col]} (NaN, infinite or null); "
+            "narmax.regressors drops such rows, other producers must too",
+            source=source,
+            where=f"row {offset + row}",
+        )
+
+
 def identify(
     df: pl.DataFrame,
     candidates: Sequence[str],
@@ -361,19 +443,28 @@ def identify(
     *,
     chunk_rows: int = 50_000,
     map_fn: Callable[[Callable, list], list] | None = None,
+    algorithm: str = "auto",
     **rules: Any,
 ) -> list[Selection]:
     """Identify one model per output from a candidate table (``narmax.regressors`` output).
 
-    One TSQR of ``[X Y]`` serves every output; ``rules`` are the keyword
-    arguments of :func:`select_model`.
+    With ``tsqr``, one TSQR of ``[X Y]`` serves every output; with
+    ``direct``, each output's forward pass reads the candidate matrix
+    (see :func:`choose_algorithm`). ``rules`` are the keyword arguments of
+    :func:`select_model`.
     """
     candidates, outputs = list(candidates), list(outputs)
     if df.height == 0:
         raise DataError("the regressor table has no rows", source="regressor table")
-    R = r_factor(df, [*candidates, *outputs], chunk_rows, map_fn)
     m = len(candidates)
-    A = R[:, :m]
+    used = choose_algorithm(df.height, m, len(outputs), algorithm=algorithm, chunk_rows=chunk_rows, **rules)
+    if used == "direct":
+        X, Y = dense_columns(df, candidates), dense_columns(df, outputs)
+        pairs = [(X, Y[:, j]) for j in range(len(outputs))]
+    else:
+        R = r_factor(df, [*candidates, *outputs], chunk_rows, map_fn)
+        pairs = [(R[:, :m], R[:, m + j]) for j in range(len(outputs))]
     return [
-        select_model(A, R[:, m + j], candidates, df.height, output=out, **rules) for j, out in enumerate(outputs)
+        replace(select_model(A, b, candidates, df.height, output=out, **rules), algorithm=used)
+        for (A, b), out in zip(pairs, outputs, strict=True)
     ]

@@ -82,6 +82,11 @@ class OpeParams(Params):
         "none", description="After the forward pass: none, or backward elimination (keeps the better subset per size)."
     )
     chunk_rows: int = Field(50_000, ge=1, description="Rows per TSQR chunk (memory O(chunk_rows * M)).")
+    algorithm: Literal["auto", "tsqr", "direct"] = Field(
+        "auto",
+        description="Forward pass: tsqr (R factor of [X Y], chunked, shared by all outputs), direct (one read-only "
+        "pass over the candidate matrix per term), auto (the cheaper; both agree to round-off).",
+    )
     alias_tol: float = Field(
         ALIAS_TOL, gt=0, lt=1e-3, description="Relative remainder below which a candidate is a dependent alias."
     )
@@ -110,6 +115,7 @@ def run_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
         meta["candidates"],
         outputs,
         chunk_rows=params.chunk_rows,
+        algorithm=params.algorithm,
         map_fn=lambda fn, items: ctx.map(fn, items, desc="TSQR chunks"),
         criterion=params.criterion,
         err_tol=params.err_tol,
@@ -166,7 +172,7 @@ def pipe_register_stages(register):
             inputs=("regressors",),
             outputs=("model", "path", "aliases"),
             version="1",
-            doc="Orthogonal parameter estimation (FROLS/ERR on a TSQR R factor): model table, criterion path, aliases.",
+            doc="Orthogonal parameter estimation (FROLS/ERR, on the data or a TSQR R factor): model table, criterion path, aliases.",
         )
     )
 

@@ -18,9 +18,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from itertools import combinations_with_replacement
 from math import comb
 
+import numpy as np
 import polars as pl
 
 from pipeline import DataError
@@ -100,17 +102,25 @@ class CandidateSpec:
     @property
     def monomials(self) -> list[tuple[int, ...]]:
         """Each candidate as indices into :attr:`base` (``()`` the constant), by degree."""
-        n = len(self.base)
-        out: list[tuple[int, ...]] = [()] if self.constant else []
-        for d in range(1, self.degree + 1):
-            out += list(combinations_with_replacement(range(n), d))
-        return out
+        return list(self._monomials)
 
     @property
     def names(self) -> list[str]:
         """Candidate term names, e.g. ``1``, ``u1(k)``, ``u3(k)*u11(k)``, ``y(k-1)^2``."""
+        return list(self._names)
+
+    @cached_property
+    def _monomials(self) -> tuple[tuple[int, ...], ...]:
+        n = len(self.base)
+        out: list[tuple[int, ...]] = [()] if self.constant else []
+        for d in range(1, self.degree + 1):
+            out += list(combinations_with_replacement(range(n), d))
+        return tuple(out)
+
+    @cached_property
+    def _names(self) -> tuple[str, ...]:
         base = self.base
-        return [format_term([base[i] for i in mono]) for mono in self.monomials]
+        return tuple(format_term([base[i] for i in mono]) for mono in self._monomials)
 
     def count(self) -> int:
         """Number of candidates, ``C(n_base + degree, degree)`` with the constant."""
@@ -174,7 +184,14 @@ def build_regressors(
     -------
     RegressorMatrix
         ``df`` has columns ``episode``, ``k`` (row index within the episode,
-        counted before dropping), the outputs, then the candidates (float64).
+        counted before dropping), the outputs, then the candidates (float64),
+        rows in the input's order.
+
+    The products are computed in numpy into one column-major block (each
+    monomial left to right, so the values are those of the polars
+    expression ``b0 * b1 * ...``), which is several times faster than one
+    polars expression per candidate and lets ``narmax.ope`` view the block
+    without a copy.
     """
     used = list(dict.fromkeys([*spec.outputs, *spec.inputs]))
     missing = [c for c in used if c not in data.columns]
@@ -187,33 +204,59 @@ def build_regressors(
         if not data.schema[c].is_numeric():
             raise DataError(f"column {c!r} must be numeric, got {data.schema[c]}", source=source)
 
-    lf = data.lazy()
+    n = data.height
     if episode in data.columns:
-        ep = pl.col(episode)
+        ep_col = data.get_column(episode)
+        runs = ep_col.rle_id().to_numpy()
+        if n and int(runs[-1]) + 1 != ep_col.n_unique():  # interleaved episodes: group rows stably
+            order = data.select(pl.arg_sort_by(episode, maintain_order=True, nulls_last=True)).to_series().to_numpy()
+            runs = ep_col.gather(order).rle_id().to_numpy()
+        else:
+            order = None
     else:
-        lf = lf.with_columns(pl.lit(0, dtype=pl.Int64).alias(episode))
-        ep = pl.col(episode)
+        ep_col = pl.Series(episode, np.zeros(n, dtype=np.int64))
+        runs, order = np.zeros(n, dtype=np.int64), None
+
+    # k: the row's index within its episode; a row is a sample when all its lags lie inside the episode
+    starts = np.flatnonzero(np.diff(runs, prepend=-1)) if n else np.zeros(0, dtype=np.int64)
+    k_all = np.arange(n, dtype=np.int64) - starts[runs] if n else np.zeros(0, dtype=np.int64)
+    rows = np.flatnonzero(k_all >= spec.max_lag)
+    values = {c: data.get_column(c).cast(pl.Float64).to_numpy() for c in used}
+    if order is not None:
+        values = {c: v[order] for c, v in values.items()}
     base = spec.base
-    lagged = [
-        pl.col(name).cast(pl.Float64).shift(lag).over(ep).alias(f"__b{i}") for i, (name, lag) in enumerate(base)
-    ]
-    lf = lf.with_columns(pl.int_range(pl.len(), dtype=pl.Int64).over(ep).alias("k"), *lagged)
-    lf = lf.filter(pl.col("k") >= spec.max_lag)
-    checked = [pl.col(y).cast(pl.Float64) for y in spec.outputs] + [pl.col(f"__b{i}") for i in range(len(base))]
-    ok = pl.all_horizontal([c.is_not_null() & c.is_finite() for c in checked])
-    lf = lf.with_columns(ok.alias("__ok"))
-    full = lf.collect()
-    bad = full.filter(~pl.col("__ok"))
-    dropped = {str(r[episode]): int(r["len"]) for r in bad.group_by(episode, maintain_order=True).len().iter_rows(named=True)}
+    B = np.empty((rows.size, len(base)), order="F")
+    for i, (name, lag) in enumerate(base):
+        np.take(values[name], rows - lag, out=B[:, i])
+    T = np.empty((rows.size, len(spec.outputs)), order="F")
+    for i, y in enumerate(spec.outputs):
+        np.take(values[y], rows, out=T[:, i])
+    ok = np.isfinite(B).all(axis=1) & np.isfinite(T).all(axis=1)
+
+    src = rows if order is None else order[rows]  # each sample's row in ``data``
+    if order is not None:  # back to the input's row order
+        back = np.argsort(src, kind="stable")
+        src, rows, B, T, ok = src[back], rows[back], B[back], T[back], ok[back]
+    dropped: dict[str, int] = {}
+    if not ok.all():
+        bad = ep_col.gather(src[~ok])
+        dropped = {str(v): int(c) for v, c in pl.DataFrame({"e": bad}).group_by("e", maintain_order=True).len().iter_rows()}
+        src, rows, B, T = src[ok], rows[ok], B[ok], T[ok]
 
     names = spec.names
-    cols: list[pl.Expr] = []
-    for name, mono in zip(names, spec.monomials, strict=True):
-        expr = pl.lit(1.0, dtype=pl.Float64) if not mono else pl.col(f"__b{mono[0]}")
-        for i in mono[1:]:
-            expr = expr * pl.col(f"__b{i}")
-        cols.append(expr.alias(name))
-    out = full.lazy().filter(pl.col("__ok")).select(
-        ep, pl.col("k"), *[pl.col(y).cast(pl.Float64) for y in spec.outputs], *cols
-    ).collect()
-    return RegressorMatrix(out, names, bad.height, dropped)
+    n_y = len(spec.outputs)
+    block = np.empty((src.size, n_y + len(names)), order="F")
+    block[:, :n_y] = T
+    for j, mono in enumerate(spec.monomials, start=n_y):
+        col = block[:, j]
+        if not mono:
+            col.fill(1.0)
+        elif len(mono) == 1:
+            col[:] = B[:, mono[0]]
+        else:
+            np.multiply(B[:, mono[0]], B[:, mono[1]], out=col)
+            for i in mono[2:]:
+                col *= B[:, i]
+    head = pl.DataFrame([ep_col.gather(src).alias(episode), pl.Series("k", k_all[rows], dtype=pl.Int64)])
+    out = head.hstack(pl.from_numpy(block, schema=[*spec.outputs, *names]))
+    return RegressorMatrix(out, names, int(ok.size - ok.sum()), dropped)
