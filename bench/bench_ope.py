@@ -163,9 +163,11 @@ def compare(label: str, df, reg, ope: dict, sid: dict, repeat: int, ctx=None) ->
         "same_terms": same_terms,
         "common_prefix": prefix,
         "max_coef_diff": dcoef,
+        "algorithm": m.meta.get("algorithm", "?"),
     }
     print(
-        f"{label:<28} ours {row['ours_s']:7.3f}s (ope {row['ours_ope_s']:6.3f}s)  sysidentpy {row['sysidentpy_s']:7.3f}s"
+        f"{label:<34} ours {row['ours_s']:7.3f}s (ope {row['ours_ope_s']:6.3f}s, {row['algorithm']:<6})"
+        f"  sysidentpy {row['sysidentpy_s']:7.3f}s"
         f"  ratio {row['ratio']:6.1f}x  terms {row['terms']:<9} same order: {same_terms!s:<5}"
         f" (prefix {prefix})  max|dcoef| {dcoef:.1e}",
         flush=True,
@@ -187,27 +189,33 @@ def main() -> None:
     run_sysidentpy(paper.slice(0, 200), paper_reg, order_selection=False, n_terms=3)
     print(f"OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}")
     print(f"paper: {n_paper} x 78 candidates; narx: {n_narx} x 325 candidates; best of {repeat}")
+    small = max(repeat, 5 if args.quick else 20)  # millisecond cases: more repeats for a stable best
     rows = [
         compare("paper, 15 terms", paper, paper_reg, {"criterion": "n_terms", "n_terms": 15},
-                {"order_selection": False, "n_terms": 15}, repeat),
+                {"order_selection": False, "n_terms": 15}, small),
         compare("paper, aic over 30", paper, paper_reg, {"criterion": "aic", "max_terms": 30},
-                {"order_selection": True, "n_info_values": 30, "info_criteria": "aic"}, repeat),
+                {"order_selection": True, "n_info_values": 30, "info_criteria": "aic"}, max(repeat, 3)),
         compare(f"narx {n_narx}, 15 terms", narx, narx_reg, {"criterion": "n_terms", "n_terms": 15},
                 {"order_selection": False, "n_terms": 15}, repeat),
         compare(f"narx {n_narx}, aic over 30", narx, narx_reg, {"criterion": "aic", "max_terms": 30},
                 {"order_selection": True, "n_info_values": 30, "info_criteria": "aic"}, repeat),
     ]  # fmt: skip
+    rows.append(compare(f"narx {n_narx}, 15 terms, tsqr", narx, narx_reg,
+                        {"criterion": "n_terms", "n_terms": 15, "algorithm": "tsqr"},
+                        {"order_selection": False, "n_terms": 15}, repeat))  # fmt: skip
     pool = PoolContext(2)
     pool.map(abs, [1, 2])  # start the workers outside the timing
-    rows.append(compare(f"narx {n_narx}, 15 terms, 2 procs", narx, narx_reg,
-                        {"criterion": "n_terms", "n_terms": 15, "chunk_rows": (n_narx + 1) // 2},
+    rows.append(compare(f"narx {n_narx}, 15 terms, tsqr 2 procs", narx, narx_reg,
+                        {"criterion": "n_terms", "n_terms": 15, "algorithm": "tsqr", "chunk_rows": (n_narx + 1) // 2},
                         {"order_selection": False, "n_terms": 15}, repeat, ctx=pool))  # fmt: skip
     pool.executor.close()
-    fixed = [r["ratio"] for r in rows if "terms" in r["case"].split(",")[1]]
-    crit = [r["ratio"] for r in rows if "aic" in r["case"]]
+    default = rows[:4]  # algorithm "auto", what a user gets; the tsqr rows show the other path
+    fixed = [r["ratio"] for r in default if "terms" in r["case"].split(",")[1]]
+    crit = [r["ratio"] for r in default if "aic" in r["case"]]
     print(f"fixed term count: ratio {min(fixed):.1f}x..{max(fixed):.1f}x (target 10x)")
     print(f"information criterion: ratio {min(crit):.1f}x..{max(crit):.1f}x (target 20x)")
-
+    agree = all(r["same_terms"] and r["max_coef_diff"] < 1e-8 for r in rows)
+    print(f"terms identical and coefficients within 1e-8 in every case: {agree}")
 
 if __name__ == "__main__":
     main()

@@ -158,6 +158,7 @@ def forward_select(
     r_exact = yy
     Q = np.zeros((p, kmax), order="F")
     C = np.zeros((kmax, m))  # row l: every candidate's component along direction l
+    score = np.empty(m)
     selected: list[int] = []
     errs: list[float] = []
     rss: list[float] = []
@@ -180,7 +181,8 @@ def forward_select(
                 aliases += [_alias(A, int(i), selected, step) for i in dep]
                 w2[dep] = stale[dep] = np.inf
                 active[dep] = False
-        score = num * num / w2  # ERR * y'y; 0 where inactive
+        np.multiply(num, num, out=score)
+        score /= w2  # ERR * y'y; 0 where inactive
         best = score.max()
         if best > 0:
             j = int(np.argmax(score >= best * (1.0 - _TIE)))
@@ -189,11 +191,17 @@ def forward_select(
         else:
             stop = "exhausted"
             break
-        w = _orthogonal_part(A[:, j], Qs)
-        q = w / np.linalg.norm(w)
-        Q[:, step] = q
-        c = A.T @ q  # the one pass over the data this step: every candidate's component along q
-        C[step] = c
+        # Gram-Schmidt of the chosen column: its components C[:step, j] are known already; a second
+        # pass only when the first cancelled more than half of the norm (Kahan-Parlett "twice is enough")
+        w = A[:, j] - Qs @ C[:step, j] if step else A[:, j].copy()
+        nw2 = float(w @ w)
+        if step and nw2 < 0.5 * ref2[j]:
+            w -= Qs @ (Qs.T @ w)
+            nw2 = float(w @ w)
+        q = Q[:, step]
+        np.multiply(w, 1.0 / np.sqrt(nw2), out=q)
+        c = C[step]
+        np.matmul(q, A, out=c)  # the one pass over the data this step: every candidate's component along q
         g = float(q @ r)
         r -= g * q
         w2 -= c * c

@@ -143,6 +143,7 @@ def select_model(
     max_terms: int = 30,
     prune: str = "none",
     alias_tol: float = ALIAS_TOL,
+    norms2: np.ndarray | None = None,
 ) -> Selection:
     """Select terms and estimate coefficients for one output.
 
@@ -155,6 +156,8 @@ def select_model(
     names : the M candidate term names
     n_samples : int, rows of the data behind ``A`` (for criteria and standard errors)
     criterion, err_tol, n_terms, max_terms, prune : see the module docstring
+    norms2 : ndarray, shape (M,), optional
+        ``A``'s squared column norms when the caller has them (saves a pass over ``A``)
 
     Returns
     -------
@@ -170,7 +173,7 @@ def select_model(
     m = len(names)
     A = np.asarray(A, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64).reshape(-1)
-    norms2 = np.einsum("ij,ij->j", A, A)
+    norms2 = np.einsum("ij,ij->j", A, A) if norms2 is None else np.asarray(norms2, dtype=np.float64)
     if _in_safe_range(norms2, A) and _in_safe_range(np.array([b @ b]), b.reshape(-1, 1)):
         col_scale, y_scale = np.ones(m), 1.0
     else:
@@ -412,16 +415,19 @@ def choose_algorithm(
     return "direct" if direct < tsqr else "tsqr"
 
 
-def dense_columns(df: pl.DataFrame, columns: Sequence[str], source: str = "regressor table") -> np.ndarray:
-    """``df[columns]`` as one column-major float64 array (no copy when the table already is one).
+def dense_columns(
+    df: pl.DataFrame, columns: Sequence[str], source: str = "regressor table"
+) -> tuple[np.ndarray, np.ndarray]:
+    """``df[columns]`` as one column-major float64 array, and its columns' squared norms.
 
     Raises :class:`DataError` naming the row and column of the first NaN,
-    infinite or null value.
+    infinite or null value (found from the norms: one pass over the data).
     """
     a = np.asarray(df[list(columns)].to_numpy(order="fortran"), dtype=np.float64)  # df[...]: far cheaper than select
-    if not np.isfinite(np.einsum("ij,ij->j", a, a)).all():  # one cheap pass; the exact check only then
+    norms2 = np.einsum("ij,ij->j", a, a)
+    if not np.isfinite(norms2).all():  # NaN, infinity, or an overflow the scaling in select_model handles
         _check_finite(a, columns, 0, source)
-    return a
+    return a, norms2
 
 
 def _check_finite(a: np.ndarray, columns: Sequence[str], offset: int, source: str) -> None:
@@ -459,12 +465,13 @@ def identify(
     m = len(candidates)
     used = choose_algorithm(df.height, m, len(outputs), algorithm=algorithm, chunk_rows=chunk_rows, **rules)
     if used == "direct":
-        X, Y = dense_columns(df, candidates), dense_columns(df, outputs)
+        (X, norms2), (Y, _) = dense_columns(df, candidates), dense_columns(df, outputs)
         pairs = [(X, Y[:, j]) for j in range(len(outputs))]
     else:
         R = r_factor(df, [*candidates, *outputs], chunk_rows, map_fn)
+        norms2 = None
         pairs = [(R[:, :m], R[:, m + j]) for j in range(len(outputs))]
     return [
-        replace(select_model(A, b, candidates, df.height, output=out, **rules), algorithm=used)
+        replace(select_model(A, b, candidates, df.height, output=out, norms2=norms2, **rules), algorithm=used)
         for (A, b), out in zip(pairs, outputs, strict=True)
     ]

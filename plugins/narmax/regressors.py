@@ -119,8 +119,19 @@ class CandidateSpec:
 
     @cached_property
     def _names(self) -> tuple[str, ...]:
+        # format_term of each monomial, with each (regressor, power) factor formatted once
         base = self.base
-        return tuple(format_term([base[i] for i in mono]) for mono in self._monomials)
+        factor: dict[tuple[int, int], str] = {}
+        names = []
+        for mono in self._monomials:
+            parts = []
+            for i in dict.fromkeys(mono):  # sorted indices: equal ones are adjacent, first-appearance order
+                key = (i, mono.count(i))
+                if key not in factor:
+                    factor[key] = format_term([base[i]] * key[1])
+                parts.append(factor[key])
+            names.append("*".join(parts) if parts else format_term([]))
+        return tuple(names)
 
     def count(self) -> int:
         """Number of candidates, ``C(n_base + degree, degree)`` with the constant."""
@@ -200,9 +211,10 @@ def build_regressors(
             f"missing column(s) {', '.join(missing)}; the table has {', '.join(data.columns)}",
             source=source,
         )
+    schema = data.schema
     for c in used:
-        if not data.schema[c].is_numeric():
-            raise DataError(f"column {c!r} must be numeric, got {data.schema[c]}", source=source)
+        if not schema[c].is_numeric():
+            raise DataError(f"column {c!r} must be numeric, got {schema[c]}", source=source)
 
     n = data.height
     if episode in data.columns:
@@ -214,7 +226,7 @@ def build_regressors(
         else:
             order = None
     else:
-        ep_col = pl.Series(episode, np.zeros(n, dtype=np.int64))
+        ep_col = None  # one episode, numbered 0
         runs, order = np.zeros(n, dtype=np.int64), None
 
     # k: the row's index within its episode; a row is a sample when all its lags lie inside the episode
@@ -239,7 +251,7 @@ def build_regressors(
         src, rows, B, T, ok = src[back], rows[back], B[back], T[back], ok[back]
     dropped: dict[str, int] = {}
     if not ok.all():
-        bad = ep_col.gather(src[~ok])
+        bad = ep_col.gather(src[~ok]) if ep_col is not None else pl.Series(np.zeros(int((~ok).sum()), dtype=np.int64))
         dropped = {str(v): int(c) for v, c in pl.DataFrame({"e": bad}).group_by("e", maintain_order=True).len().iter_rows()}
         src, rows, B, T = src[ok], rows[ok], B[ok], T[ok]
 
@@ -257,6 +269,8 @@ def build_regressors(
             np.multiply(B[:, mono[0]], B[:, mono[1]], out=col)
             for i in mono[2:]:
                 col *= B[:, i]
-    head = pl.DataFrame([ep_col.gather(src).alias(episode), pl.Series("k", k_all[rows], dtype=pl.Int64)])
-    out = head.hstack(pl.from_numpy(block, schema=[*spec.outputs, *names]))
+    out = pl.from_numpy(block, schema=[*spec.outputs, *names])
+    ep_out = ep_col.gather(src) if ep_col is not None else pl.Series(episode, np.zeros(src.size, dtype=np.int64))
+    out.insert_column(0, pl.Series("k", k_all[rows], dtype=pl.Int64))
+    out.insert_column(0, ep_out.alias(episode))
     return RegressorMatrix(out, names, int(ok.size - ok.sum()), dropped)

@@ -77,6 +77,15 @@ def test_paper_size_candidates(tmp_path):
     assert "u3(k)*u11(k)" in regs.df.columns and "u2(k)^2" in regs.df.columns
 
 
+def test_candidate_names_are_format_term_of_each_monomial():
+    from plugins.narmax.regressors import CandidateSpec
+    from plugins.narmax.terms import format_term
+
+    spec = CandidateSpec.build(["u1", "u2"], ["y", "z"], degree=4, input_lags=2, output_lags=[1, 3])
+    assert spec.names == [format_term([spec.base[i] for i in mono]) for mono in spec.monomials]
+    assert "y(k-1)^2*u2(k-2)^2" in spec.names and spec.names[0] == "1"
+
+
 def test_chunked_equals_in_memory(make_narx, tmp_path):
     df = make_narx(900, seed=5)
     rng = np.random.default_rng(9)
@@ -103,6 +112,31 @@ def test_episode_boundaries_are_respected(make_narx, true_narx, tmp_path):
     # a single table without the episode column treats the chain as one recording: wrong rows appear
     chained = run_regressors({"data": Table(df.drop("episode"))}, RegressorsParams(**NARX), SimpleContext())
     assert chained.df.height == 598
+
+
+def test_interleaved_episodes_lag_within_their_own_rows(make_narx):
+    """Rows of two recordings shuffled together: each row's lags come from its own episode, in order."""
+    one, two = make_narx(40, seed=1), make_narx(40, seed=2)
+    df = pl.concat([one.with_columns(episode=pl.lit("a"), t=pl.int_range(40)),
+                    two.with_columns(episode=pl.lit("b"), t=pl.int_range(40))])
+    rng = np.random.default_rng(0)
+    pick = rng.permutation(np.r_[np.zeros(40, int), np.ones(40, int)])  # interleave, keeping time order
+    order = np.empty(80, int)
+    order[pick == 0], order[pick == 1] = np.arange(40), 40 + np.arange(40)
+    mixed = df[order.tolist()].with_columns(
+        u=pl.when((pl.col("episode") == "b") & (pl.col("t") == 10)).then(None).otherwise(pl.col("u")))
+    regs = run_regressors({"data": Table(mixed)}, RegressorsParams(**NARX), ctx := SimpleContext())
+    assert regs.df.height == 2 * 38 - 2 and any("dropped 2 row(s)" in w and "b: 2" in w for w in ctx.warnings)
+    expected = mixed.with_row_index("row").filter(pl.col("t") >= 2)["episode"].to_list()
+    got = regs.df["episode"].to_list()
+    assert got == [e for e, t in zip(expected, mixed.filter(pl.col("t") >= 2)["t"], strict=True)
+                   if not (e == "b" and t in (11, 12))]  # input order kept, the two rows reading u_b(10) gone
+    for ep, src in (("a", one), ("b", two)):
+        rows = regs.df.filter(pl.col("episode") == ep)
+        k = rows["k"].to_numpy()
+        np.testing.assert_array_equal(rows["y(k-1)"].to_numpy(), src["y"].to_numpy()[k - 1])
+        np.testing.assert_array_equal(rows["u(k-2)"].to_numpy(), src["u"].to_numpy()[k - 2])
+        np.testing.assert_array_equal(rows["y(k-1)*u(k-2)"].to_numpy(), src["y"].to_numpy()[k - 1] * src["u"].to_numpy()[k - 2])
 
 
 def test_missing_values_dropped_with_warning(narx, tmp_path):

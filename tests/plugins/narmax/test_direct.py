@@ -1,0 +1,146 @@
+"""The direct forward pass (left-looking FROLS on the candidate matrix) against the TSQR path.
+
+Both read the same inner products, so on any data they must choose the same
+terms in the same order, with coefficients equal to round-off. The cases
+are the hard ones: correlated sectors, a system started at rest (exact zero
+pivots), millimetre units, dependent candidates, several outputs, and a
+near-collinear candidate whose downdated norm cancels almost completely.
+"""
+
+import numpy as np
+import polars as pl
+import pytest
+
+from pipeline import SimpleContext, Table
+from plugins.narmax.frols import forward_select
+from plugins.narmax.model import models_from_table
+from plugins.narmax.ope import choose_algorithm
+from plugins.narmax.plugin import OpeParams, RegressorsParams, run_ope, run_regressors
+
+NARX = {"inputs": ["u"], "output": "y", "degree": 2, "input_lags": [1, 2], "output_lags": 2}
+DOOR = {"inputs": ["d", "alpha", "beta"], "output": ["v", "omega"], "degree": 2}
+SECTORS = {"inputs": [f"u{i}" for i in range(1, 12)], "output": "w", "degree": 2}
+
+
+def sectors(n=600, seed=4) -> pl.DataFrame:
+    """Eleven strongly correlated laser sectors and a noisy polynomial steering command."""
+    rng = np.random.default_rng(seed)
+    base = rng.uniform(0.5, 4.0, (n, 1))
+    u = np.clip(base + 0.2 * rng.standard_normal((n, 11)).cumsum(axis=1), 0.05, 4.0)
+    w = -0.7 + 0.67 * u[:, 0] + 0.37 * u[:, 2] - 0.09 * u[:, 3] * u[:, 10] + 0.03 * rng.standard_normal(n)
+    return pl.DataFrame({**{f"u{i + 1}": u[:, i] for i in range(11)}, "w": w})
+
+
+def both(df: pl.DataFrame, reg: dict, ope: dict):
+    regs = run_regressors({"data": Table(df)}, RegressorsParams(**reg), SimpleContext())
+    out = {}
+    for algorithm in ("tsqr", "direct"):
+        ctx = SimpleContext()
+        res = run_ope({"regressors": regs}, OpeParams(**ope, algorithm=algorithm), ctx)
+        out[algorithm] = (res, ctx)
+    return out
+
+
+def assert_same(out):
+    (t, t_ctx), (d, d_ctx) = out["tsqr"], out["direct"]
+    mt, md = models_from_table(t["model"]), models_from_table(d["model"])
+    assert list(mt) == list(md)
+    for name in mt:
+        a, b = mt[name], md[name]
+        assert a.terms == b.terms, name
+        assert a.meta["algorithm"] == "tsqr" and b.meta["algorithm"] == "direct"
+        scale = np.abs(a.coefficients).max()
+        np.testing.assert_allclose(b.coefficients, a.coefficients, rtol=1e-10, atol=1e-12 * scale)
+        np.testing.assert_allclose(b.errs, a.errs, rtol=1e-8, atol=1e-14)
+        finite = np.isfinite(a.std_errors) & (a.std_errors > 1e-12 * scale)
+        np.testing.assert_allclose(b.std_errors[finite], a.std_errors[finite], rtol=1e-6)
+    # the path agrees while there is something left to explain; once a noise-free fit is exact,
+    # further steps pick among round-off (in either algorithm) and are not compared
+    for name in mt:
+        pt, pd = (p["path"].df.filter(pl.col("output") == name) for p in (t, d))
+        live = (pt["rss"] > 1e-20 * pt["rss"].max()).to_numpy()
+        live[: np.argmin(live) + 1 if not live.all() else live.size] = True  # up to the step that made it exact
+        assert pt["term"].to_numpy()[live].tolist() == pd["term"].to_numpy()[live].tolist()
+        np.testing.assert_allclose(
+            pd["cumulative_err"].to_numpy()[live], pt["cumulative_err"].to_numpy()[live], rtol=1e-9, atol=1e-12
+        )
+    assert t["aliases"].df.drop("combination").equals(d["aliases"].df.drop("combination"))
+    assert len(t_ctx.warnings) == len(d_ctx.warnings)
+
+
+@pytest.mark.parametrize(
+    "ope", [{"criterion": "n_terms", "n_terms": 12}, {"criterion": "aic"}, {"criterion": "err_tol", "err_tol": 1e-3}]
+)
+def test_correlated_sectors(ope):
+    assert_same(both(sectors(), SECTORS, ope))
+
+
+def test_narx_from_rest_with_zero_pivots(make_narx):
+    df = make_narx(700, seed=3)
+    assert_same(both(df, NARX, {"criterion": "bic"}))  # noise free: the exact model, then the floor
+    noisy = df.with_columns(y=pl.col("y") + 0.01 * np.random.default_rng(2).standard_normal(df.height))
+    assert_same(both(noisy, NARX, {"criterion": "n_terms", "n_terms": 8}))
+    assert_same(both(noisy, NARX, {"criterion": "bic"}))
+
+
+@pytest.mark.parametrize("scale", [1e-3, 1e3, 1e150])
+def test_mimo_in_other_units(door, scale):
+    assert_same(both(door.with_columns(pl.col("d") * scale), DOOR, {"criterion": "bic"}))
+
+
+def test_dependent_candidates_are_the_same_aliases():
+    rng = np.random.default_rng(0)
+    u = {f"u{i}": rng.uniform(0.2, 4.0, 300) for i in range(1, 4)}
+    y = 2.0 * u["u1"] - 0.5 * u["u2"] + 1.0 + 0.01 * rng.standard_normal(300)
+    df = pl.DataFrame({**u, "dup": u["u1"], "wall": np.full(300, 4.0), "none": np.zeros(300), "y": y})
+    reg = {"inputs": ["u1", "dup", "u2", "u3", "wall", "none"], "output": "y", "degree": 2}
+    out = both(df, reg, {"criterion": "n_terms", "n_terms": 10})
+    assert_same(out)
+    aliases = out["direct"][0]["aliases"].df
+    assert {"dup(k)", "wall(k)", "none(k)"} <= set(aliases["term"])
+
+
+def test_near_collinear_candidate_is_ranked_from_exact_norms():
+    """x2 = x1 + 1e-9 * z: once x1 is chosen, x2's orthogonal part is 1e-9 of its norm, which
+    downdating (|x2|^2 - (q.x2)^2) would lose to cancellation; the recompute keeps every ERR exact."""
+    rng = np.random.default_rng(5)
+    n = 400
+    x1, z, x3 = rng.standard_normal(n), rng.standard_normal(n), rng.standard_normal(n)
+    x2 = x1 + 1e-9 * z
+    y = x1 + 0.3 * x3 + 1e-9 * z + 1e-10 * rng.standard_normal(n)
+    X = np.column_stack([x1, x2, x3])
+    fwd = forward_select(X, y, 3)
+    assert sorted(fwd.selected.tolist()[:2]) == [0, 2] or sorted(fwd.selected.tolist()[:2]) == [1, 2]
+    for step, j in enumerate(fwd.selected.tolist()):  # each ERR against an explicit projection
+        prev = fwd.selected[:step].tolist()
+        Q = np.linalg.qr(X[:, prev])[0] if prev else np.zeros((n, 0))
+        w, res = X[:, j] - Q @ (Q.T @ X[:, j]), y - Q @ (Q.T @ y)
+        w, res = w - Q @ (Q.T @ w), res - Q @ (Q.T @ res)
+        assert fwd.err[step] == pytest.approx((w @ res) ** 2 / ((w @ w) * (y @ y)), rel=1e-5)
+    # an exact copy up to 1e-13 is below alias_tol = 1e-10: skipped and reported
+    dup = forward_select(np.column_stack([x1, x1 + 1e-13 * z, x3]), y, 3)
+    assert 1 not in dup.selected.tolist() and [a.candidate for a in dup.aliases] == [1]
+
+
+def test_auto_takes_the_cheaper_algorithm():
+    few_of_many = {"criterion": "n_terms", "n_terms": 15}
+    assert choose_algorithm(20_000, 325, 1, **few_of_many) == "direct"
+    assert choose_algorithm(2_000, 78, 1, **few_of_many) == "direct"
+    assert choose_algorithm(20_000, 325, 1, criterion="aic", max_terms=30) == "direct"
+    # every term of a small set, three outputs sharing one R factor: TSQR
+    assert choose_algorithm(400, 10, 3, criterion="aic", max_terms=30) == "tsqr"
+    # bounded memory asked for (more rows than a chunk) and pruning stay on TSQR
+    assert choose_algorithm(200_000, 325, 1, chunk_rows=50_000, **few_of_many) == "tsqr"
+    assert choose_algorithm(20_000, 325, 1, prune="backward", **few_of_many) == "tsqr"
+    assert choose_algorithm(200_000, 325, 1, algorithm="direct", chunk_rows=50_000, **few_of_many) == "direct"
+    with pytest.raises(ValueError, match="algorithm must be one of"):
+        choose_algorithm(10, 3, 1, algorithm="qr")
+
+
+def test_direct_rejects_nan_naming_the_row(narx):
+    from pipeline import DataError
+
+    regs = run_regressors({"data": Table(narx)}, RegressorsParams(**NARX), SimpleContext())
+    bad = regs.df.with_columns(pl.when(pl.col("k") == 50).then(float("inf")).otherwise(pl.col("y(k-1)")).alias("y(k-1)"))
+    with pytest.raises(DataError, match="row 48: column 'y\\(k-1\\)' is inf"):
+        run_ope({"regressors": regs.with_df(bad)}, OpeParams(algorithm="direct"), SimpleContext())
