@@ -12,7 +12,7 @@ from plugins.narmax.criteria import CRITERIA
 from plugins.narmax.frols import ALIAS_TOL
 from plugins.narmax.model import MODEL_KIND, Model, format_models, models_to_table
 from plugins.narmax.ope import ALIAS_SCHEMA, PATH_SCHEMA, identify
-from plugins.narmax.regressors import CandidateSpec, build_regressors
+from plugins.narmax.regressors import MAX_CANDIDATES, CandidateSpec, build_regressors
 
 REGRESSORS_KIND = "narmax.regressors"
 
@@ -33,6 +33,9 @@ class RegressorsParams(Params):
         "episode", description="Column separating episodes; lags never cross it. Absent: one episode."
     )
     constant: bool = Field(True, description="Include the constant term '1'.")
+    max_candidates: int = Field(
+        MAX_CANDIDATES, ge=1, description="Refuse settings expanding to more candidate terms (C(n_base + degree, degree))."
+    )
 
     @model_validator(mode="after")
     def _check(self) -> RegressorsParams:
@@ -41,7 +44,8 @@ class RegressorsParams(Params):
 
     def spec(self) -> CandidateSpec:
         return CandidateSpec.build(
-            self.inputs, self.output, self.degree, self.input_lags, self.output_lags, self.constant
+            self.inputs, self.output, self.degree, self.input_lags, self.output_lags, self.constant,
+            max_candidates=self.max_candidates,
         )
 
 

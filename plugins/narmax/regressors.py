@@ -45,6 +45,16 @@ def normalise_lags(lags: int | Sequence[int], *, first: int, what: str) -> tuple
     return out
 
 
+MAX_CANDIDATES = 20_000  # default limit: 20,000 rows x 20,000 candidates is already 3.2 GB
+
+
+def _lag_count(lags: int | Sequence[int], *, first: int) -> int:
+    """How many lags ``normalise_lags`` would give, without expanding an int."""
+    if isinstance(lags, int):
+        return max(0, lags - first + 1) if lags >= 0 else 0
+    return len({int(x) for x in lags})
+
+
 @dataclass(frozen=True)
 class CandidateSpec:
     """The candidate set: base regressors and the degree of the polynomial expansion."""
@@ -65,11 +75,26 @@ class CandidateSpec:
         input_lags: int | Sequence[int] = 0,
         output_lags: int | Sequence[int] = 0,
         constant: bool = True,
+        max_candidates: int | None = MAX_CANDIDATES,
     ) -> CandidateSpec:
-        """Normalise user-facing lag and output arguments (see :func:`normalise_lags`)."""
+        """Normalise user-facing lag and output arguments (see :func:`normalise_lags`).
+
+        Settings that expand to more than ``max_candidates`` candidates are
+        refused before anything is expanded (a lag of 10**9 or a degree of 50
+        would otherwise exhaust memory building names); ``None`` lifts the limit.
+        """
         outs = (outputs,) if isinstance(outputs, str) else tuple(outputs)
         if degree < 1:
             raise ValueError(f"degree must be >= 1. Got {degree}")
+        n_base = len(outs) * _lag_count(output_lags, first=1) + len(tuple(inputs)) * _lag_count(input_lags, first=0)
+        count = comb(n_base + int(degree), int(degree)) - (0 if constant else 1)
+        if max_candidates is not None and count > max_candidates:
+            raise ValueError(
+                f"{len(tuple(inputs))} input(s) at input_lags={input_lags!r} and {len(outs)} output(s) at "
+                f"output_lags={output_lags!r} give {n_base} base regressors, and degree {degree} gives "
+                f"C({n_base} + {degree}, {degree}) = {count:,} candidate terms, more than "
+                f"max_candidates={max_candidates:,}: lower the degree or the lags, or raise max_candidates"
+            )
         spec = cls(
             inputs=tuple(inputs),
             outputs=outs,

@@ -154,6 +154,12 @@ def test_params_are_checked_up_front():
         RegressorsParams(inputs=["u"], output="y", output_lags=[0])
     with pytest.raises(ValueError, match="both inputs and outputs"):
         RegressorsParams(inputs=["y"], output="y")
+    # settings that would expand to billions of candidates are refused before anything is built
+    with pytest.raises(ValueError, match=r"C\(1000000001 \+ 2, 2\) = 500,000,002,500,000,003 candidate terms"):
+        RegressorsParams(inputs=["u"], output="y", input_lags=10**9)
+    with pytest.raises(ValueError, match="more than max_candidates=20,000"):
+        RegressorsParams(inputs=[f"u{i}" for i in range(11)], output="y", degree=3, input_lags=200)
+    assert len(RegressorsParams(inputs=["u"], output="y", degree=40, max_candidates=50).spec().names) == 41
 
 
 
