@@ -15,22 +15,26 @@ each for a fixed term count and for AIC over 30 terms. Targets (issue 5):
 
     /work/venv/bin/python bench/bench_ope.py [--quick] [--repeat N]
 
-Measured on the shared 2-core machine (loaded by other jobs, so +-50%), full
-run, best of 2; terms identical and in the same order in every case,
-coefficients within 1e-14:
+Measured on the shared 2-core machine (quiet at the time; +-50% when loaded), full run;
+terms identical and in the same order in every case, coefficients within 5e-15:
 
-    paper, 15 terms          ours 0.023 s   sysidentpy  0.032 s    1.4x
-    paper, aic over 30       ours 0.021 s   sysidentpy  0.904 s   43.5x
-    narx 20000, 15 terms     ours 0.629 s   sysidentpy  2.243 s    3.6x
-    narx 20000, aic over 30  ours 0.664 s   sysidentpy 59.353 s   89.3x
+    case                         ours     (algorithm)  sysidentpy   ratio
+    paper, 15 terms              0.003 s  direct        0.014 s      4.1x
+    paper, aic over 30           0.006 s  tsqr          0.357 s     57.8x
+    narx 20000, 15 terms         0.051 s  direct        0.938 s     18.3x
+    narx 20000, aic over 30      0.085 s  direct       29.9 s      353x
+    narx 20000, 15 terms, tsqr   0.205 s  tsqr          0.952 s      4.6x
 
-The criterion target holds (SysIdentPy refits the whole ERR pass for every
-model size: O(n_info^2) passes over the data; ours is one pass). The
-fixed-count target does not: a full R factor costs ``2 N M^2`` flops, a
-k-term FROLS on X costs about ``8 N M k``; with k = 15 of M = 325 that is
-about 5x fewer flops for SysIdentPy, which our BLAS-3 QR wins back only
-partly. The R factor pays for itself once several outputs, criteria or
-pruning passes share it.
+The criterion target holds everywhere (SysIdentPy refits the whole ERR pass for
+every model size: O(n_info^2) passes over the data; ours is one pass). The
+fixed-count target holds on the large problem, where the direct left-looking
+pass reads the 52 MB candidate matrix once per term while SysIdentPy's
+Householder FROLS rewrites it at every step; it does not at the paper's size,
+where both sides take milliseconds and ours is dominated by fixed costs
+(building the 80-column regressor table, numpy's per-call overhead in 15
+steps, assembling the model, path and alias tables). The forced-tsqr rows show
+the other path: a QR of [X y] costs 2 N M^2 flops before the first term, which
+pays back when several outputs, criteria or pruning share it.
 """
 
 from __future__ import annotations

@@ -69,7 +69,13 @@ def assert_same(out):
 
 
 @pytest.mark.parametrize(
-    "ope", [{"criterion": "n_terms", "n_terms": 12}, {"criterion": "aic"}, {"criterion": "err_tol", "err_tol": 1e-3}]
+    "ope",
+    [
+        {"criterion": "n_terms", "n_terms": 12},
+        {"criterion": "aic"},
+        {"criterion": "err_tol", "err_tol": 1e-3},
+        {"criterion": "bic", "prune": "backward"},
+    ],
 )
 def test_correlated_sectors(ope):
     assert_same(both(sectors(), SECTORS, ope))
