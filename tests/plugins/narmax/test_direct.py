@@ -10,6 +10,8 @@ near-collinear candidate whose downdated norm cancels almost completely.
 import numpy as np
 import polars as pl
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from pipeline import SimpleContext, Table
 from plugins.narmax.frols import forward_select
@@ -150,3 +152,52 @@ def test_direct_rejects_nan_naming_the_row(narx):
     bad = regs.df.with_columns(pl.when(pl.col("k") == 50).then(float("inf")).otherwise(pl.col("y(k-1)")).alias("y(k-1)"))
     with pytest.raises(DataError, match="row 48: column 'y\\(k-1\\)' is inf"):
         run_ope({"regressors": regs.with_df(bad)}, OpeParams(algorithm="direct"), SimpleContext())
+
+
+def reference_forward(X: np.ndarray, y: np.ndarray, k: int):
+    """Greedy ERR selection by explicit projections (SVD-based, slow, obviously right)."""
+    chosen, errs, margins = [], [], []
+    for _ in range(k):
+        basis = np.linalg.svd(X[:, chosen], full_matrices=False)[0] if chosen else np.zeros((len(y), 0))
+        res = y - basis @ (basis.T @ y)
+        scores = {}
+        for j in range(X.shape[1]):
+            if j in chosen:
+                continue
+            w = X[:, j] - basis @ (basis.T @ X[:, j])
+            if w @ w > 1e-16 * (X[:, j] @ X[:, j]):  # clearly independent of the chosen terms
+                scores[j] = (w @ res) ** 2 / ((w @ w) * (y @ y))
+        if not scores:
+            break
+        order = sorted(scores, key=lambda j: -scores[j])
+        chosen.append(order[0])
+        errs.append(scores[order[0]])
+        margins.append(scores[order[0]] - scores[order[1]] if len(order) > 1 else np.inf)
+    return chosen, np.array(errs), np.array(margins)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    n=st.integers(8, 80),
+    m=st.integers(2, 9),
+    seed=st.integers(0, 2**31 - 1),
+    scales=st.lists(st.sampled_from([1e-6, 1e-3, 1.0, 1e3, 1e6]), min_size=9, max_size=9),
+    near=st.sampled_from([0.0, 1e-9, 1e-6, 1e-3]),
+)
+def test_direct_pass_matches_explicit_projections(n, m, seed, scales, near):
+    """Random columns in mixed units, one of them nearly a copy of another: the left-looking
+    pass chooses what explicit projections choose wherever the choice is not a near tie."""
+    rng = np.random.default_rng(seed)
+    X = rng.standard_normal((n, m))
+    if m > 2:
+        X[:, -1] = X[:, 0] + near * rng.standard_normal(n)
+    X *= np.array(scales[:m])
+    y = (X[:, : min(3, m)] / np.array(scales[: min(3, m)])) @ rng.standard_normal(min(3, m)) + 0.1 * rng.standard_normal(n)
+    k = min(m, n - 1, 5)
+    fwd = forward_select(X, y, k)
+    ref, ref_err, margin = reference_forward(X, y, k)
+    for step, (j, e, gap) in enumerate(zip(ref, ref_err, margin, strict=False)):
+        if gap < 1e-6 * max(e, 1e-12) or step >= fwd.selected.size:
+            break  # a near tie: either choice is right, later steps are not comparable
+        assert fwd.selected[step] == j
+        assert fwd.err[step] == pytest.approx(e, rel=1e-6)
