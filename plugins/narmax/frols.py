@@ -72,8 +72,8 @@ class ForwardPath:
     yy: float  # y'y, the output's energy
     aliases: list[Alias]
     stop: str  # "max_terms" | "err_tol" | "exhausted" | "zero_output"
-    r: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  # (k, k) R of the chosen columns, in order
-    qy: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (k,) the output along each chosen direction
+    r: np.ndarray  # (k, k) R of the chosen columns, in order
+    qy: np.ndarray  # (k,) the output along each chosen direction
 
     def least_squares(self, k: int, n_samples: int) -> LeastSquares:
         """Coefficients and standard errors of the first ``k`` terms: FROLS's back-substitution.
@@ -82,7 +82,10 @@ class ForwardPath:
         inner products, ``Q`` orthonormal to round-off), so this is the
         least-squares fit without another factorisation.
         """
-        return _solve_triangular_fit(self.r[:k, :k], self.qy[:k], float(self.rss[k - 1]) if k else self.yy, n_samples)
+        import scipy.linalg  # imported when used: keeps start-up light
+
+        theta = scipy.linalg.solve_triangular(self.r[:k, :k], self.qy[:k]) if k else np.zeros(0)
+        return _triangular_fit(self.r[:k, :k], theta, float(self.rss[k - 1]) if k else self.yy, n_samples)
 
 
 def forward_select(
@@ -262,6 +265,7 @@ class LeastSquares:
     std_errors: np.ndarray  # (k,), NaN when there are no residual degrees of freedom
     rss: float
     sigma2: float  # residual variance rss / (n - k)
+    cov_diag: np.ndarray  # (k,) diag((X_S^T X_S)^-1): std_errors^2 / sigma2, also without degrees of freedom
 
 
 def least_squares(A: np.ndarray, b: np.ndarray, cols: Sequence[int], n_samples: int) -> LeastSquares:
@@ -280,33 +284,31 @@ def least_squares(A: np.ndarray, b: np.ndarray, cols: Sequence[int], n_samples: 
     cols : sequence of int, the chosen candidates
     n_samples : int, rows of the original data (for the degrees of freedom)
     """
+    import scipy.linalg  # imported when used: keeps start-up light
+
     cols = list(cols)
-    k = len(cols)
     b = np.asarray(b, dtype=np.float64).reshape(-1)
-    if k == 0:
-        return _solve_triangular_fit(np.zeros((0, 0)), np.zeros(0), float(b @ b), n_samples)
+    if not cols:
+        return _triangular_fit(np.zeros((0, 0)), np.zeros(0), float(b @ b), n_samples)
     S = np.asarray(A, dtype=np.float64)[:, cols]
     scale = np.linalg.norm(S, axis=0)
     scale[scale == 0] = 1.0
-    import scipy.linalg  # imported when used: keeps start-up light
-
     Qs, Rs = np.linalg.qr(S / scale)
-    qb = Qs.T @ b
-    resid = b - (S / scale) @ scipy.linalg.solve_triangular(Rs, qb)  # the fitted coefficients' residual
-    fit = _solve_triangular_fit(Rs, qb, float(resid @ resid), n_samples)
-    return LeastSquares(fit.theta / scale, fit.std_errors / scale, fit.rss, fit.sigma2)
+    ts = scipy.linalg.solve_triangular(Rs, Qs.T @ b)
+    resid = b - (S / scale) @ ts  # the fitted coefficients' residual
+    fit = _triangular_fit(Rs, ts, float(resid @ resid), n_samples)
+    return LeastSquares(ts / scale, fit.std_errors / scale, fit.rss, fit.sigma2, fit.cov_diag / (scale * scale))
 
 
-def _solve_triangular_fit(R: np.ndarray, qb: np.ndarray, rss: float, n_samples: int) -> LeastSquares:
-    """Least squares from a QR of the chosen columns: ``theta = R^-1 Q^T b`` and its standard errors."""
+def _triangular_fit(R: np.ndarray, theta: np.ndarray, rss: float, n_samples: int) -> LeastSquares:
+    """Standard errors of ``theta`` fitted through the QR factor ``R`` of the chosen columns."""
     import scipy.linalg  # imported when used: keeps start-up light
 
     k = R.shape[0]
     if k == 0:
-        return LeastSquares(np.zeros(0), np.zeros(0), rss, rss / max(n_samples, 1))
-    theta = scipy.linalg.solve_triangular(R, qb)
+        return LeastSquares(np.zeros(0), np.zeros(0), rss, rss / max(n_samples, 1), np.zeros(0))
     dof = n_samples - k
     sigma2 = rss / dof if dof > 0 else float("nan")
     rinv = scipy.linalg.solve_triangular(R, np.eye(k))
-    se = np.sqrt(sigma2 * np.einsum("ij,ij->i", rinv, rinv))
-    return LeastSquares(theta, se, rss, sigma2)
+    cov_diag = np.einsum("ij,ij->i", rinv, rinv)
+    return LeastSquares(theta, np.sqrt(sigma2 * cov_diag), rss, sigma2, cov_diag)

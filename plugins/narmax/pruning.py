@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from plugins.narmax.frols import least_squares
+
 
 @dataclass(frozen=True)
 class BackwardStep:
@@ -29,19 +31,6 @@ class BackwardStep:
     removed: int
     kept: tuple[int, ...]
     rss: float
-
-
-def _fit(A: np.ndarray, b: np.ndarray, cols: list[int]) -> tuple[np.ndarray, np.ndarray, float]:
-    import scipy.linalg  # imported when used: keeps start-up light
-
-    S = A[:, cols]
-    scale = np.linalg.norm(S, axis=0)
-    scale[scale == 0] = 1.0
-    Qs, Rs = np.linalg.qr(S / scale)
-    ts = scipy.linalg.solve_triangular(Rs, Qs.T @ b)
-    resid = b - (S / scale) @ ts
-    rinv = scipy.linalg.solve_triangular(Rs, np.eye(len(cols)))
-    return ts, np.einsum("ij,ij->i", rinv, rinv), float(resid @ resid)
 
 
 def backward_eliminate(A: np.ndarray, b: np.ndarray, cols: Sequence[int], min_terms: int = 1) -> list[BackwardStep]:
@@ -63,10 +52,10 @@ def backward_eliminate(A: np.ndarray, b: np.ndarray, cols: Sequence[int], min_te
     current = list(cols)
     steps: list[BackwardStep] = []
     while len(current) > max(min_terms, 0):
-        theta, diag_inv, _ = _fit(A, b, current)
-        increase = theta * theta / diag_inv  # scale-free: both in scaled units
+        fit = least_squares(A, b, current, b.size)  # (the sample count only sets sigma2, unused here)
+        increase = fit.theta * fit.theta / fit.cov_diag
         drop = int(np.argmin(increase))
         removed = current.pop(drop)
-        rss = _fit(A, b, current)[2] if current else float(b @ b)
+        rss = least_squares(A, b, current, b.size).rss
         steps.append(BackwardStep(removed, tuple(current), rss))
     return steps

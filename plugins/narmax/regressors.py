@@ -175,18 +175,6 @@ class CandidateSpec:
         }
 
 
-def candidate_terms(
-    inputs: Sequence[str],
-    outputs: str | Sequence[str],
-    degree: int,
-    input_lags: int | Sequence[int] = 0,
-    output_lags: int | Sequence[int] = 0,
-    constant: bool = True,
-) -> list[str]:
-    """The candidate term names for these settings, in candidate order."""
-    return CandidateSpec.build(inputs, outputs, degree, input_lags, output_lags, constant).names
-
-
 @dataclass(frozen=True)
 class RegressorMatrix:
     """The candidate matrix as a table, plus how many rows had missing values."""
