@@ -39,7 +39,7 @@ from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
 from pipeline import SimpleContext  # noqa: E402
 from plugins.ingest.cdr import decode_scan  # noqa: E402
-from plugins.ingest.mcap_stage import IngestMcapParams, ingest_mcap  # noqa: E402
+from plugins.ingest.stages import IngestMcapParams, ingest_mcap  # noqa: E402
 
 TYPES = ("sensor_msgs/msg/LaserScan", "geometry_msgs/msg/Twist", "geometry_msgs/msg/PoseStamped")
 

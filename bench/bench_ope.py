@@ -57,7 +57,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pipeline import SimpleContext, Table  # noqa: E402
 from plugins.narmax.model import Model  # noqa: E402
-from plugins.narmax.plugin import OpeParams, RegressorsParams, run_ope, run_regressors  # noqa: E402
+from plugins.narmax.stages import OpeParams, RegressorsParams, run_ope, run_regressors  # noqa: E402
 from plugins.narmax.terms import format_term  # noqa: E402
 
 

@@ -7,7 +7,7 @@ A plugin needs nothing from the engine but what this module exports::
 
 import pluggy
 
-from pipeline.errors import ConfigError, DataError, PipeError, StageError
+from pipeline.errors import ConfigError, DataError, PipeError, StageError, data_errors
 from pipeline.stage import Input, NoParams, Params, SimpleContext, StageContext, StageSpec
 from pipeline.table import Table
 
@@ -25,5 +25,6 @@ __all__ = [
     "StageError",
     "StageSpec",
     "Table",
+    "data_errors",
     "hookimpl",
 ]

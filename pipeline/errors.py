@@ -7,7 +7,12 @@ raises them with enough context to act on: the file, the place and the stage.
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, TypeVar
+
+F = TypeVar("F", bound=Callable[..., Any])
 
 
 class PipeError(Exception):
@@ -83,3 +88,29 @@ class StageError(PipeError):
         self.stage_type = stage_type
         self.cause = cause
         super().__init__(f"stage {stage_id!r} ({stage_type}) failed: {cause}")
+
+
+def data_errors(*types: type[BaseException]) -> Callable[[F], F]:
+    """Decorate a stage function so that library exceptions of ``types`` surface as :class:`DataError`.
+
+    Plugin libraries do not import the engine, so they raise their own error
+    type for bad input; the stage adapter declares it here once instead of
+    wrapping every call. ``source`` and ``where`` attributes, when the
+    exception has them, are kept.
+    """
+
+    def wrap(fn: F) -> F:
+        @functools.wraps(fn)
+        def stage(*args: Any, **kwargs: Any) -> Any:
+            try:
+                return fn(*args, **kwargs)
+            except types as exc:
+                raise DataError(
+                    getattr(exc, "detail", None) or str(exc),
+                    source=getattr(exc, "source", None),
+                    where=getattr(exc, "where", None),
+                ) from exc
+
+        return stage  # type: ignore[return-value]
+
+    return wrap

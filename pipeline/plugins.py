@@ -33,7 +33,6 @@ DEFAULT_PLUGINS: tuple[str, ...] = (
     "plugins.ingest.plugin",
     "plugins.laser.plugin",
     "plugins.narmax.plugin",
-    "plugins.narmax.validate_plugin",
     "plugins.stability.plugin",
     "plugins.report.plugin",
 )

@@ -6,7 +6,7 @@ import glob
 import hashlib
 from pathlib import Path
 
-from pipeline import DataError
+from plugins.errors import InputError
 
 
 def resolve_paths(path: str, pattern: str) -> list[Path]:
@@ -14,7 +14,7 @@ def resolve_paths(path: str, pattern: str) -> list[Path]:
 
     A folder is searched recursively (a rosbag2 recording is a folder holding
     ``*.mcap`` files beside a ``metadata.yaml``). The result is sorted so that
-    runs are reproducible. Nothing matching is a ``DataError``.
+    runs are reproducible. Nothing matching is an ``InputError``.
     """
     p = Path(path).expanduser()
     if p.is_file():
@@ -22,12 +22,12 @@ def resolve_paths(path: str, pattern: str) -> list[Path]:
     if p.is_dir():
         found = sorted(q for q in p.rglob(pattern) if q.is_file())
         if not found:
-            raise DataError(f"no {pattern} files in this folder", source=str(p))
+            raise InputError(f"no {pattern} files in this folder", source=str(p))
         return found
     found = sorted(Path(q) for q in glob.glob(str(p), recursive=True) if Path(q).is_file())
     if not found:
         hint = "" if any(c in path for c in "*?[") else " (no such file or folder)"
-        raise DataError(f"no files match{hint}", source=path)
+        raise InputError(f"no files match{hint}", source=path)
     return found
 
 
@@ -72,7 +72,7 @@ def read_files(ctx, files: list[Path], make_job, reader, prefix: str, on_error: 
     ``make_job(path, episode_stem, part_path)`` builds a picklable job for the module-level
     ``reader``, whose report has ``error``, ``source`` and ``where``; ``check(reports)`` may mark
     more of them failed (files that disagree with the others). Failed files raise a
-    ``DataError`` with ``on_error: fail``, or are warned about and returned as skipped.
+    ``InputError`` with ``on_error: fail``, or are warned about and returned as skipped.
     Returns ``(read, skipped)`` reports, in file order.
     """
     scratch = Path(ctx.scratch_dir)
@@ -90,7 +90,7 @@ def read_files(ctx, files: list[Path], make_job, reader, prefix: str, on_error: 
             read.append(rep)
             continue
         if on_error == "fail":
-            raise DataError(rep.error, source=rep.source, where=rep.where)
+            raise InputError(rep.error, source=rep.source, where=rep.where)
         skipped.append(rep)
         ctx.warn(f"skipped {rep.source}: {rep.where + ': ' if rep.where else ''}{rep.error}")
     return read, skipped

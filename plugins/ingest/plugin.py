@@ -1,13 +1,13 @@
 """Built-in plugin: the ingest.mcap and ingest.csv stages."""
 
 from pipeline import Input, StageSpec, hookimpl
-from plugins.ingest.csv_stage import IngestCsvParams, ingest_csv
-from plugins.ingest.files import fingerprint_paths
-from plugins.ingest.mcap_stage import IngestMcapParams, ingest_mcap
-
-
-def _files_fingerprint(params) -> str:
-    return fingerprint_paths(params.path, params.pattern)
+from plugins.ingest.stages import (
+    IngestCsvParams,
+    IngestMcapParams,
+    files_fingerprint,
+    ingest_csv,
+    ingest_mcap,
+)
 
 
 @hookimpl
@@ -23,7 +23,7 @@ def pipe_register_stages(register):
             outputs=("scans",),
             version="1",
             doc="Read ROS 2 MCAP logs into one row per scan: episode, t, ranges, v, omega, x, y, theta.",
-            fingerprint=_files_fingerprint,
+            fingerprint=files_fingerprint,
         )
     )
     register(
@@ -34,6 +34,6 @@ def pipe_register_stages(register):
             outputs=("scans",),
             version="1",
             doc="Read CSV logs into a table; ranges as a list column or wide per-beam columns.",
-            fingerprint=_files_fingerprint,
+            fingerprint=files_fingerprint,
         )
     )

@@ -4,7 +4,9 @@ The model table format is the contract of docs/conventions.md ("Model
 tables"): columns ``output``, ``term``, ``coefficient``, ``std_error``,
 ``err``, ``order``, metadata ``kind: "narmax.model"``. Every plugin that reads
 or writes models goes through :class:`Model`, :func:`models_from_table` and
-:func:`models_to_table`.
+:func:`models_to_frame` (``plugins.narmax.stages.models_to_table`` wraps the
+latter as a ``pipeline.Table``). The module imports nothing of the engine: a
+"table" here is anything with a polars ``df`` and a ``meta`` mapping.
 
 Symbols of the exports (sympy, Python): ``name(k)`` becomes ``name`` and
 ``name(k-j)`` becomes ``name_j``; for example ``y(k-1)^2*u(k)`` is
@@ -18,13 +20,21 @@ import keyword
 import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import polars as pl
 
-from pipeline import DataError, Table
+from plugins.errors import InputError
 from plugins.narmax.terms import CONSTANT, Factor, Term, format_term, parse_term
+
+
+class TableLike(Protocol):
+    """What the readers need of a table: a polars frame and its metadata (``pipeline.Table`` is one)."""
+
+    df: Any
+    meta: Mapping[str, Any]
+
 
 if TYPE_CHECKING:
     import sympy
@@ -265,18 +275,18 @@ class Model:
     # ------------------------------------------------------------------ tables
 
     @classmethod
-    def from_table(cls, table: Table, output: str | None = None) -> Model:
+    def from_table(cls, table: TableLike, output: str | None = None) -> Model:
         """Read one output's model from a model table (the only output when ``output`` is None)."""
         models = models_from_table(table)
         if output is None:
             if len(models) != 1:
-                raise DataError(
+                raise InputError(
                     f"the model table holds {len(models)} outputs ({', '.join(models)}); name one",
                     source="model table",
                 )
             return next(iter(models.values()))
         if output not in models:
-            raise DataError(
+            raise InputError(
                 f"the model table has no output {output!r}; it has {', '.join(models) or 'none'}",
                 source="model table",
             )
@@ -299,14 +309,14 @@ class Model:
     __hash__ = None  # type: ignore[assignment]  # holds arrays
 
 
-def models_from_table(table: Table) -> dict[str, Model]:
+def models_from_table(table: TableLike) -> dict[str, Model]:
     """Every output's model in a model table, in the order the outputs appear."""
     df = table.df
     if isinstance(df, pl.LazyFrame):
         df = df.collect()
     missing = [c for c in ("output", "term", "coefficient") if c not in df.columns]
     if missing:
-        raise DataError(f"not a model table: missing column(s) {', '.join(missing)}", source="model table")
+        raise InputError(f"not a model table: missing column(s) {', '.join(missing)}", source="model table")
     meta = dict(table.meta)
     per_output = meta.pop("per_output", {}) or {}
     shared = {k: v for k, v in meta.items() if k not in ("kind", "outputs")}
@@ -332,8 +342,10 @@ def models_from_table(table: Table) -> dict[str, Model]:
     return models
 
 
-def models_to_table(models: Sequence[Model] | Model, meta: Mapping[str, Any] | None = None) -> Table:
-    """Write models as one model table (columns of docs/conventions.md, one row per term).
+def models_to_frame(
+    models: Sequence[Model] | Model, meta: Mapping[str, Any] | None = None
+) -> tuple[pl.DataFrame, dict[str, Any]]:
+    """Models as the rows and metadata of one model table (docs/conventions.md, one row per term).
 
     ``meta`` holds the shared metadata (inputs, lags, degree, criterion);
     each model's own ``meta`` goes under ``per_output[output]`` where it
@@ -370,10 +382,10 @@ def models_to_table(models: Sequence[Model] | Model, meta: Mapping[str, Any] | N
     out_meta = {**shared, "kind": MODEL_KIND, "outputs": [m.output for m in models]}
     if per_output:
         out_meta["per_output"] = per_output
-    return Table(df, out_meta)
+    return df, out_meta
 
 
-def format_models(table: Table, precision: int = 3) -> str:
+def format_models(table: TableLike, precision: int = 3) -> str:
     """All equations of a model table, one per line (what ``pipe show`` prints)."""
     return "\n".join(m.equation(precision=precision) for m in models_from_table(table).values())
 
@@ -434,6 +446,6 @@ __all__ = [
     "Model",
     "format_models",
     "models_from_table",
-    "models_to_table",
+    "models_to_frame",
     "symbol_name",
 ]

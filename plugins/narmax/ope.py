@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 import polars as pl
 
-from pipeline import DataError
+from plugins.errors import InputError
 from plugins.narmax.criteria import CRITERIA, criterion_values
 from plugins.narmax.frols import ALIAS_TOL, forward_select, least_squares
 from plugins.narmax.pruning import backward_eliminate
@@ -420,7 +420,7 @@ def dense_columns(
 ) -> tuple[np.ndarray, np.ndarray]:
     """``df[columns]`` as one column-major float64 array, and its columns' squared norms.
 
-    Raises :class:`DataError` naming the row and column of the first NaN,
+    Raises :class:`InputError` naming the row and column of the first NaN,
     infinite or null value (found from the norms: one pass over the data).
     """
     a = np.asarray(df[list(columns)].to_numpy(order="fortran"), dtype=np.float64)  # df[...]: far cheaper than select
@@ -434,7 +434,7 @@ def _check_finite(a: np.ndarray, columns: Sequence[str], offset: int, source: st
     bad = ~np.isfinite(a)
     if bad.any():
         row, col = np.argwhere(bad)[0]
-        raise DataError(
+        raise InputError(
             f"column {columns[col]!r} is {a[row, col]} (NaN, infinite or null); "
             "narmax.regressors drops such rows, other producers must too",
             source=source,
@@ -461,7 +461,7 @@ def identify(
     """
     candidates, outputs = list(candidates), list(outputs)
     if df.height == 0:
-        raise DataError("the regressor table has no rows", source="regressor table")
+        raise InputError("the regressor table has no rows", source="regressor table")
     m = len(candidates)
     used = choose_algorithm(df.height, m, len(outputs), algorithm=algorithm, chunk_rows=chunk_rows, **rules)
     if used == "direct":

@@ -25,7 +25,7 @@ from math import comb
 import numpy as np
 import polars as pl
 
-from pipeline import DataError
+from plugins.errors import InputError
 from plugins.narmax.terms import format_term
 
 
@@ -220,14 +220,14 @@ def build_regressors(
     used = list(dict.fromkeys([*spec.outputs, *spec.inputs]))
     missing = [c for c in used if c not in data.columns]
     if missing:
-        raise DataError(
+        raise InputError(
             f"missing column(s) {', '.join(missing)}; the table has {', '.join(data.columns)}",
             source=source,
         )
     schema = data.schema
     for c in used:
         if not schema[c].is_numeric():
-            raise DataError(f"column {c!r} must be numeric, got {schema[c]}", source=source)
+            raise InputError(f"column {c!r} must be numeric, got {schema[c]}", source=source)
 
     n = data.height
     if episode in data.columns:

@@ -1,6 +1,6 @@
 """Validate a model set on held-out data: predictions, metrics, residual correlation tests.
 
-The library behind the ``narmax.validate`` stage (``validate_plugin.py`` only wraps it):
+The library behind the ``narmax.validate`` stage (``stages.py`` only adapts it):
 
 1. :func:`select_validation` picks the validation rows by episode (an explicit list,
    or a fraction of the episodes or of each episode's rows, first or last part).
@@ -26,7 +26,7 @@ from typing import Any, Literal
 import numpy as np
 import polars as pl
 
-from pipeline import DataError
+from plugins.errors import InputError
 from plugins.narmax.correlation import residual_tests
 from plugins.narmax.free_run import (
     Segments,
@@ -99,7 +99,7 @@ def select_validation(
     if episodes is not None and fraction is not None:
         raise ValueError("give either an explicit list of episodes or a fraction, not both")
     if episode is not None and episode not in df.columns:
-        raise DataError(
+        raise InputError(
             f"no episode column {episode!r}; columns: {', '.join(df.columns)} "
             "(set episode: null for a table that is one recording)",
             source=source,
@@ -112,7 +112,7 @@ def select_validation(
         missing = [e for e in wanted if e not in set(present)]
         if missing:
             shown = ", ".join(map(str, present[:20])) + (" ..." if len(present) > 20 else "")
-            raise DataError(
+            raise InputError(
                 f"validation episode(s) {', '.join(map(str, missing))} not in column {episode!r}; it has {shown}",
                 source=source,
             )
@@ -191,13 +191,13 @@ def validate(
     columns = list(dict.fromkeys([*variables(models), *reference.values()]))
     missing = [c for c in columns if c not in df.columns]
     if missing:
-        raise DataError(
+        raise InputError(
             f"missing column(s) {', '.join(missing)} that the models (or references) use; columns: {', '.join(df.columns)}",
             source=source,
         )
     non_numeric = [c for c in columns if not df.schema[c].is_numeric()]
     if non_numeric:
-        raise DataError(f"column(s) {', '.join(non_numeric)} are not numeric", source=source)
+        raise InputError(f"column(s) {', '.join(non_numeric)} are not numeric", source=source)
 
     seg, dropped = segments_from_frame(df, columns, episode, position)
     lag = set_max_lag(models)

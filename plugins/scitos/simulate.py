@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import polars as pl
 
+from plugins.narmax.model import models_from_table
 from plugins.scitos.controllers import COMMANDS, FEATURES, ModelController
 from plugins.scitos.episode import EpisodeLog, EpisodeSettings, run_episode
 from plugins.scitos.laser import LaserSpec
@@ -45,8 +46,6 @@ class ControllerSpec:
         controller_models: dict[str, Any] = {}
         perception: dict[str, Any] = {}
         if self.kind != "hardwired":
-            from plugins.narmax.model import models_from_table
-
             for table in self.models:
                 for out, m in models_from_table(table).items():
                     if out in COMMANDS:

@@ -1,6 +1,6 @@
 """The whole check for one closed loop and candidate: sweep, statuses, selection, ROA, simulation.
 
-Plain numpy/polars; :mod:`plugins.stability.plugin` wraps it as the
+Plain numpy/polars; :mod:`plugins.stability.stages` adapts it as the
 ``stability.lyapunov`` stage. Status of each swept value:
 
 - "counterexample found": a point of the domain (outside the exclusion ball)

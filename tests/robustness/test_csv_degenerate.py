@@ -55,7 +55,7 @@ BAD: dict[str, tuple[bytes, dict, str, str | None]] = {
 
 
 def read(folder: Path, on_error: str = "fail", **extra) -> tuple[pl.DataFrame, SimpleContext]:
-    from plugins.ingest.csv_stage import IngestCsvParams, ingest_csv
+    from plugins.ingest.stages import IngestCsvParams, ingest_csv
 
     ctx = SimpleContext(stage_id="csv", files_dir=folder / "_files", scratch_dir=folder / "_scratch")
     params = IngestCsvParams(path=str(folder / "in"), on_error=on_error, **{**PARAMS, **extra})

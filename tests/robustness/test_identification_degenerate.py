@@ -73,7 +73,7 @@ def degenerate_case(draw):
 
 
 def identify(df: pl.DataFrame, reg: dict, ope: dict):
-    from plugins.narmax.plugin import OpeParams, RegressorsParams, run_ope, run_regressors
+    from plugins.narmax.stages import OpeParams, RegressorsParams, run_ope, run_regressors
 
     ctx = SimpleContext()
     regs = run_regressors({"data": Table(df)}, RegressorsParams(**reg), ctx)

@@ -90,7 +90,7 @@ class Clean(dict):
 @pytest.fixture(scope="module")
 def clean(tmp_path_factory) -> Clean:
     """Three valid files and the rows a clean ingest gives for each."""
-    from plugins.scitos.plugin import SimulateParams, simulate
+    from plugins.scitos.stages import SimulateParams, simulate
 
     root = tmp_path_factory.mktemp("mcap_clean")
     out = simulate({}, SimulateParams(episodes=2, seed=5, plot=False, max_time=6),
@@ -105,7 +105,7 @@ def clean(tmp_path_factory) -> Clean:
 
 
 def ingest(files: list[Path], work: Path, on_error: str) -> tuple[pl.DataFrame, SimpleContext]:
-    from plugins.ingest.mcap_stage import IngestMcapParams, ingest_mcap
+    from plugins.ingest.stages import IngestMcapParams, ingest_mcap
 
     work.mkdir(parents=True, exist_ok=True)
     folder = work / "in"

@@ -10,7 +10,7 @@ import polars as pl
 import pytest
 
 from pipeline import DataError, SimpleContext
-from plugins.ingest.csv_stage import IngestCsvParams, ingest_csv
+from plugins.ingest.stages import IngestCsvParams, ingest_csv
 
 
 def run(tmp_path: Path, **params) -> tuple[pl.DataFrame, SimpleContext]:

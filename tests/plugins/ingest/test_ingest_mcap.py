@@ -14,7 +14,7 @@ from pydantic import ValidationError
 
 from pipeline import DataError, SimpleContext, Table
 from plugins.ingest import mcap_reader
-from plugins.ingest.mcap_stage import IngestMcapParams, ingest_mcap
+from plugins.ingest.stages import IngestMcapParams, ingest_mcap
 
 DATA = Path(__file__).parents[2] / "data" / "ingest"
 
@@ -345,8 +345,8 @@ def test_upstream_files_are_labelled_by_stage_not_by_cache_location(tmp_path):
     """The same logs in two cache folders give identical rows: one key, one content."""
     import shutil
 
-    from plugins.ingest.mcap_stage import IngestMcapParams, ingest_mcap
-    from plugins.scitos.plugin import SimulateParams, simulate
+    from plugins.ingest.stages import IngestMcapParams, ingest_mcap
+    from plugins.scitos.stages import SimulateParams, simulate
 
     sim = simulate({}, SimulateParams(episodes=2, seed=3, plot=False), SimpleContext(files_dir=tmp_path / "sim"))
     frames = []

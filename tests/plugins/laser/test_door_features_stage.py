@@ -10,10 +10,10 @@ import pytest
 from pydantic import ValidationError
 
 from pipeline import DataError, SimpleContext, Table
-from plugins.ingest.mcap_stage import IngestMcapParams, ingest_mcap
+from plugins.ingest.stages import IngestMcapParams, ingest_mcap
 from plugins.laser.door import detect_doors
 from plugins.laser.stages import DoorFeaturesParams, door_features_stage
-from plugins.scitos.plugin import SimulateParams, simulate
+from plugins.scitos.stages import SimulateParams, simulate
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,7 @@ from pipeline import SimpleContext, Table
 from plugins.narmax.frols import forward_select
 from plugins.narmax.model import models_from_table
 from plugins.narmax.ope import choose_algorithm
-from plugins.narmax.plugin import OpeParams, RegressorsParams, run_ope, run_regressors
+from plugins.narmax.stages import OpeParams, RegressorsParams, run_ope, run_regressors
 
 NARX = {"inputs": ["u"], "output": "y", "degree": 2, "input_lags": [1, 2], "output_lags": 2}
 DOOR = {"inputs": ["d", "alpha", "beta"], "output": ["v", "omega"], "degree": 2}

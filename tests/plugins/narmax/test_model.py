@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 import sympy
 
-from pipeline import DataError
-from plugins.narmax.model import Model, models_from_table, models_to_table
+from plugins.errors import InputError
+from plugins.narmax.model import Model, models_from_table
+from plugins.narmax.stages import models_to_table
 from plugins.narmax.terms import Factor, format_term, parse_term, reformat
 
 
@@ -76,7 +77,7 @@ def test_table_round_trip_mimo():
     assert back["omega"] == om and back["v"] == v
     assert back["v"].meta == {"inputs": ["d", "alpha", "beta"], "degree": 1, "n_samples": 10}
     assert Model.from_table(table, "v").terms == ("d(k)", "1")
-    with pytest.raises(DataError, match="2 outputs"):
+    with pytest.raises(InputError, match="2 outputs"):
         Model.from_table(table)
-    with pytest.raises(DataError, match="no output 'x'"):
+    with pytest.raises(InputError, match="no output 'x'"):
         Model.from_table(table, "x")

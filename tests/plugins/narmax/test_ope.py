@@ -6,7 +6,7 @@ import pytest
 
 from pipeline import SimpleContext, Table
 from plugins.narmax.model import Model, models_from_table
-from plugins.narmax.plugin import OpeParams, RegressorsParams, run_ope, run_regressors
+from plugins.narmax.stages import OpeParams, RegressorsParams, run_ope, run_regressors
 
 
 def identify(df, tmp_path, reg: dict, ope: dict):

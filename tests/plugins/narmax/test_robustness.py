@@ -6,13 +6,8 @@ import pytest
 
 from pipeline import SimpleContext, Table
 from plugins.narmax.model import Model, models_from_table
-from plugins.narmax.plugin import (
-    OpeParams,
-    RegressorsParams,
-    pipe_format_table,
-    run_ope,
-    run_regressors,
-)
+from plugins.narmax.plugin import pipe_format_table
+from plugins.narmax.stages import OpeParams, RegressorsParams, run_ope, run_regressors
 
 
 def run(df, reg: dict, ope: dict):

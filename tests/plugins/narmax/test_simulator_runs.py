@@ -4,9 +4,9 @@ import pytest
 
 from pipeline import SimpleContext, Table
 from plugins.narmax.model import models_from_table
-from plugins.narmax.plugin import OpeParams, RegressorsParams, run_ope, run_regressors
+from plugins.narmax.stages import OpeParams, RegressorsParams, run_ope, run_regressors
 
-scitos = pytest.importorskip("plugins.scitos.plugin")
+scitos = pytest.importorskip("plugins.scitos.stages")
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,7 @@ import pytest
 from pipeline import SimpleContext, Table
 from plugins.narmax.frols import least_squares
 from plugins.narmax.model import Model
-from plugins.narmax.plugin import OpeParams, RegressorsParams, run_ope, run_regressors
+from plugins.narmax.stages import OpeParams, RegressorsParams, run_ope, run_regressors
 from plugins.narmax.terms import format_term
 
 sysidentpy = pytest.importorskip("sysidentpy")

@@ -8,8 +8,10 @@ import pytest
 from pydantic import ValidationError
 
 from pipeline import DataError, SimpleContext, StageSpec
-from plugins.narmax.model import Model, models_to_table
-from plugins.narmax.validate_plugin import ValidateParams, pipe_register_stages, run_validate
+from plugins.errors import InputError
+from plugins.narmax.model import Model
+from plugins.narmax.plugin import pipe_register_stages
+from plugins.narmax.stages import ValidateParams, models_to_table, run_validate
 from plugins.narmax.validation import select_validation
 from tests.plugins.narmax.conftest import perception_data
 
@@ -73,7 +75,7 @@ def test_split_by_rows_and_episodes_and_explicit_list():
     last_half = select_validation(df, "episode", fraction=0.5, part="last")
     assert sorted(last_half["episode"].unique().to_list()) == [2, 3]
     assert select_validation(df, "episode", episodes=[1, 3])["episode"].unique().sort().to_list() == [1, 3]
-    with pytest.raises(DataError, match=r"episode\(s\) 9 not in column 'episode'; it has 0, 1, 2, 3"):
+    with pytest.raises(InputError, match=r"episode\(s\) 9 not in column 'episode'; it has 0, 1, 2, 3"):
         select_validation(df, "episode", episodes=[1, 9])
     one_recording = df.filter(pl.col("episode") == 0).drop("episode")
     assert select_validation(one_recording, None, fraction=0.3, by="rows")["k"].to_list() == [7, 8, 9]
@@ -204,8 +206,7 @@ def test_models_from_several_tables_and_bad_inputs(tmp_path):
 def test_stage_is_registered_with_its_inputs_and_outputs():
     specs: list[StageSpec] = []
     pipe_register_stages(specs.append)
-    (spec,) = specs
-    assert spec.name == "narmax.validate"
+    (spec,) = [s for s in specs if s.name == "narmax.validate"]
     assert spec.outputs[0] == "metrics"
     assert spec.outputs == ("metrics", "per_episode", "predictions", "residual_tests", "plot")
     assert [(i.name, i.many) for i in spec.input_specs] == [("models", True), ("data", False)]

@@ -43,7 +43,7 @@ def write_logs(folder, n_episodes=8, n=40, seed=0):
 @pytest.fixture
 def pm():
     manager = PluginManager(load_defaults=False, load_entry_points=False)
-    for module in ("plugins.ingest.plugin", "plugins.narmax.plugin", "plugins.narmax.validate_plugin"):
+    for module in ("plugins.ingest.plugin", "plugins.narmax.plugin"):
         manager.register_module(module)
     return manager
 

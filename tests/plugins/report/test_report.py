@@ -5,8 +5,9 @@ import polars as pl
 import pytest
 
 from pipeline import DataError, SimpleContext, Table
-from plugins.narmax.model import Model, models_to_table
-from plugins.report.plugin import ReportParams, report
+from plugins.narmax.model import Model
+from plugins.narmax.stages import models_to_table
+from plugins.report.stages import ReportParams, report
 
 
 def tables(tmp_path):

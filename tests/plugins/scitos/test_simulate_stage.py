@@ -10,8 +10,9 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
 from pipeline import DataError, SimpleContext
-from plugins.narmax.model import Model, models_to_table
-from plugins.scitos.plugin import CompareParams, SimulateParams, compare, simulate
+from plugins.narmax.model import Model
+from plugins.narmax.stages import models_to_table
+from plugins.scitos.stages import CompareParams, SimulateParams, compare, simulate
 
 
 @pytest.fixture(scope="module")

@@ -5,8 +5,9 @@ import pytest
 from pydantic import ValidationError
 
 from pipeline import DataError, SimpleContext
-from plugins.narmax.model import Model, models_from_table, models_to_table
-from plugins.stability.plugin import LyapunovParams, run_lyapunov
+from plugins.narmax.model import Model, models_from_table
+from plugins.narmax.stages import models_to_table
+from plugins.stability.stages import LyapunovParams, run_lyapunov
 
 
 def test_stage_on_the_exact_unicycle_certifies_and_writes_table4(tmp_path):

@@ -1,0 +1,309 @@
+"""Stages of the narmax plugin: ``narmax.regressors``, ``narmax.ope``, ``narmax.validate``.
+
+Thin adapters: typed parameters, the library's results as ``pipeline.Table``
+values, and library ``InputError`` s reported as ``DataError`` s. The method
+lives in the library modules (``regressors``, ``ope``, ``frols``, ``model``,
+``validation``); this is the only module of the plugin that imports the engine.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any, Literal
+
+import polars as pl
+from pydantic import Field, model_validator
+
+from pipeline import DataError, Params, StageContext, Table, data_errors
+from plugins.errors import InputError
+from plugins.narmax.criteria import CRITERIA
+from plugins.narmax.frols import ALIAS_TOL
+from plugins.narmax.model import Model, models_from_table, models_to_frame
+from plugins.narmax.ope import ALIAS_SCHEMA, PATH_SCHEMA, identify
+from plugins.narmax.regressors import MAX_CANDIDATES, CandidateSpec, build_regressors
+from plugins.narmax.validation import MODES, select_validation, validate
+from plugins.narmax.validation_plot import plot_validation
+
+
+def models_to_table(models: Sequence[Model] | Model, meta: Mapping[str, Any] | None = None) -> Table:
+    """Models as one model table (the published form other plugins' stages write)."""
+    return Table(*models_to_frame(models, meta))
+
+
+REGRESSORS_KIND = "narmax.regressors"
+
+
+class RegressorsParams(Params):
+    inputs: list[str] = Field(default_factory=list, description="Input columns u_i (e.g. u1..u11 or d, alpha, beta).")
+    output: str | list[str] = Field(
+        description="Output column, or a list of outputs (MIMO: every output's lags are candidates of every output)."
+    )
+    degree: int = Field(2, ge=1, description="Degree l of the polynomial expansion.")
+    input_lags: int | list[int] = Field(
+        0, description="n_u meaning input lags 0..n_u, or an explicit list such as [1]."
+    )
+    output_lags: int | list[int] = Field(
+        0, description="n_y meaning output lags 1..n_y (0: no output terms), or an explicit list."
+    )
+    episode: str = Field(
+        "episode", description="Column separating episodes; lags never cross it. Absent: one episode."
+    )
+    constant: bool = Field(True, description="Include the constant term '1'.")
+    max_candidates: int = Field(
+        MAX_CANDIDATES, ge=1, description="Refuse settings expanding to more candidate terms (C(n_base + degree, degree))."
+    )
+
+    @model_validator(mode="after")
+    def _check(self) -> RegressorsParams:
+        self.spec()  # raises ValueError echoing the bad value
+        return self
+
+    def spec(self) -> CandidateSpec:
+        return CandidateSpec.build(
+            self.inputs, self.output, self.degree, self.input_lags, self.output_lags, self.constant,
+            max_candidates=self.max_candidates,
+        )
+
+
+@data_errors(InputError)
+def run_regressors(inputs: dict, params: RegressorsParams, ctx) -> Table:
+    """Candidate term matrix: episode, k, the outputs, one float64 column per candidate term."""
+    data: Table = inputs["data"]
+    spec = params.spec()
+    rm = build_regressors(data.df, spec, episode=params.episode, source=f"{ctx.stage_id}: input 'data'")
+    if rm.n_dropped:
+        per = ", ".join(f"{ep}: {n}" for ep, n in list(rm.dropped_episodes.items())[:10])
+        ctx.warn(
+            f"dropped {rm.n_dropped} row(s) whose output or lagged inputs are null, NaN or infinite "
+            f"(per episode: {per}{', ...' if len(rm.dropped_episodes) > 10 else ''})"
+        )
+    if rm.df.height == 0:
+        raise DataError("no usable rows left (episodes shorter than the largest lag, or all missing)",
+                        source=f"{ctx.stage_id}: input 'data'")
+    ctx.metric("rows", rm.df.height)
+    ctx.metric("candidates", len(rm.candidates))
+    ctx.metric("dropped_rows", rm.n_dropped)
+    meta = {**spec.meta(), "kind": REGRESSORS_KIND, "candidates": rm.candidates, "episode": params.episode,
+            "dropped_rows": rm.n_dropped}
+    return Table(rm.df, meta)
+
+
+class OpeParams(Params):
+    criterion: Literal["err_tol", "n_terms", "aic", "bic", "fpe", "lilc"] = Field(
+        "aic", description="Stopping rule: err_tol, n_terms, or an information criterion (global minimum)."
+    )
+    err_tol: float = Field(
+        1e-3, gt=0, lt=1, description="For criterion err_tol: stop once 1 - sum(ERR) <= err_tol."
+    )
+    n_terms: int | None = Field(None, ge=1, description="For criterion n_terms: the number of terms.")
+    max_terms: int = Field(
+        30, ge=1, description="Longest forward path (criteria take the minimum over 1..max_terms; never a silent cap)."
+    )
+    prune: Literal["none", "backward"] = Field(
+        "none", description="After the forward pass: none, or backward elimination (keeps the better subset per size)."
+    )
+    chunk_rows: int = Field(50_000, ge=1, description="Rows per TSQR chunk (memory O(chunk_rows * M)).")
+    algorithm: Literal["auto", "tsqr", "direct"] = Field(
+        "auto",
+        description="Forward pass: tsqr (R factor of [X Y], chunked, shared by all outputs), direct (one read-only "
+        "pass over the candidate matrix per term), auto (the cheaper; both agree to round-off).",
+    )
+    alias_tol: float = Field(
+        ALIAS_TOL, gt=0, lt=1e-3, description="Relative remainder below which a candidate is a dependent alias."
+    )
+    outputs: list[str] | None = Field(None, description="Outputs to identify (default: all of the regressor table's).")
+
+    @model_validator(mode="after")
+    def _check(self) -> OpeParams:
+        if self.criterion == "n_terms" and self.n_terms is None:
+            raise ValueError("criterion 'n_terms' needs n_terms (an int >= 1)")
+        return self
+
+
+@data_errors(InputError)
+def run_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
+    """FROLS/ERR term selection and least-squares coefficients, from a TSQR of the candidate matrix."""
+    reg: Table = inputs["regressors"]
+    source = f"{ctx.stage_id}: input 'regressors'"
+    meta = dict(reg.meta)
+    if "candidates" not in meta or "outputs" not in meta:
+        raise DataError("not a narmax.regressors table (metadata lacks candidates/outputs)", source=source)
+    outputs = params.outputs or list(meta["outputs"])
+    unknown = [o for o in outputs if o not in meta["outputs"]]
+    if unknown:
+        raise DataError(f"unknown output(s) {unknown}; the table has {meta['outputs']}", source=source)
+    selections = identify(
+        reg.df,
+        meta["candidates"],
+        outputs,
+        chunk_rows=params.chunk_rows,
+        algorithm=params.algorithm,
+        map_fn=lambda fn, items: ctx.map(fn, items, desc="TSQR chunks"),
+        criterion=params.criterion,
+        err_tol=params.err_tol,
+        n_terms=params.n_terms,
+        max_terms=params.max_terms,
+        prune=params.prune,
+        alias_tol=params.alias_tol,
+    )
+    models = []
+    for s in selections:
+        for w in s.warnings:
+            ctx.warn(w)
+        for a in s.aliases:
+            what = "is a zero column" if a["alias_of"] is None else f"= {a['combination']}"
+            ctx.warn(f"output {s.output!r}: candidate {a['term']} skipped, numerically dependent: {what}")
+        ctx.metric(f"{s.output}.n_terms", len(s.terms))
+        ctx.metric(f"{s.output}.unexplained", s.unexplained)
+        models.append(
+            Model(s.output, tuple(s.terms), s.coefficients, s.std_errors, s.err, meta=s.meta())
+        )
+    shared = {k: meta[k] for k in ("inputs", "input_lags", "output_lags", "degree", "constant") if k in meta}
+    shared.update(criterion=params.criterion, prune=params.prune,
+                  **({"err_tol": params.err_tol} if params.criterion == "err_tol" else {}),
+                  **({"n_terms_param": params.n_terms} if params.criterion == "n_terms" else {}),
+                  max_terms=params.max_terms, n_candidates=len(meta["candidates"]))
+    model = models_to_table(models, shared)
+    path = pl.DataFrame([r for s in selections for r in s.path], schema=PATH_SCHEMA)
+    aliases = pl.DataFrame([a for s in selections for a in s.aliases], schema=ALIAS_SCHEMA)
+    return {
+        "model": model,
+        "path": Table(path, {"kind": "narmax.path", "criteria": list(CRITERIA)}),
+        "aliases": Table(aliases, {"kind": "narmax.aliases"}),
+    }
+
+
+_POSITION = "__narmax_validate_k__"
+
+
+class EpisodeSplit(Params):
+    """A validation split by fraction: ``{fraction: 0.5, part: last, by: rows}``."""
+
+    fraction: float = Field(0.5, gt=0.0, le=1.0, description="Share of the data used for validation.")
+    part: Literal["first", "last"] = Field("last", description="Validate on the first or the last part.")
+    by: Literal["episodes", "rows"] = Field(
+        "episodes",
+        description=(
+            "'episodes': that share of whole episodes, in order of first appearance (separate runs); "
+            "'rows': that share of every episode's rows (the second half of one long recording)."
+        ),
+    )
+
+
+class ValidateParams(Params):
+    """Parameters of ``narmax.validate``."""
+
+    mode: Literal["one_step", "free_run", "both"] = Field(
+        "both",
+        description=(
+            "one_step: every regressor from the data; free_run: the models fed their own past outputs, "
+            "reset from real data at the start of each episode; both."
+        ),
+    )
+    episodes: list[int | str] | EpisodeSplit | None = Field(
+        None,
+        description=(
+            "The validation split: null for every row, a list of episode ids, or "
+            "{fraction: 0.5, part: last, by: episodes|rows}."
+        ),
+    )
+    episode: str | None = Field(
+        "episode", description="The episode column; null when the data is one recording."
+    )
+    reference: dict[str, str] | None = Field(
+        None,
+        description=(
+            "Output -> another column to compare the predictions with too, e.g. {omega: omega_hw} "
+            "for the Spearman correlation with the hard-wired controller (paper, section 3.4.1)."
+        ),
+    )
+    correlation_tests: bool = Field(
+        True, description="Run Billings' correlation tests on the one-step residuals."
+    )
+    max_lag: int = Field(20, ge=1, description="Largest lag of the correlation tests.")
+    plot: bool = Field(True, description="Draw real vs predicted values over the chained episodes (PNG).")
+
+    @model_validator(mode="after")
+    def _list_needs_episode_column(self) -> ValidateParams:
+        if self.episode is None and isinstance(self.episodes, list):
+            raise ValueError("a list of validation episodes needs an episode column (episode is null)")
+        if self.episode is None and isinstance(self.episodes, EpisodeSplit) and self.episodes.by == "episodes":
+            raise ValueError("episode is null: split with {by: rows}, or name the episode column")
+        return self
+
+
+@data_errors(InputError)
+def run_validate(inputs: dict[str, Any], params: ValidateParams, ctx: StageContext) -> dict[str, Table | pl.DataFrame]:
+    """Validate the model set on the data's validation episodes."""
+    models = _model_set(inputs["models"])
+    data: Table = inputs["data"]
+    if params.episode is not None and params.episode not in data.df.columns:
+        raise DataError(
+            f"no episode column {params.episode!r}; columns: {', '.join(data.df.columns)} "
+            "(set episode: null for a table that is one recording)",
+            source="data",
+        )
+    # remember each row's step in its episode before the split keeps only part of it
+    group = pl.lit(0) if params.episode is None else pl.col(params.episode)
+    full = data.df.with_columns(pl.int_range(pl.len()).over(group).alias(_POSITION))
+    split = params.episodes
+    if isinstance(split, EpisodeSplit):
+        df = select_validation(full, params.episode, fraction=split.fraction, part=split.part, by=split.by)
+    else:
+        df = select_validation(full, params.episode, episodes=split)
+    modes = MODES if params.mode == "both" else (params.mode,)
+    try:
+        result = validate(
+            models,
+            df,
+            modes=modes,
+            episode=params.episode,
+            reference=params.reference,
+            correlation_tests=params.correlation_tests,
+            max_lag=params.max_lag,
+            position=_POSITION,
+        )
+    except ValueError as exc:  # a model set that cannot be simulated, a bad reference
+        raise DataError(str(exc), source="models") from None
+    for note in result.notes:
+        ctx.warn(note)
+    ctx.metric("validation_rows", df.height)
+    ctx.metric("segments", result.segments)
+    for row in result.metrics.iter_rows(named=True):
+        if row["against"] == row["output"]:
+            for name in ("mae", "r2", "spearman"):
+                ctx.metric(f"{row['output']}.{row['mode']}.{name}", row[name])
+        else:
+            ctx.metric(f"{row['output']}.{row['mode']}.spearman_vs_{row['against']}", row["spearman"])
+    if result.residual_tests.height:
+        failed = result.residual_tests.filter(~pl.col("passed"))
+        ctx.metric("residual_tests_failed", failed.height)
+    plot = pl.DataFrame(schema={"path": pl.String})
+    if params.plot and result.predictions.height:
+        path = plot_validation(
+            result.predictions, ctx.files_dir / "validation.png", title=f"{ctx.stage_id}: real vs predicted"
+        )
+        plot = pl.DataFrame({"path": [str(path.resolve())]})
+    meta = {"kind": "narmax.validation", "outputs": list(models), "modes": list(modes)}
+    return {
+        "metrics": Table(result.metrics, meta),
+        "per_episode": Table(result.per_episode, meta),
+        "predictions": Table(result.predictions, meta),
+        "residual_tests": Table(result.residual_tests, meta),
+        "plot": Table(plot, meta, files=("path",)),
+    }
+
+
+def _model_set(tables: list[Table] | Table) -> dict[str, Model]:
+    """Merge the model tables into one set; an output may be modelled only once."""
+    if isinstance(tables, Table):
+        tables = [tables]
+    models: dict[str, Model] = {}
+    for i, table in enumerate(tables):
+        for out, model in models_from_table(table).items():
+            if out in models:
+                raise DataError(f"output {out!r} is modelled twice (in models[{i}] and an earlier table)", source=f"models[{i}]")
+            models[out] = model
+    if not models:
+        raise DataError("no models to validate", source="models")
+    return models

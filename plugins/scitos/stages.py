@@ -1,0 +1,235 @@
+"""Stages ``scitos.simulate`` (closed-loop door traversal runs, MCAP logs) and ``scitos.compare``."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+import numpy as np
+import polars as pl
+from pydantic import Field, field_validator, model_validator
+
+from pipeline import DataError, Params, Table
+from plugins.scitos.episode import EpisodeSettings
+from plugins.scitos.laser import LaserSpec
+from plugins.scitos.metrics import mann_whitney, median_ci
+from plugins.scitos.plots import plot_trajectories
+from plugins.scitos.robot import RobotSpec
+from plugins.scitos.simulate import (
+    ControllerSpec,
+    episodes_table,
+    plan_jobs,
+    simulate_episode,
+    summary_table,
+    ticks_table,
+)
+from plugins.scitos.world import ScenarioError, load_world, scenario_path
+
+
+class SimulateParams(Params):
+    scenario: str = Field(
+        "door", description="Built-in scenario (door, two_doors) or path of a YAML world."
+    )
+    door_width: float | list[float] | None = Field(
+        None, description="Override the opening width (m) of every door, or of each door in order."
+    )
+    region: str = Field("A", description="Start region: A (training) or B (further, more oblique).")
+    episodes: int = Field(23, ge=1, le=10_000, description="Number of episodes (runs).")
+    seed: int = Field(0, ge=0, description="Seed of the start poses and the range noise.")
+    controller: Literal["hardwired", "model", "blind"] = Field(
+        "hardwired",
+        description="hardwired: v = d/40 + 1/10, omega = beta/2 - alpha/4 from the scan; model: the "
+        "`models` input drives (a missing v or omega model falls back to the hard-wired law); "
+        "blind: perception models (d, alpha, beta) replace the scan after the first one.",
+    )
+    v_equilibrium: float | None = Field(
+        None,
+        gt=0,
+        description="Raise v to this value (m/s) when the model's v falls below it, "
+        "so a controller with v = 0 at the door centre passes the door (the paper uses 0.1).",
+    )
+    noise: float = Field(0.01, ge=0, description="Gaussian range noise sigma (m).")
+    command_noise: tuple[Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]] = Field(
+        (0.0, 0.0),
+        description="Gaussian sigma added to the commanded (v m/s, omega rad/s) before the limits: a "
+        "demonstrator's variability. Closed-loop commands are exact functions of the scan, so models "
+        "of how actions change perception (Table 5) need this excitation to be identifiable.",
+    )
+    dt: float = Field(0.25, gt=0, description="Control and logging period (s).")
+    max_time: float = Field(60.0, gt=0, description="Timeout of an episode (s).")
+    pass_distance: float = Field(
+        0.5, gt=0, description="Distance past the last door line that ends an episode (m)."
+    )
+    v_max: float = Field(0.6, gt=0, description="Linear velocity limit (m/s).")
+    omega_max: float = Field(1.5, gt=0, description="Angular velocity limit (rad/s).")
+    accel_max: float = Field(1.0, gt=0, description="Linear acceleration limit (m/s^2).")
+    alpha_max: float = Field(3.0, gt=0, description="Angular acceleration limit (rad/s^2).")
+    log: bool = Field(True, description="Write one MCAP file per episode.")
+    plot: bool = Field(True, description="Draw the trajectory plot.")
+
+    @field_validator("scenario")
+    @classmethod
+    def _scenario_exists(cls, value: str) -> str:
+        try:
+            scenario_path(value)
+        except ScenarioError as exc:
+            raise ValueError(str(exc)) from None
+        return value
+
+    @field_validator("door_width")
+    @classmethod
+    def _positive_widths(cls, value):
+        widths = [value] if isinstance(value, float | int) else (value or [])
+        if any(w <= 0 for w in widths):
+            raise ValueError(f"door widths must be > 0. Got {value}")
+        return value
+
+    @model_validator(mode="after")
+    def _scenario_loads(self):
+        try:
+            world = load_world(self.scenario, self.door_width)
+        except ScenarioError as exc:
+            raise ValueError(str(exc)) from None
+        if self.region not in world.regions:
+            raise ValueError(
+                f"scenario {self.scenario!r} has no start region {self.region!r}; it has {sorted(world.regions)}"
+            )
+        return self
+
+
+def simulate(inputs: dict, params: SimulateParams, ctx) -> dict:
+    """Run door traversal episodes in closed loop; log MCAP files, episodes, ticks, summary, plot."""
+    models = [t for t in (inputs.get("models") or []) if t is not None]
+    if params.controller in ("model", "blind") and not models:
+        raise DataError(
+            f"controller {params.controller!r} needs model tables on the `models` input",
+            source="models",
+        )
+    if params.controller == "hardwired" and models:
+        ctx.warn("controller is 'hardwired': the model tables on the `models` input are not used")
+    world = load_world(params.scenario, params.door_width)
+    laser = LaserSpec(noise=params.noise)
+    robot = RobotSpec(
+        v_max=params.v_max,
+        omega_max=params.omega_max,
+        accel_max=params.accel_max,
+        alpha_max=params.alpha_max,
+    )
+    settings = EpisodeSettings(
+        dt=params.dt, max_time=params.max_time, pass_distance=params.pass_distance,
+        command_noise=tuple(params.command_noise),
+    )
+    spec = ControllerSpec(params.controller, tuple(models), params.v_equilibrium)
+    try:
+        spec.build(laser)  # fail here, once, with the model problem named
+    except (ValueError, KeyError) as exc:
+        raise DataError(str(exc), source="models") from None
+    width = tuple(params.door_width) if isinstance(params.door_width, list) else params.door_width
+    jobs = plan_jobs(
+        world,
+        params.scenario,
+        width,
+        params.region,
+        params.episodes,
+        params.seed,
+        spec,
+        laser,
+        robot,
+        settings,
+        ctx.files_dir if params.log else None,
+    )
+    if params.log or params.plot:
+        ctx.files_dir.mkdir(parents=True, exist_ok=True)
+    results = ctx.map(simulate_episode, jobs, desc="episodes")
+
+    episodes = episodes_table(results)
+    summary = summary_table(episodes, len(world.doors))
+    ticks = ticks_table(results)
+    n_ok = int(episodes["success"].sum())
+    ctx.metric("success_rate", n_ok / episodes.height)
+    ctx.metric("median_deviation_cm", summary["median_deviation_cm"].to_list())
+    ctx.metric("scans", ticks.height)
+    if n_ok < episodes.height:
+        failed = episodes.filter(~pl.col("success"))
+        ctx.warn(
+            f"{failed.height} of {episodes.height} episodes failed: "
+            + ", ".join(
+                f"#{e} {o}" for e, o in zip(failed["episode"], failed["outcome"], strict=True)
+            )
+        )
+    meta = {
+        "kind": "scitos.episodes",
+        "scenario": world.name,
+        "region": params.region,
+        "controller": params.controller,
+        "doors": [
+            {"centre": list(d.centre), "normal": list(d.normal), "width": d.width}
+            for d in world.doors
+        ],
+    }
+    logs = pl.DataFrame(
+        {"episode": [r.episode for r in results], "path": [r.mcap_path for r in results]},
+        schema={"episode": pl.Int64, "path": pl.String},
+    )
+    out = {
+        "logs": Table(logs, {**meta, "kind": "scitos.logs"}, files=("path",) if params.log else ()),
+        "episodes": Table(episodes, meta),
+        "ticks": Table(ticks, {**meta, "kind": "scitos.ticks"}),
+        "summary": Table(summary, {**meta, "kind": "scitos.summary"}),
+    }
+    plot_path = None
+    if params.plot:
+        plot_path = str(ctx.files_dir / "trajectories.png")
+        title = f"{world.name}, region {params.region}, {params.controller}"
+        plot_trajectories(
+            world, [r.log.path for r in results], [r.log.outcome for r in results], plot_path, title
+        )
+    out["plot"] = Table(
+        pl.DataFrame({"path": [plot_path]}, schema={"path": pl.String}),
+        {"kind": "scitos.plot"},
+        files=("path",) if plot_path else (),
+    )
+    return out
+
+
+class CompareParams(Params):
+    door: int = Field(
+        0, ge=0, description="Which door line's deviations to compare (0 = the first)."
+    )
+    confidence: float = Field(
+        0.95, gt=0, lt=1, description="Coverage of the confidence intervals of the medians."
+    )
+
+
+def _deviations(table: Table, door: int, name: str) -> np.ndarray:
+    if "deviation_cm" not in table.df.columns:
+        raise DataError(
+            "not an episodes table of scitos.simulate: no deviation_cm column", source=name
+        )
+    return np.array(
+        [d[door] for d in table.df["deviation_cm"].to_list() if len(d) > door], dtype=np.float64
+    )
+
+
+def compare(inputs: dict, params: CompareParams, ctx) -> pl.DataFrame:
+    """Mann-Whitney U test between two sets of runs' deviations, with both medians and their CIs."""
+    a = _deviations(inputs["a"], params.door, "a")
+    b = _deviations(inputs["b"], params.door, "b")
+    u, p = mann_whitney(a, b)
+    ma, la, ha = median_ci(a, params.confidence)
+    mb, lb, hb = median_ci(b, params.confidence)
+    ctx.metric("p_value", p)
+    return pl.DataFrame(
+        {
+            "door": [params.door],
+            "n_a": [a.size],
+            "median_a_cm": [ma],
+            "ci_low_a_cm": [la],
+            "ci_high_a_cm": [ha],
+            "n_b": [b.size],
+            "median_b_cm": [mb],
+            "ci_low_b_cm": [lb],
+            "ci_high_b_cm": [hb],
+            "u_statistic": [u],
+            "p_value": [p],
+        }
+    )
