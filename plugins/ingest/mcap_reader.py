@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,16 +32,10 @@ from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.records import Chunk, Message
 from mcap.stream_reader import breakup_chunk
 
-from plugins.ingest import align
-from plugins.ingest.cdr import (
-    CMD_TYPES,
-    POSE_TYPES,
-    SCAN_TYPES,
-    CdrError,
-    canonical_type,
-    stack_ranges,
-)
-from plugins.ingest.json_msgs import decode_pose_json, decode_scan_json, decode_twist_json
+from plugins.ingest import align, decoders
+from plugins.ingest.cdr import CdrError, canonical_type, stack_ranges
+from plugins.ingest.decoders import DecodeProblem
+from plugins.ingest.json_msgs import decode_scan_json
 
 SCAN, CMD, POSE, MARKER = "scan", "cmd", "pose", "marker"
 
@@ -62,6 +57,8 @@ class McapOptions:
     time_source: str = "header"  # header | log
     recover: bool = False  # read a truncated file's readable part with the streaming reader
     chunk_rows: int = 4096
+    pose_frame: str | None = None  # child frame whose pose a TFMessage pose topic gives
+    pose_parent: str | None = None  # its parent frame (None: any)
 
 
 @dataclass(frozen=True)
@@ -186,6 +183,10 @@ class _Collector:
         self.gap_episode = 0
         self.episode_names: set[str] = set()
         self.handlers: dict[int, tuple] = {}  # channel id -> ((role, decode function), ...)
+        # (roles, schema, channel) -> handlers; the rosbag reader puts its own here
+        self.decoders = lambda roles, schema_obj, channel: _decoders(
+            roles, schema_obj, channel, self.opt
+        )
         self.last_lt: int | None = None  # log time of the last message read
         self.writer: pa.ipc.RecordBatchFileWriter | None = None
         self.zero_stamps = 0
@@ -348,34 +349,57 @@ def _roles(opt: McapOptions) -> dict[str, tuple[str, ...]]:
     return {k: tuple(v) for k, v in roles.items()}
 
 
-_JSON = {SCAN: decode_scan_json, CMD: decode_twist_json, POSE: decode_pose_json}
-_CDR = {SCAN: SCAN_TYPES, CMD: CMD_TYPES, POSE: POSE_TYPES}
+def schema_deserializer(schema_obj) -> Callable[[bytes], object]:
+    """rosbags' generic decoder for an MCAP channel's schema (``ros2msg``, ``ros2idl`` or ``ros1msg``).
+
+    The types are registered from the definition stored in the file, so custom
+    message types decode too; raises ``DecodeProblem`` when there is none.
+    """
+    from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
+
+    enc = schema_obj.encoding if schema_obj is not None else ""
+    if schema_obj is None or not schema_obj.data or enc not in ("ros2msg", "ros2idl", "ros1msg"):
+        raise DecodeProblem(
+            f"no message definition stored for {getattr(schema_obj, 'name', 'the channel')!r} "
+            f"(schema encoding {enc!r}): cannot decode it"
+        )
+    text = schema_obj.data.decode()
+    try:
+        types = get_types_from_idl(text) if enc == "ros2idl" else get_types_from_msg(text, schema_obj.name)
+        store = get_typestore(Stores.EMPTY)
+        store.register(types)
+    except Exception as exc:  # rosbags' TypesysError and parser errors
+        raise DecodeProblem(
+            f"the stored definition of {schema_obj.name!r} does not parse ({exc})"
+        ) from None
+    name = canonical_type(schema_obj.name)
+    if enc == "ros1msg":
+        return lambda payload: store.deserialize_ros1(payload, name)
+    return lambda payload: store.deserialize_cdr(payload, name)
 
 
-def _decoders(roles: tuple[str, ...], schema_obj, channel) -> tuple[tuple[str, object], ...]:
-    """(role, decode function) pairs for one channel; raises _Problem on a mismatch."""
+_ENCODINGS = {"cdr": "cdr", "ros2msg": "cdr", "ros1": "ros1", "json": "json"}
+
+
+def _decoders(
+    roles: tuple[str, ...], schema_obj, channel, opt: McapOptions
+) -> tuple[tuple[str, object], ...]:
+    """(role, decode function) pairs for one MCAP channel; raises _Problem on a mismatch."""
     out = []
-    enc = channel.message_encoding
+    enc = _ENCODINGS.get(channel.message_encoding, channel.message_encoding)
     name = canonical_type(schema_obj.name) if schema_obj is not None else ""
     for role in roles:
         if role == MARKER:
             out.append((role, None))
-        elif enc == "json":
-            out.append((role, _JSON[role]))
-        elif enc in ("cdr", "ros2msg"):
-            fn = _CDR[role].get(name)
-            if fn is None:
-                raise _Problem(
-                    f"topic {channel.topic!r} carries {name or 'no schema'}, expected one of "
-                    f"{', '.join(_CDR[role])} for the {role} topic",
-                    where=f"channel {channel.id}",
-                )
-            out.append((role, fn))
-        else:
-            raise _Problem(
-                f"topic {channel.topic!r}: message encoding {enc!r} is not supported (cdr or json)",
-                where=f"channel {channel.id}",
+            continue
+        try:
+            fn = decoders.pick(
+                role, name, enc, channel.topic, lambda: schema_deserializer(schema_obj),
+                opt.pose_frame, opt.pose_parent,
             )
+        except DecodeProblem as exc:
+            raise _Problem(str(exc), where=f"channel {channel.id}") from None
+        out.append((role, fn))
     return tuple(out)
 
 
@@ -403,7 +427,7 @@ def _consume(
     for i, (schema_obj, channel, msg) in enumerate(messages):
         h = handlers.get(channel.id)
         if h is None:
-            h = handlers[channel.id] = _decoders(roles[channel.topic], schema_obj, channel)
+            h = handlers[channel.id] = collector.decoders(roles[channel.topic], schema_obj, channel)
         lt = msg.log_time
         if lt < prev:
             raise _OutOfOrder
@@ -433,8 +457,10 @@ def _consume(
                     cmds.t.append(lt)
                     cmds.values.append(fn(msg.data))
                 elif role == POSE:
-                    poses.t.append(lt)
-                    poses.values.append(fn(msg.data))
+                    pose = fn(msg.data)
+                    if pose is not None:  # None: a /tf message without the wanted frame
+                        poses.t.append(lt)
+                        poses.values.append(pose)
                 else:
                     markers.t.append(lt)
                     markers.values.append(())
@@ -458,6 +484,28 @@ def _check_topics(topics_in_file: set[str], opt: McapOptions) -> None:
         raise _Problem(
             f"no channel on the marker topic {opt.marker_topic!r} (topics in the file: {listed})"
         )
+
+
+def bag_hint(head: bytes) -> str:
+    """A pointer to ingest.rosbag for a file that starts like a ROS 1 bag or a ROS 2 sqlite3 bag."""
+    if head.startswith(b"#ROSBAG"):
+        return ": it is a ROS 1 bag; read it with the ingest.rosbag stage"
+    if head.startswith(b"SQLite format 3"):
+        return ": it is a ROS 2 sqlite3 (.db3) bag; read it with the ingest.rosbag stage"
+    return ""
+
+
+def check_one_type(topic_types) -> None:
+    """Raise _Problem when a topic is recorded with more than one message type."""
+    seen: dict[str, set[str]] = {}
+    for topic, name in topic_types:
+        seen.setdefault(topic, set()).add(canonical_type(name))
+    for topic, names in seen.items():
+        if len(names) > 1:
+            raise _Problem(
+                f"topic {topic!r} changes type within the file ({', '.join(sorted(names))}): "
+                "cannot read it as one series"
+            )
 
 
 class _ReaderFailure(Exception):
@@ -541,8 +589,10 @@ def _messages(
         # chunk CRCs checked: a flipped byte in a chunk is an error, not a silently wrong range
         reader = SeekingReader(f, validate_crcs=True)
     except Exception as exc:  # bad magic, or too short to hold one
+        f.seek(0)
         raise _Problem(
-            f"not an MCAP file ({type(exc).__name__}: {exc})", where="byte offset 0"
+            f"not an MCAP file ({type(exc).__name__}: {exc}){bag_hint(f.read(16))}",
+            where="byte offset 0",
         ) from None
     try:
         summary = reader.get_summary()
@@ -561,6 +611,10 @@ def _messages(
         return _recovering(stream, report, f, size, counter), False
     if summary is not None and summary.chunk_indexes:
         _check_topics({c.topic for c in summary.channels.values()}, opt)
+        check_one_type(
+            ((c.topic, summary.schemas[c.schema_id].name if c.schema_id in summary.schemas else "")
+             for c in summary.channels.values() if c.topic in roles),
+        )
         if not sort and _chunks_in_order(summary):
             return _guarded(_file_order_messages(f, summary, list(roles))), True
         return _guarded(reader.iter_messages(topics=list(roles), log_time_order=True)), False
@@ -599,9 +653,15 @@ def _read(job: McapJob, report: FileReport, sort: bool = False) -> None:
             ) from None
         finally:
             collector.close()
-    report.messages = counter[0]
+    finish(job, report, collector, counter[0])
+
+
+def finish(job: McapJob, report: FileReport, collector: _Collector, messages: int) -> None:
+    """After a file's messages: the checks on what was read, the notes, and the part's path."""
+    opt = job.options
+    report.messages = messages
     if report.beams is None:
-        raise _Problem(f"no scans on topic {opt.scan_topic!r} ({counter[0]} messages read)")
+        raise _Problem(f"no scans on topic {opt.scan_topic!r} ({messages} messages read)")
     if opt.cmd_topic and not collector.cmds.t and not report.partial:
         raise _Problem(
             f"no messages on the cmd topic {opt.cmd_topic!r}; set topics.cmd to null to read scans only"

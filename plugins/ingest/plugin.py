@@ -1,12 +1,15 @@
-"""Built-in plugin: the ingest.mcap and ingest.csv stages."""
+"""Built-in plugin: the ingest.mcap, ingest.rosbag and ingest.csv stages."""
 
 from pipeline import Input, StageSpec, hookimpl
 from plugins.ingest.stages import (
     IngestCsvParams,
     IngestMcapParams,
+    IngestRosbagParams,
     files_fingerprint,
     ingest_csv,
     ingest_mcap,
+    ingest_rosbag,
+    rosbag_fingerprint,
 )
 
 
@@ -24,6 +27,21 @@ def pipe_register_stages(register):
             version="1",
             doc="Read ROS 2 MCAP logs into one row per scan: episode, t, ranges, v, omega, x, y, theta.",
             fingerprint=files_fingerprint,
+        )
+    )
+    register(
+        StageSpec(
+            name="ingest.rosbag",
+            func=ingest_rosbag,
+            params=IngestRosbagParams,
+            inputs=(
+                Input("files", optional=True, doc="a table with a `path` column of bags"),
+            ),
+            outputs=("scans",),
+            version="1",
+            doc="Read ROS 1 bags, ROS 2 bags (sqlite3 or MCAP) and MCAP files into one row per "
+            "scan: episode, t, ranges, v, omega, x, y, theta.",
+            fingerprint=rosbag_fingerprint,
         )
     )
     register(

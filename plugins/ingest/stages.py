@@ -1,7 +1,7 @@
-"""Stages of the ingest plugin: ``ingest.mcap`` and ``ingest.csv``.
+"""Stages of the ingest plugin: ``ingest.mcap``, ``ingest.rosbag`` and ``ingest.csv``.
 
 Per-file reading is a library function (``mcap_reader.read_mcap_file``,
-``csv_reader.read_csv_file``) run through ``ctx.map`` (a process pool in real
+``rosbag_reader.read_rosbag``, ``csv_reader.read_csv_file``) run through ``ctx.map`` (a process pool in real
 runs); this module resolves the files, turns each file's report into errors,
 warnings and metrics, and returns a lazy scan over the parts the workers wrote.
 The parts are Arrow IPC files, not Parquet: they are written once and read
@@ -11,6 +11,7 @@ the 682-float ranges column ~20x faster.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Literal
 
@@ -22,6 +23,12 @@ from plugins.errors import InputError
 from plugins.ingest.csv_reader import CsvJob, CsvOptions, read_csv_file
 from plugins.ingest.files import fingerprint_paths, read_files, resolve_paths
 from plugins.ingest.mcap_reader import FileReport, McapJob, McapOptions, read_mcap_file
+from plugins.ingest.rosbag_reader import (
+    RosbagJob,
+    fingerprint_bags,
+    read_rosbag_job,
+    resolve_bags,
+)
 
 
 @data_errors(InputError)
@@ -46,15 +53,14 @@ class Topics(Params):
     )
 
 
-class IngestMcapParams(Params):
-    """Parameters of ingest.mcap."""
+class _ScanLogParams(Params):
+    """Parameters shared by ingest.mcap and ingest.rosbag (one row per scan)."""
 
     path: str | None = Field(
         None,
-        description="An MCAP file, a folder (searched recursively for `pattern`) or a glob. "
-        "Optional when an upstream table with a `path` column is bound to the `files` input.",
+        description="A log file, a folder or a glob. Optional when an upstream table with a "
+        "`path` column is bound to the `files` input.",
     )
-    pattern: str = Field("*.mcap", description="File name pattern used when `path` is a folder.")
     topics: Topics = Field(default_factory=Topics, description="Topic names: scan, cmd, pose.")
     cmd_match: Literal["latest", "nearest"] = Field(
         "latest",
@@ -104,7 +110,7 @@ class IngestMcapParams(Params):
     )
 
     @model_validator(mode="after")
-    def _marker_needs_topic(self) -> IngestMcapParams:
+    def _marker_needs_topic(self) -> _ScanLogParams:
         if self.episodes == "marker" and not self.marker_topic:
             raise ValueError(
                 "episodes: marker needs marker_topic (the topic that starts an episode)"
@@ -130,7 +136,20 @@ class IngestMcapParams(Params):
         )
 
 
-def input_files(files: Table | None, path: str | None, pattern: str) -> dict[Path, str]:
+class IngestMcapParams(_ScanLogParams):
+    """Parameters of ingest.mcap."""
+
+    path: str | None = Field(
+        None,
+        description="An MCAP file, a folder (searched recursively for `pattern`) or a glob. "
+        "Optional when an upstream table with a `path` column is bound to the `files` input.",
+    )
+    pattern: str = Field("*.mcap", description="File name pattern used when `path` is a folder.")
+
+
+def input_files(
+    files: Table | None, path: str | None, pattern: str, resolve=resolve_paths
+) -> dict[Path, str]:
     """Files from the `files` input's `path` column and/or the `path` parameter, with their labels.
 
     A file from the `path` parameter is labelled by its path; one handed over by an upstream
@@ -148,7 +167,7 @@ def input_files(files: Table | None, path: str | None, pattern: str) -> dict[Pat
         for p in files.df["path"].drop_nulls().to_list():
             out.setdefault(Path(p), f"{prefix}/{Path(p).name}")
     if path is not None:
-        for p in resolve_paths(path, pattern):
+        for p in resolve(path, pattern):
             out.setdefault(p, str(p))
     if not out:
         raise DataError(
@@ -172,12 +191,20 @@ _COUNTS = (
 def ingest_mcap(inputs: dict[str, Table], params: IngestMcapParams, ctx: StageContext) -> Table:
     """Read ROS 2 MCAP logs into one row per scan (episode, t, ranges, v, omega, pose)."""
     labels = input_files(inputs.get("files"), params.path, params.pattern)
-    files = list(labels)
     options = params.options()
     by_path = {str(f): label for f, label in labels.items()}
-    read, skipped = read_files(
-        ctx, files, lambda path, stem, part: McapJob(path, stem, part, options, by_path[path]),
+    return read_scan_logs(
+        ctx, params, list(labels),
+        lambda path, stem, part: McapJob(path, stem, part, options, by_path[path]),
         read_mcap_file, "mcap",
+    )
+
+
+def read_scan_logs(ctx: StageContext, params: _ScanLogParams, files: list[Path], make_job,
+                   reader, prefix: str) -> Table:
+    """Read every log with ``reader`` on the executor; metrics, warnings and the lazy scans table."""
+    read, skipped = read_files(
+        ctx, files, make_job, reader, prefix,
         params.on_error, check=lambda reports: _check_beams(reports, params.beams),
     )
     for rep in read:
@@ -200,6 +227,69 @@ def ingest_mcap(inputs: dict[str, Table], params: IngestMcapParams, ctx: StageCo
     return Table(pl.scan_ipc(parts), meta=meta)
 
 
+class IngestRosbagParams(_ScanLogParams):
+    """Parameters of ingest.rosbag."""
+
+    path: str | None = Field(
+        None,
+        description="A ROS 1 `.bag`, a ROS 2 bag folder (`metadata.yaml` with `.db3` or `.mcap` "
+        "storage) or its `metadata.yaml`, a single `.mcap` (ros1, cdr or json encoded) or "
+        "`.db3` file, a folder searched recursively for any of these, or a glob. Optional when "
+        "an upstream table with a `path` column is bound to the `files` input.",
+    )
+    pose_frame: str | None = Field(
+        None,
+        description="With a tf2_msgs/msg/TFMessage pose topic (`topics.pose: /tf`): the child "
+        "frame whose pose to read (e.g. base_link). Only direct transforms, no chains.",
+    )
+    pose_parent: str | None = Field(
+        None,
+        description="The parent frame of `pose_frame` (e.g. odom); null: whichever parent "
+        "the transform names.",
+    )
+    typestore: str | None = Field(
+        None,
+        description="rosbags typestore for types a bag stores no definition of (old ROS 2 "
+        "bags): ros2_humble, ros2_jazzy, ros1_noetic, ...; null: ros1_noetic for ROS 1 bags, "
+        "ros2_humble otherwise. Definitions stored in a bag always win.",
+    )
+
+    @model_validator(mode="after")
+    def _known_typestore(self) -> IngestRosbagParams:
+        from rosbags.typesys import Stores
+
+        names = [s.value for s in Stores if s.value != "empty"]
+        if self.typestore is not None and self.typestore not in names:
+            raise ValueError(f"unknown typestore {self.typestore!r}; one of {', '.join(names)}")
+        return self
+
+    def options(self) -> McapOptions:
+        return replace(super().options(), pose_frame=self.pose_frame, pose_parent=self.pose_parent)
+
+
+@data_errors(InputError)
+def rosbag_fingerprint(params: IngestRosbagParams) -> str:
+    """The bags ingest.rosbag reads (every file inside them: path, size, mtime), for its cache key."""
+    return "" if params.path is None else fingerprint_bags(resolve_bags(params.path))
+
+
+@data_errors(InputError)
+def ingest_rosbag(inputs: dict[str, Table], params: IngestRosbagParams, ctx: StageContext) -> Table:
+    """Read ROS 1 and ROS 2 bags into one row per scan, the same table as ingest.mcap."""
+    labels = input_files(
+        inputs.get("files"), params.path, "", resolve=lambda path, _: resolve_bags(path)
+    )
+    options = params.options()
+    by_path = {str(f): label for f, label in labels.items()}
+    return read_scan_logs(
+        ctx, params, list(labels),
+        lambda path, stem, part: RosbagJob(
+            McapJob(path, stem, part, options, by_path[path]), params.typestore
+        ),
+        read_rosbag_job, "rosbag",
+    )
+
+
 def _check_beams(reports: list[FileReport], expected: int | None) -> None:
     """All parts must share one beam count: turn disagreeing files into errors."""
     ok = [r for r in reports if r.error is None]
@@ -215,7 +305,7 @@ def _check_beams(reports: list[FileReport], expected: int | None) -> None:
             r.part = None
 
 
-def _warn_counts(ctx: StageContext, params: IngestMcapParams, totals: dict, read: list) -> None:
+def _warn_counts(ctx: StageContext, params: _ScanLogParams, totals: dict, read: list) -> None:
     """Say what was dropped or left null, so that nothing goes unnoticed."""
     if totals["beams_no_return"] and params.no_return != "keep":  # kept ones are only counted
         what = {

@@ -1,0 +1,278 @@
+"""Read one ROS bag (ROS 1 ``.bag``, ROS 2 folder or ``.db3``, any ``.mcap``) into an Arrow part.
+
+``read_rosbag`` is the per-bag unit of work of ``ingest.rosbag``. A single
+``.mcap`` file goes to ``mcap_reader`` (our streaming reader: CDR, ROS 1 and
+JSON encodings, truncated-file recovery; rosbags' reader opens no ROS
+1-encoded or JSON MCAP). Everything else is opened with rosbags' ``AnyReader``,
+whose messages (log time order) feed the same collector as MCAP files: the
+same command/pose matching (``align.py``), episode splitting, chunked writes
+and checks. Scans, commands and poses of the standard types are decoded by the
+hand-written CDR / ROS 1 decoders; other types (``/tf``) through the bag's
+typestore, built by rosbags from the definitions stored in the bag, or from a
+default typestore for old ROS 2 bags that store none.
+
+As in ``mcap_reader``, problems come back in the report, never as exceptions.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from pathlib import Path
+from typing import NamedTuple
+
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+
+from plugins.ingest import decoders
+from plugins.ingest.cdr import canonical_type
+from plugins.ingest.decoders import DecodeProblem
+from plugins.ingest.mcap_reader import (
+    MARKER,
+    FileReport,
+    McapJob,
+    _check_topics,
+    _Collector,
+    _consume,
+    _Problem,
+    _roles,
+    check_one_type,
+    finish,
+    read_mcap_file,
+)
+
+ROS1_STORE, ROS2_STORE = "ros1_noetic", "ros2_humble"
+
+
+class _Schema(NamedTuple):
+    name: str
+
+
+class _Channel(NamedTuple):
+    id: int
+    topic: str
+    message_encoding: str
+
+
+class _Message(NamedTuple):
+    log_time: int
+    data: bytes
+
+
+_HINTS = {
+    "not indexed": "an unindexed ROS 1 bag (the recorder was stopped before writing its index): "
+    "run `rosbag reindex` on a copy of it",
+    "index looks damaged": "run `rosbag reindex` on a copy of it",
+    "Storage plugin": "ROS 2 storage plugins read here: sqlite3 and mcap",
+    "Compression": "compressed bags read here: ROS 1 bz2 and lz4 chunks, ROS 2 zstd",
+    "Serialization format": "ROS 2 bags are read in the cdr serialization format only",
+    "hash mismatch": "the stored definition disagrees with the type hash the bag records",
+}
+
+
+def _open_problem(exc: Exception) -> _Problem:
+    text = str(exc) or type(exc).__name__
+    hint = next((h for key, h in _HINTS.items() if key.lower() in text.lower()), None)
+    return _Problem(f"cannot open the bag: {text}" + (f" ({hint})" if hint else ""))
+
+
+def _default_store(is_ros1: bool, name: str | None):
+    return get_typestore(Stores(name or (ROS1_STORE if is_ros1 else ROS2_STORE)))
+
+
+def _deserializer(reader: AnyReader, fallback, msgtype: str, topic: str):
+    """rosbags' decoder for ``msgtype``: the bag's stored definition, else the default typestore."""
+    store = reader.typestore if msgtype in reader.typestore.fielddefs else fallback
+    if msgtype not in store.fielddefs:
+        raise DecodeProblem(
+            f"topic {topic!r}: no definition of {msgtype} is stored in the bag or known to the "
+            "default typestore (set `typestore`)"
+        )
+    if reader.is2:
+        return lambda payload: store.deserialize_cdr(payload, msgtype)
+    return lambda payload: store.deserialize_ros1(payload, msgtype)
+
+
+def _handlers(reader: AnyReader, fallback, opt):
+    """The collector's ``decoders`` callback for bag connections."""
+
+    def make(roles, schema_obj, channel):
+        name = canonical_type(schema_obj.name)
+        out = []
+        for role in roles:
+            if role == MARKER:
+                out.append((role, None))
+                continue
+            try:
+                fn = decoders.pick(
+                    role, name, channel.message_encoding, channel.topic,
+                    lambda: _deserializer(reader, fallback, schema_obj.name, channel.topic),
+                    opt.pose_frame, opt.pose_parent,
+                )
+            except DecodeProblem as exc:
+                raise _Problem(str(exc), where=f"connection {channel.id}") from None
+            out.append((role, fn))
+        return tuple(out)
+
+    return make
+
+
+def _read_any(job: McapJob, report: FileReport, store_name: str | None) -> None:
+    path = Path(job.path)
+    try:
+        reader = AnyReader([path], default_typestore=_default_store(path.suffix == ".bag", store_name))
+        reader.open()
+    except Exception as exc:  # rosbags raises its ReaderErrors, FileNotFoundError, YAML errors...
+        raise _open_problem(exc) from None
+    try:
+        _read_open(job, report, reader, _default_store(not reader.is2, store_name))
+    finally:
+        with contextlib.suppress(Exception):
+            reader.close()
+
+
+def _read_open(job: McapJob, report: FileReport, reader: AnyReader, fallback) -> None:
+    opt = job.options
+    roles = _roles(opt)
+    _check_topics({c.topic for c in reader.connections}, opt)
+    conns = [c for c in reader.connections if c.topic in roles]
+    check_one_type((c.topic, c.msgtype) for c in conns)
+    enc = "cdr" if reader.is2 else "ros1"
+    meta = {c.id: (_Schema(c.msgtype), _Channel(c.id, c.topic, enc)) for c in conns}
+    collector = _Collector(job, report)
+    collector.decoders = _handlers(reader, fallback, opt)
+    counter = [0]
+
+    def messages():
+        for conn, ts, raw in reader.messages(connections=conns):
+            schema_obj, channel = meta[conn.id]
+            yield schema_obj, channel, _Message(ts, raw)
+
+    try:
+        _consume(_guarded(messages(), report, opt.recover, counter), collector, roles, report, counter)
+        if report.partial:
+            collector.drop_unsettled()
+        collector.flush()
+    finally:
+        collector.close()
+    finish(job, report, collector, counter[0])
+
+
+class _BagFailure(Exception):
+    pass
+
+
+def _guarded(stream, report: FileReport, recover: bool, counter: list[int]):
+    """Yield the bag's messages; on damage stop (``recover``: keep what was read) or fail."""
+    it = iter(stream)
+    while True:
+        try:
+            item = next(it)
+        except StopIteration:
+            return
+        except Exception as exc:  # rosbags' reader errors, decompression errors, ...
+            what = f"{type(exc).__name__}: {exc}"
+            if not recover:
+                raise _Problem(
+                    f"corrupt bag data ({what}); with on_error: skip the messages before it are kept",
+                    where=f"after message {counter[0]}",
+                ) from None
+            report.partial = True
+            report.notes.append(
+                f"{report.source}: corrupt after message {counter[0]} ({what}); kept the "
+                "messages before it"
+            )
+            return
+        yield item
+
+
+def read_rosbag(job: McapJob, typestore: str | None = None) -> FileReport:
+    """Read one bag into the Arrow IPC part ``job.part`` (see the module docstring).
+
+    ``typestore`` names the rosbags store (``ros2_humble``, ``ros1_noetic``, ...)
+    used for types whose definition the bag does not store (default: by format).
+    Returns a ``FileReport``; a problem leaves no part behind.
+    """
+    path = Path(job.path)
+    if path.is_file() and path.suffix == ".mcap":
+        return read_mcap_file(job)
+    report = FileReport(source=job.path)
+    try:
+        _read_any(job, report, typestore)
+    except _Problem as p:
+        report.error, report.where, report.part = p.message, p.where, None
+        with contextlib.suppress(FileNotFoundError):
+            Path(job.part).unlink()
+    return report
+
+
+class RosbagJob(NamedTuple):
+    """A bag to read, with the typestore for types it stores no definition of."""
+
+    job: McapJob
+    typestore: str | None = None
+
+
+def read_rosbag_job(job: RosbagJob) -> FileReport:
+    """``read_rosbag`` of a picklable job, the unit ``ctx.map`` runs."""
+    return read_rosbag(job.job, job.typestore)
+
+
+BAG_SUFFIXES = (".bag", ".mcap", ".db3")
+
+
+def resolve_bags(path: str) -> list[Path]:
+    """The bags ``path`` names: a bag, a ROS 2 bag folder, a folder of bags, or a glob of them.
+
+    A ROS 2 bag is its folder (the one holding ``metadata.yaml``), never its
+    storage files one by one; a ``.mcap`` or ``.db3`` outside such a folder is
+    a bag of its own. Sorted, for reproducible runs.
+    """
+    import glob
+
+    from plugins.errors import InputError
+
+    p = Path(path).expanduser()
+    if p.exists():
+        roots = [p]
+    else:
+        roots = [Path(q) for q in sorted(glob.glob(str(p), recursive=True))]
+        if not roots:
+            hint = "" if any(c in path for c in "*?[") else " (no such file or folder)"
+            raise InputError(f"no bags match{hint}", source=path)
+    found: list[Path] = []
+    for root in roots:
+        found.extend(_bags_under(root))
+    found = sorted(dict.fromkeys(found))
+    if not found:
+        raise InputError(
+            "no bags here (a .bag, .mcap or .db3 file, or a folder with metadata.yaml)", source=path
+        )
+    return found
+
+
+def _bags_under(root: Path) -> list[Path]:
+    if root.is_file():
+        if root.name == "metadata.yaml":
+            return [root.parent]
+        return [root] if root.suffix in BAG_SUFFIXES else []
+    if (root / "metadata.yaml").is_file():
+        return [root]
+    folders = {m.parent for m in root.rglob("metadata.yaml")}
+    files = [
+        q for q in root.rglob("*")
+        if q.suffix in BAG_SUFFIXES and q.is_file() and not any(f in q.parents for f in folders)
+    ]
+    return sorted(folders) + sorted(files)
+
+
+def fingerprint_bags(bags: list[Path]) -> str:
+    """A digest of every file of ``bags`` (path, size, mtime): the cache rereads changed bags."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for bag in bags:
+        for f in sorted(bag.rglob("*")) if bag.is_dir() else [bag]:
+            if f.is_file():
+                st = f.stat()
+                h.update(f"{f.resolve()}\0{st.st_size}\0{st.st_mtime_ns}\n".encode())
+    return h.hexdigest()
