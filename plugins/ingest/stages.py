@@ -190,7 +190,16 @@ _COUNTS = (
 @data_errors(InputError)
 def ingest_mcap(inputs: dict[str, Table], params: IngestMcapParams, ctx: StageContext) -> Table:
     """Read ROS 2 MCAP logs into one row per scan (episode, t, ranges, v, omega, pose)."""
-    labels = input_files(inputs.get("files"), params.path, params.pattern)
+    try:
+        labels = input_files(inputs.get("files"), params.path, params.pattern)
+    except InputError as exc:
+        bags = _bags_in(params.path)
+        if not bags:
+            raise
+        raise InputError(
+            f"{exc.detail}; it holds {bags}: read ROS 1 and ROS 2 bags with ingest.rosbag",
+            source=exc.source,
+        ) from None
     options = params.options()
     by_path = {str(f): label for f, label in labels.items()}
     return read_scan_logs(
@@ -198,6 +207,15 @@ def ingest_mcap(inputs: dict[str, Table], params: IngestMcapParams, ctx: StageCo
         lambda path, stem, part: McapJob(path, stem, part, options, by_path[path]),
         read_mcap_file, "mcap",
     )
+
+
+def _bags_in(path: str | None) -> str:
+    """What ROS bags other than MCAP a folder holds (``3 .db3 files``), for ingest.mcap's error."""
+    p = Path(path).expanduser() if path else None
+    if p is None or not p.is_dir():
+        return ""
+    found = [q.suffix for q in p.rglob("*") if q.suffix in (".bag", ".db3")]
+    return ", ".join(f"{found.count(x)} {x} files" for x in sorted(set(found)))
 
 
 def read_scan_logs(ctx: StageContext, params: _ScanLogParams, files: list[Path], make_job,

@@ -128,3 +128,5 @@ def test_ingest_mcap_names_the_stage_for_bags(tmp_path):
         target = bag if fmt == "ros1" else next(bag.glob("*.db3"))
         with pytest.raises(DataError, match="read it with the ingest.rosbag stage"):
             ingest_mcap({}, IngestMcapParams(path=str(target)), ctx)
+    with pytest.raises(DataError, match=r"1 \.db3 files: read ROS 1 and ROS 2 bags with ingest.rosbag"):
+        ingest_mcap({}, IngestMcapParams(path=str(tmp_path / BAGS["sqlite3"])), ctx)
