@@ -87,3 +87,47 @@ def episodes_by_gap(t_scan: np.ndarray, gap: int, prev: int | None = None) -> np
         return np.zeros(0, dtype=np.int64)
     steps = np.diff(t_scan, prepend=t_scan[0] if prev is None else prev)
     return np.cumsum(steps > gap).astype(np.int64)
+
+
+def match_linear(t_query: np.ndarray, t_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Bracketing references of each query time, for linear interpolation.
+
+    Parameters
+    ----------
+    t_query : np.ndarray, shape (n,), int64
+    t_ref : np.ndarray, shape (m,), int64, non-decreasing
+
+    Returns
+    -------
+    lo, hi : np.ndarray, shape (n,), int64
+        The latest reference at or before the query and the first one after it;
+        both ``-1`` where the query lies outside ``[t_ref[0], t_ref[-1]]`` (no
+        extrapolation). A reference at exactly the query time gives
+        ``lo == hi`` (that value, not a blend).
+    w : np.ndarray, shape (n,), float64
+        Weight of ``hi``: the value is ``(1 - w) * ref[lo] + w * ref[hi]``.
+    """
+    lo = match_latest(t_query, t_ref)
+    hi = lo + 1
+    m = len(t_ref)
+    exact = (lo >= 0) & (t_ref[np.clip(lo, 0, max(m - 1, 0))] == t_query) if m else lo >= 0
+    inside = (lo >= 0) & ((hi < m) | exact)
+    hi = np.where(exact, lo, hi)
+    lo, hi = np.where(inside, lo, -1), np.where(inside, hi, -1)
+    w = np.zeros(len(t_query))
+    between = inside & ~exact
+    if between.any():
+        t0, t1 = t_ref[lo[between]], t_ref[hi[between]]
+        w[between] = (t_query[between] - t0) / (t1 - t0)
+    return lo, hi, w
+
+
+def grid(t_first: int, t_last: int, rate: float) -> np.ndarray:
+    """Ticks ``t_first + round(k * 1e9 / rate)`` ns for k = 0, 1, ... while at or before ``t_last``.
+
+    Each tick is computed from ``t_first`` (never by adding a rounded period
+    again and again), so a non-integer period in nanoseconds does not drift.
+    """
+    n = int(np.floor((t_last - t_first) * rate / 1e9)) + 1
+    ticks = t_first + np.round(np.arange(n + 1) * (1e9 / rate)).astype(np.int64)
+    return ticks[ticks <= t_last]

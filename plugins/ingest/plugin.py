@@ -1,15 +1,18 @@
-"""Built-in plugin: the ingest.mcap, ingest.rosbag and ingest.csv stages."""
+"""Built-in plugin: the ingest.mcap, ingest.rosbag, ingest.topics and ingest.csv stages."""
 
 from pipeline import Input, StageSpec, hookimpl
 from plugins.ingest.stages import (
     IngestCsvParams,
     IngestMcapParams,
     IngestRosbagParams,
+    IngestTopicsParams,
     files_fingerprint,
     ingest_csv,
     ingest_mcap,
     ingest_rosbag,
+    ingest_topics,
     rosbag_fingerprint,
+    topics_fingerprint,
 )
 
 
@@ -42,6 +45,18 @@ def pipe_register_stages(register):
             doc="Read ROS 1 bags, ROS 2 bags (sqlite3 or MCAP) and MCAP files into one row per "
             "scan: episode, t, ranges, v, omega, x, y, theta.",
             fingerprint=rosbag_fingerprint,
+        )
+    )
+    register(
+        StageSpec(
+            name="ingest.topics",
+            func=ingest_topics,
+            params=IngestTopicsParams,
+            outputs=("table",),
+            version="1",
+            doc="Read any fields of any topics of bags into columns, on the messages of a clock "
+            "topic or a fixed-rate grid (latest, nearest or linear; nulls counted).",
+            fingerprint=topics_fingerprint,
         )
     )
     register(

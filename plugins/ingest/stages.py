@@ -21,6 +21,7 @@ from pydantic import Field, model_validator
 from pipeline import DataError, Params, StageContext, Table, data_errors
 from plugins.errors import InputError
 from plugins.ingest.csv_reader import CsvJob, CsvOptions, read_csv_file
+from plugins.ingest.fields import parse_field
 from plugins.ingest.files import fingerprint_paths, read_files, resolve_paths
 from plugins.ingest.mcap_reader import FileReport, McapJob, McapOptions, read_mcap_file
 from plugins.ingest.rosbag_reader import (
@@ -29,6 +30,7 @@ from plugins.ingest.rosbag_reader import (
     read_rosbag_job,
     resolve_bags,
 )
+from plugins.ingest.topics_reader import TopicsJob, TopicsOptions, read_topics_file
 
 
 @data_errors(InputError)
@@ -306,6 +308,104 @@ def ingest_rosbag(inputs: dict[str, Table], params: IngestRosbagParams, ctx: Sta
         ),
         read_rosbag_job, "rosbag",
     )
+
+
+class IngestTopicsParams(Params):
+    """Parameters of ingest.topics."""
+
+    path: str = Field(
+        description="Bags, as for ingest.rosbag: a .bag, a ROS 2 bag folder, a .mcap or .db3 "
+        "file, a folder of any of these, or a glob. One episode per bag (its stem)."
+    )
+    columns: dict[str, str] = Field(
+        min_length=1,
+        description="Output column -> `/topic.field.path`, e.g. `ax: /imu/data.linear_acceleration.x`"
+        " or `r0: /scan.ranges[0]`; the topic is everything before the first dot. An array "
+        "field becomes a list column.",
+    )
+    clock: str | None = Field(
+        None, description="A topic whose every message gives a row (its time); or set `rate`."
+    )
+    rate: float | None = Field(
+        None, gt=0,
+        description="Rows on a fixed grid of `rate` Hz: t0 + round(k * 1e9 / rate) ns, t0 the "
+        "earliest sample of any column, up to the latest one.",
+    )
+    match: Literal["latest", "nearest", "linear"] = Field(
+        "latest",
+        description="Value of a column at a row: the latest sample at or before the row's time "
+        "(one stamped exactly on it counts), the nearest within `tolerance`, or linear "
+        "interpolation between the samples either side (numbers only, no extrapolation). "
+        "A row with no value gets a null, counted in missing_<column>.",
+    )
+    tolerance: float = Field(0.05, gt=0, description="Largest |t_sample - t_row| in s (nearest).")
+    max_age: float | None = Field(
+        None, gt=0, description="latest: a sample older than this (s) is not in force (null)."
+    )
+    time_source: Literal["header", "log"] = Field(
+        "header",
+        description="Times of samples and rows: header stamps (log time for messages without a "
+        "header or with a zero stamp, counted in a warning) or the recorder's log times.",
+    )
+    typestore: str | None = Field(
+        None, description="rosbags typestore for types the bag stores no definition of."
+    )
+    on_error: Literal["fail", "skip"] = Field(
+        "fail", description="On a bad bag: fail, or skip it (warned, counted) and read the rest."
+    )
+
+    @model_validator(mode="after")
+    def _check(self) -> IngestTopicsParams:
+        if (self.clock is None) == (self.rate is None):
+            raise ValueError("set exactly one of `clock` (a topic) and `rate` (Hz) for the rows")
+        for name, spec in self.columns.items():
+            parse_field(name, spec)  # InputError is a ValueError: reported as a config error
+        IngestRosbagParams._known_typestore(self)
+        return self
+
+    def options(self) -> TopicsOptions:
+        return TopicsOptions(
+            specs=tuple(parse_field(k, v) for k, v in self.columns.items()),
+            clock=self.clock, rate=self.rate, match=self.match, tolerance=self.tolerance,
+            max_age=self.max_age, time_source=self.time_source, typestore=self.typestore,
+        )
+
+
+@data_errors(InputError)
+def topics_fingerprint(params: IngestTopicsParams) -> str:
+    """The bags ingest.topics reads, for its cache key."""
+    return fingerprint_bags(resolve_bags(params.path))
+
+
+@data_errors(InputError)
+def ingest_topics(inputs: dict[str, Table], params: IngestTopicsParams, ctx: StageContext) -> Table:
+    """Read any topic fields of bags into rows on a clock topic or a fixed grid, nulls counted."""
+    files = resolve_bags(params.path)
+    options = params.options()
+    read, skipped = read_files(
+        ctx, files, lambda path, stem, part: TopicsJob(path, stem, part, options),
+        read_topics_file, "topics", params.on_error,
+    )
+    for rep in read:
+        for note in rep.notes:
+            ctx.warn(note)
+    ctx.metric("files_read", len(read))
+    ctx.metric("files_skipped", len(skipped))
+    ctx.metric("messages", sum(r.messages for r in read))
+    rows = sum(r.rows for r in read)
+    ctx.metric("rows", rows)
+    rule = {"latest": "latest at or before", "nearest": f"nearest within {params.tolerance} s",
+            "linear": "linear between samples"}[params.match]
+    for name, spec in params.columns.items():
+        n = sum(r.missing.get(name, 0) for r in read)
+        ctx.metric(f"missing_{name}", n)
+        if n:
+            ctx.warn(f"column {name} ({spec}): {n} of {rows} rows have no value ({rule}): null")
+    if not read:
+        raise DataError(f"none of the {len(files)} bags could be read", source=params.path)
+    frames = [pl.scan_ipc(r.part) for r in read]
+    meta = {"kind": "ingest.topics", "match": params.match, "columns": dict(params.columns)}
+    return Table(pl.concat(frames, how="diagonal_relaxed"), meta=meta)
 
 
 def _check_beams(reports: list[FileReport], expected: int | None) -> None:
