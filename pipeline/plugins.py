@@ -35,6 +35,7 @@ DEFAULT_PLUGINS: tuple[str, ...] = (
     "plugins.narmax.plugin",
     "plugins.stability.plugin",
     "plugins.report.plugin",
+    "plugins.table.plugin",
 )
 
 

@@ -31,6 +31,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.records import Chunk, Message
 from mcap.stream_reader import breakup_chunk
+from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
 
 from plugins.ingest import align, decoders
 from plugins.ingest.cdr import CdrError, canonical_type, stack_ranges
@@ -355,8 +356,6 @@ def schema_deserializer(schema_obj) -> Callable[[bytes], object]:
     The types are registered from the definition stored in the file, so custom
     message types decode too; raises ``DecodeProblem`` when there is none.
     """
-    from rosbags.typesys import Stores, get_types_from_idl, get_types_from_msg, get_typestore
-
     enc = schema_obj.encoding if schema_obj is not None else ""
     if schema_obj is None or not schema_obj.data or enc not in ("ros2msg", "ros2idl", "ros1msg"):
         raise DecodeProblem(

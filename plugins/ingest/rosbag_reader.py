@@ -17,12 +17,15 @@ As in ``mcap_reader``, problems come back in the report, never as exceptions.
 from __future__ import annotations
 
 import contextlib
+import glob
+import hashlib
 from pathlib import Path
 from typing import NamedTuple
 
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
+from plugins.errors import InputError
 from plugins.ingest import decoders
 from plugins.ingest.cdr import canonical_type
 from plugins.ingest.decoders import DecodeProblem
@@ -227,10 +230,6 @@ def resolve_bags(path: str) -> list[Path]:
     storage files one by one; a ``.mcap`` or ``.db3`` outside such a folder is
     a bag of its own. Sorted, for reproducible runs.
     """
-    import glob
-
-    from plugins.errors import InputError
-
     p = Path(path).expanduser()
     if p.exists():
         roots = [p]
@@ -267,8 +266,6 @@ def _bags_under(root: Path) -> list[Path]:
 
 def fingerprint_bags(bags: list[Path]) -> str:
     """A digest of every file of ``bags`` (path, size, mtime): the cache rereads changed bags."""
-    import hashlib
-
     h = hashlib.sha256()
     for bag in bags:
         for f in sorted(bag.rglob("*")) if bag.is_dir() else [bag]:

@@ -25,11 +25,14 @@ from pathlib import Path
 
 import numpy as np
 import polars as pl
+from mcap.reader import make_reader
+from rosbags.highlevel import AnyReader
 
 from plugins.ingest import align
 from plugins.ingest.decoders import DecodeProblem
 from plugins.ingest.fields import FieldSpec, extract, header_stamp_ns
 from plugins.ingest.mcap_reader import _Problem, check_one_type, schema_deserializer
+from plugins.ingest.rosbag_reader import _default_store, _deserializer, _open_problem
 
 
 @dataclass(frozen=True)
@@ -69,10 +72,6 @@ class TopicsReport:
 
 def _bag_messages(path: Path, topics: set[str], store_name: str | None):
     """(topic, log time ns, decoded message) of a bag read with rosbags' AnyReader."""
-    from rosbags.highlevel import AnyReader
-
-    from plugins.ingest.rosbag_reader import _default_store, _deserializer, _open_problem
-
     try:
         reader = AnyReader([path], default_typestore=_default_store(path.suffix == ".bag", store_name))
         reader.open()
@@ -93,8 +92,6 @@ def _bag_messages(path: Path, topics: set[str], store_name: str | None):
 
 def _mcap_messages(path: Path, topics: set[str]):
     """(topic, log time ns, decoder, payload) of a single MCAP file (cdr, ros1 or json)."""
-    from mcap.reader import make_reader
-
     with open(path, "rb") as f:
         try:
             reader = make_reader(f)

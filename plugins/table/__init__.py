@@ -1,0 +1,1 @@
+"""Generic table stages (resampling), knowing nothing of robots."""

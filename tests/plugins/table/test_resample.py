@@ -1,0 +1,82 @@
+"""table.resample: a 40 Hz scans table to 4 Hz, by the stated rules, episode by episode."""
+
+from __future__ import annotations
+
+import numpy as np
+import polars as pl
+import pytest
+
+from pipeline import DataError, SimpleContext, Table
+from plugins.table.resample import resample
+from plugins.table.stages import ResampleParams, resample_stage
+
+T0 = 1_700_000_000.0  # epoch seconds: float t carries ~0.2 us of rounding noise
+
+
+def scans(n: int = 41, rate: float = 40.0, episode: str = "a", beams: int = 3) -> pl.DataFrame:
+    k = np.arange(n)
+    ranges = (k[:, None] + np.arange(beams)[None, :] / 10).astype(np.float32)
+    return pl.DataFrame(
+        {
+            "episode": [episode] * n,
+            "t": T0 + k / rate,
+            "ranges": pl.Series(ranges.tolist(), dtype=pl.Array(pl.Float32, beams)),
+            "v": k * 0.1,
+            "source": [f"{episode}.bag"] * n,
+        }
+    )
+
+
+def test_latest_takes_the_sample_on_each_tick():
+    out, stats = resample(scans(), 4.0, "latest")
+    assert out.height == 5 and stats.rows_out == 5
+    np.testing.assert_allclose(out["t"].to_numpy() - T0, [0, 0.25, 0.5, 0.75, 1.0], atol=1e-6)
+    assert out["v"].to_list() == pytest.approx([0.0, 1.0, 2.0, 3.0, 4.0])  # samples 0, 10, 20...
+    assert out.schema == scans().schema
+    assert out["ranges"].to_numpy()[1].tolist() == pytest.approx([10.0, 10.1, 10.2])
+
+
+def test_mean_over_the_window_ending_at_each_tick():
+    out, stats = resample(scans(), 4.0, "mean")
+    # window (t_{k-1}, t_k]: samples 1..10 for tick 1, 11..20 for tick 2; tick 0 only sample 0
+    assert out["v"].to_list() == pytest.approx([0.0, 0.55, 1.55, 2.55, 3.55])
+    assert out["ranges"].to_numpy()[1].tolist() == pytest.approx([5.5, 5.6, 5.7], rel=1e-6)
+    assert out.schema["ranges"] == pl.Array(pl.Float32, 3)
+    assert out["source"].to_list() == ["a.bag"] * 5 and stats.empty_windows == 0
+
+
+def test_within_episodes_each_from_its_own_start():
+    df = pl.concat([scans(21, episode="a"), scans(11, episode="b").with_columns(pl.col("t") + 7.3)])
+    out, stats = resample(df.sample(fraction=1.0, shuffle=True, seed=0), 4.0, "latest")
+    assert stats.groups == 2
+    assert out.group_by("episode", maintain_order=True).len().sort("episode")["len"].to_list() == [3, 2]
+    b = out.filter(pl.col("episode") == "b")
+    np.testing.assert_allclose(b["t"].to_numpy() - T0 - 7.3, [0, 0.25], atol=1e-6)
+
+
+def test_gaps_give_null_rows_under_mean_and_hold_under_latest():
+    df = scans(41).filter((pl.col("t") - T0 < 0.26) | (pl.col("t") - T0 > 0.76))
+    out, stats = resample(df, 4.0, "mean")
+    assert out["v"].to_list()[2:4] == [None, None] and stats.empty_windows == 2
+    assert out["ranges"].to_list()[2] is None
+    held, _ = resample(df, 4.0, "latest")
+    assert held["v"].to_list() == pytest.approx([0.0, 1.0, 1.0, 1.0, 4.0])
+
+
+def test_nan_is_left_out_of_a_mean_and_inf_kept():
+    df = scans(11).with_columns(
+        pl.Series("v", [np.nan] + [1.0] * 10), pl.Series("w", [np.inf] + [0.0] * 10)
+    )
+    out, _ = resample(df, 4.0, "mean")
+    assert out["v"].to_list() == [None, 1.0]
+    assert out["w"].to_list() == [np.inf, 0.0]
+
+
+def test_stage_metrics_and_errors(tmp_path):
+    ctx = SimpleContext(files_dir=tmp_path / "f", scratch_dir=tmp_path / "s")
+    table = resample_stage({"table": Table(scans(), meta={"kind": "ingest.scans"})},
+                           ResampleParams(rate=4.0, rule="mean"), ctx)
+    assert table.df.height == 5 and table.meta["resampled"] == {"rate": 4.0, "rule": "mean"}
+    assert ctx.metrics["rows_in"] == 41 and ctx.metrics["rows_out"] == 5
+    with pytest.raises(DataError, match="no column 'time'"):
+        resample_stage({"table": Table(scans())}, ResampleParams(rate=4.0, time="time"), ctx)
