@@ -9,6 +9,10 @@ to a temporary folder, then read
 - ``numpy``: the same iteration plus our numpy decode of every LaserScan (``decode_scan``);
 - ``stage``: the ``ingest.mcap`` stage function, serial, end to end: decode, match the
   command and pose in force, write the Parquet part (and collect its LazyFrame);
+- ``rosbag``: the ``ingest.rosbag`` stage function on the same file (target: within 1.5x of
+  ``stage``; a single ``.mcap`` goes to the same streaming reader, ROS 1 and JSON encodings
+  included), and, for scale, its general path, rosbags' ``AnyReader`` (what ROS 1 bags and
+  ROS 2 bag folders are read with), forced on the same file;
 - LaserScan decoding alone, on 1,000 payloads in memory: ours (numpy over the CDR payload)
   against mcap-ros2-support's decoder to Python objects (it builds the ranges list element
   by element), for scale.
@@ -39,7 +43,14 @@ from rosbags.typesys import Stores, get_typestore  # noqa: E402
 
 from pipeline import SimpleContext  # noqa: E402
 from plugins.ingest.cdr import decode_scan  # noqa: E402
-from plugins.ingest.stages import IngestMcapParams, ingest_mcap  # noqa: E402
+from plugins.ingest import rosbag_reader  # noqa: E402
+from plugins.ingest.mcap_reader import FileReport, McapJob  # noqa: E402
+from plugins.ingest.stages import (  # noqa: E402
+    IngestMcapParams,
+    IngestRosbagParams,
+    ingest_mcap,
+    ingest_rosbag,
+)
 
 TYPES = ("sensor_msgs/msg/LaserScan", "geometry_msgs/msg/Twist", "geometry_msgs/msg/PoseStamped")
 
@@ -130,6 +141,23 @@ def stage(path: Path, scratch: Path) -> int:
     return n
 
 
+def rosbag_stage(path: Path, scratch: Path) -> int:
+    ctx = SimpleContext(scratch_dir=scratch)
+    table = ingest_rosbag({}, IngestRosbagParams(path=str(path)), ctx)
+    n = table.df.collect().height
+    assert ctx.metrics["scans"] == n
+    return n
+
+
+def anyreader_path(path: Path, scratch: Path) -> int:
+    """The same file through rosbags' AnyReader, the path of .bag files and ROS 2 folders."""
+    scratch.mkdir(parents=True, exist_ok=True)
+    job = McapJob(str(path), path.stem, str(scratch / "part.arrow"), IngestMcapParams().options())
+    report = FileReport(source=str(path))
+    rosbag_reader._read_any(job, report, None)
+    return report.scans
+
+
 def scan_payloads(path: Path, limit: int):
     """The first ``limit`` LaserScan payloads and their schema, in memory."""
     out, schema = [], None
@@ -156,8 +184,10 @@ def main() -> None:
             f"wrote {n_scans} scans ({n_msgs} messages, {path.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - t0:.1f} s"
         )
         # interleaved, best of each: on a shared machine load comes and goes between runs
-        t_bare = t_file = t_numpy = t_stage = float("inf")
+        t_bare = t_file = t_numpy = t_stage = t_rosbag = t_any = float("inf")
         for i in range(repeat):
+            t_rosbag = min(t_rosbag, best(lambda i=i: rosbag_stage(path, Path(tmp) / f"rb{i}"), 1))
+            t_any = min(t_any, best(lambda i=i: anyreader_path(path, Path(tmp) / f"any{i}"), 1))
             t_bare = min(t_bare, best(lambda: bare(path), 1))
             t_file = min(t_file, best(lambda: bare_file_order(path), 1))
             t_numpy = min(t_numpy, best(lambda: numpy_decode(path), 1))
@@ -172,6 +202,8 @@ def main() -> None:
         "  in file order": n_msgs / t_file,
         "  + numpy LaserScan decode": n_msgs / t_numpy,
         "ingest.mcap stage (serial)": n_msgs / t_stage,
+        "ingest.rosbag stage (serial)": n_msgs / t_rosbag,
+        "  its AnyReader path, same file": n_msgs / t_any,
     }
     for name, r in rate.items():
         print(f"{name:32s} {r:>10,.0f} messages/s")
@@ -182,6 +214,12 @@ def main() -> None:
         f"ratio stage / bare iteration time: {ratio:.2f}x (target <= 2x): {'OK' if ratio <= 2 else 'MISSED'}"
     )
     print(f"ratio stage / bare iteration in file order: {t_stage / t_file:.2f}x")
+    r_bag = t_rosbag / t_stage
+    print(
+        f"ratio ingest.rosbag / ingest.mcap, same MCAP file: {r_bag:.2f}x (target <= 1.5x): "
+        f"{'OK' if r_bag <= 1.5 else 'MISSED'}"
+    )
+    print(f"ratio AnyReader path / ingest.mcap, same MCAP file: {t_any / t_stage:.2f}x")
     print(f"numpy decode vs mcap-ros2's decoder: {t_ros2 / t_ours:.0f}x faster per scan")
 
 
