@@ -19,14 +19,18 @@ from __future__ import annotations
 import contextlib
 import glob
 import hashlib
+import mmap
+import os
 from pathlib import Path
+from types import SimpleNamespace
 from typing import NamedTuple
 
 from rosbags.highlevel import AnyReader
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.msg import normalize_msgtype
 
 from plugins.errors import InputError
-from plugins.ingest import decoders
+from plugins.ingest import decoders, ros1_stream
 from plugins.ingest.cdr import canonical_type
 from plugins.ingest.decoders import DecodeProblem
 from plugins.ingest.mcap_reader import (
@@ -36,6 +40,7 @@ from plugins.ingest.mcap_reader import (
     _check_topics,
     _Collector,
     _consume,
+    _OutOfOrder,
     _Problem,
     _roles,
     check_one_type,
@@ -125,7 +130,14 @@ def _read_any(job: McapJob, report: FileReport, store_name: str | None) -> None:
         reader = AnyReader([path], default_typestore=_default_store(path.suffix == ".bag", store_name))
         reader.open()
     except Exception as exc:  # rosbags raises its ReaderErrors, FileNotFoundError, YAML errors...
-        raise _open_problem(exc) from None
+        problem = _open_problem(exc)
+        if not (path.suffix == ".bag" and job.options.recover and "index" in problem.message):
+            raise problem from None
+    else:
+        problem = None
+    if problem is not None:
+        report.notes.append(f"{job.path}: {problem.message}; read from its start, unindexed")
+        return _read_ros1_stream(job, report, store_name)
     try:
         _read_open(job, report, reader, _default_store(not reader.is2, store_name))
     finally:
@@ -160,8 +172,62 @@ def _read_open(job: McapJob, report: FileReport, reader: AnyReader, fallback) ->
     finish(job, report, collector, counter[0])
 
 
-class _BagFailure(Exception):
-    pass
+def _read_ros1_stream(job: McapJob, report: FileReport, store_name: str | None) -> None:
+    """Read an unindexed or cut ROS 1 bag record by record (``ros1_stream``), as far as it goes."""
+    try:
+        _stream_pass(job, report, store_name, sort=False)
+    except _OutOfOrder:  # records not in time order (several publishers): sort them, in memory
+        notes = report.notes[:1]
+        report.__init__(source=report.source)
+        report.notes.extend(notes)
+        report.notes.append(f"{job.path}: unindexed and not in time order: read sorted, in memory")
+        _stream_pass(job, report, store_name, sort=True)
+
+
+def _stream_pass(job: McapJob, report: FileReport, store_name: str | None, sort: bool) -> None:
+    opt = job.options
+    roles = _roles(opt)
+    store = get_typestore(Stores.EMPTY)
+    bag = SimpleNamespace(typestore=store, is2=False)  # what _deserializer reads of a reader
+    collector = _Collector(job, report)
+    collector.decoders = _handlers(bag, _default_store(True, store_name), opt)
+    counter, types, cut = [0], {}, []
+    size = os.path.getsize(job.path)
+
+    def messages(data):
+        try:
+            for conn, t, raw in ros1_stream.stream_messages(data):
+                if conn.topic not in roles:
+                    continue
+                name = normalize_msgtype(conn.msgtype)
+                if types.setdefault(conn.topic, name) != name:
+                    check_one_type([(conn.topic, types[conn.topic]), (conn.topic, name)])
+                if name not in store.fielddefs:
+                    with contextlib.suppress(Exception):  # no usable definition: the fallback store
+                        store.register(get_types_from_msg(conn.msgdef, name))
+                yield _Schema(name), _Channel(conn.id, conn.topic, "ros1"), _Message(t, raw)
+        except ros1_stream.Cut as exc:
+            cut.append(exc)
+        except ValueError as exc:
+            raise _Problem(str(exc), where="byte offset 0") from None
+
+    with open(job.path, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as data:
+        stream = messages(data)
+        if sort:
+            stream = iter(sorted(stream, key=lambda m: m[2].log_time))
+        try:
+            _consume(stream, collector, roles, report, counter, check_order=not sort)
+            report.partial = True  # no index: whatever the end holds, it was not checked
+            collector.drop_unsettled()
+            collector.flush()
+        finally:
+            collector.close()
+    if cut:
+        report.notes.append(
+            f"{job.path}: stops being readable at byte offset {cut[0].offset} of {size} "
+            f"({cut[0]}); kept the first {counter[0]} messages"
+        )
+    finish(job, report, collector, counter[0])
 
 
 def _guarded(stream, report: FileReport, recover: bool, counter: list[int]):

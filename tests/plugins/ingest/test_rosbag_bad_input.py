@@ -58,8 +58,39 @@ def test_ros1_bag_cut_before_its_index(tmp_path):
     bag = write_bag(tmp_path / "cut.bag", "ros1", n=10)
     data = bag.read_bytes()
     bag.write_bytes(data[: len(data) * 2 // 3])
-    with pytest.raises(DataError, match=r"cut\.bag.*cannot open the bag"):
+    with pytest.raises(DataError, match=r"cut\.bag.*cannot open the bag.*index"):
         run(tmp_path, path=str(bag))
+
+
+@pytest.mark.parametrize("compress", [False, True])
+def test_unindexed_ros1_bag_is_read_from_its_start_with_skip(tmp_path, compress):
+    bag = _unindexed(write_bag(tmp_path / "crashed.bag", "ros1", n=12, compress=compress))
+    df, ctx = run(tmp_path, path=str(bag), on_error="skip")
+    # the last scan is dropped: with no index, the command logged with it may be lost
+    assert_known(df, 11, 682)
+    assert ctx.metrics["files_partial"] == 1 and ctx.metrics["scans_dropped"] == 1
+    assert any("not indexed" in w and "read from its start" in w for w in ctx.warnings)
+
+
+def test_cut_ros1_bag_keeps_what_comes_before_the_cut(tmp_path):
+    from rosbags.rosbag1 import Writer
+
+    bag = tmp_path / "cut.bag"
+    with Writer(bag) as w:
+        w.chunk_threshold = 20_000  # several chunks, so a cut leaves whole ones before it
+        conns = {}
+        for k in range(30):
+            t, msgs = _msgs(ROS1, k, 682, 240.0, "Twist", "PoseStamped")
+            for topic, (typ, msg) in msgs.items():
+                if topic not in conns:
+                    conns[topic] = w.add_connection(topic, typ, typestore=ROS1)
+                w.write(conns[topic], t, ROS1.serialize_ros1(msg, typ))
+    data = bag.read_bytes()
+    bag.write_bytes(data[: len(data) // 2])
+    df, ctx = run(tmp_path, path=str(bag), on_error="skip")
+    assert 5 < df.height < 15
+    assert_known(df, df.height, 682)
+    assert any("stops being readable at byte offset" in w for w in ctx.warnings)
 
 
 def test_ros2_folder_without_metadata_is_read_file_by_file(tmp_path):
@@ -104,10 +135,30 @@ def test_skip_reads_the_good_bags_and_counts_the_bad(tmp_path):
     root = tmp_path / "logs"
     root.mkdir()
     write_bag(root / "good.bag", "ros1", n=5)
-    _unindexed(write_bag(root / "bad.bag", "ros1", n=5))
-    bad2 = write_bag(root / "bad2", "sqlite3", n=2)
-    _metadata(bad2, "storage_identifier: sqlite3", "storage_identifier: zip")
+    _unindexed(write_bag(root / "crashed.bag", "ros1", n=5))  # read as far as it goes
+    bad = write_bag(root / "bad", "sqlite3", n=2)
+    _metadata(bad, "storage_identifier: sqlite3", "storage_identifier: zip")
     df, ctx = run(tmp_path, path=str(root), on_error="skip")
-    assert_known(df, 5, 682)
-    assert ctx.metrics["files_read"] == 1 and ctx.metrics["files_skipped"] == 2
-    assert sum("skipped" in w and "bad" in w for w in ctx.warnings) == 2
+    assert_known(df.filter(df["episode"] == "good"), 5, 682)
+    assert_known(df.filter(df["episode"] == "crashed"), 4, 682)
+    assert ctx.metrics["files_read"] == 2 and ctx.metrics["files_skipped"] == 1
+    assert ctx.metrics["files_partial"] == 1
+    assert sum(w.startswith("skipped") and "bad" in w for w in ctx.warnings) == 1
+
+
+def test_unindexed_bag_out_of_time_order_is_read_sorted(tmp_path):
+    from rosbags.rosbag1 import Writer
+
+    bag = tmp_path / "shuffled.bag"
+    with Writer(bag) as w:
+        conns = {}
+        for k in [*range(6, 12), *range(6)]:  # a late publisher's backlog written last
+            t, msgs = _msgs(ROS1, k, 682, 240.0, "Twist", "PoseStamped")
+            for topic, (typ, msg) in msgs.items():
+                if topic not in conns:
+                    conns[topic] = w.add_connection(topic, typ, typestore=ROS1)
+                w.write(conns[topic], t, ROS1.serialize_ros1(msg, typ))
+    _unindexed(bag)
+    df, ctx = run(tmp_path, path=str(bag), on_error="skip")
+    assert_known(df, 11, 682)
+    assert any("not in time order: read sorted" in w for w in ctx.warnings)
