@@ -21,6 +21,7 @@ import glob
 import hashlib
 import mmap
 import os
+from dataclasses import replace
 from pathlib import Path
 from types import SimpleNamespace
 from typing import NamedTuple
@@ -74,6 +75,7 @@ _HINTS = {
     "Compression": "compressed bags read here: ROS 1 bz2 and lz4 chunks, ROS 2 zstd",
     "Serialization format": "ROS 2 bags are read in the cdr serialization format only",
     "hash mismatch": "the stored definition disagrees with the type hash the bag records",
+    "end magic": "a recording cut short; with on_error: skip its readable part is recovered",
 }
 
 
@@ -131,6 +133,9 @@ def _read_any(job: McapJob, report: FileReport, store_name: str | None) -> None:
         reader.open()
     except Exception as exc:  # rosbags raises its ReaderErrors, FileNotFoundError, YAML errors...
         problem = _open_problem(exc)
+        mcaps = sorted(path.glob("*.mcap")) if path.is_dir() else []
+        if job.options.recover and len(mcaps) == 1:  # a ROS 2 recording cut short: no summary
+            raise _UseMcap(mcaps[0], problem.message) from None
         if not (path.suffix == ".bag" and job.options.recover and "index" in problem.message):
             raise problem from None
     else:
@@ -254,6 +259,14 @@ def _guarded(stream, report: FileReport, recover: bool, counter: list[int]):
         yield item
 
 
+class _UseMcap(Exception):
+    """A ROS 2 folder rosbags cannot open holds one MCAP file: recover it with mcap_reader."""
+
+    def __init__(self, file: Path, why: str):
+        super().__init__(why)
+        self.file, self.why = file, why
+
+
 def read_rosbag(job: McapJob, typestore: str | None = None) -> FileReport:
     """Read one bag into the Arrow IPC part ``job.part`` (see the module docstring).
 
@@ -267,6 +280,10 @@ def read_rosbag(job: McapJob, typestore: str | None = None) -> FileReport:
     report = FileReport(source=job.path)
     try:
         _read_any(job, report, typestore)
+    except _UseMcap as use:
+        sub = read_mcap_file(replace(job, path=str(use.file), label=job.label or job.path))
+        sub.notes.insert(0, f"{job.path}: {use.why}; read its MCAP file with the streaming reader")
+        return sub
     except _Problem as p:
         report.error, report.where, report.part = p.message, p.where, None
         with contextlib.suppress(FileNotFoundError):

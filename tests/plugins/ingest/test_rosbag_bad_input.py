@@ -162,3 +162,16 @@ def test_unindexed_bag_out_of_time_order_is_read_sorted(tmp_path):
     df, ctx = run(tmp_path, path=str(bag), on_error="skip")
     assert_known(df, 11, 682)
     assert any("not in time order: read sorted" in w for w in ctx.warnings)
+
+
+def test_ros2_mcap_recording_cut_short_is_recovered_with_skip(tmp_path):
+    bag = write_bag(tmp_path / "rec", "mcap", n=400, beams=2000)  # rosbags closes 1 MiB chunks
+    f = next(bag.glob("*.mcap"))
+    f.write_bytes(f.read_bytes()[: f.stat().st_size * 6 // 10])
+    with pytest.raises(DataError, match=r"rec: cannot open the bag: File end magic.*recovered"):
+        run(tmp_path, path=str(bag))
+    df, ctx = run(tmp_path, path=str(bag), on_error="skip")
+    assert 100 < df.height < 300 and set(df["source"]) == {str(bag)} and set(df["episode"]) == {"rec"}
+    assert_known(df, df.height, 2000)
+    assert ctx.metrics["files_partial"] == 1
+    assert any("read its MCAP file with the streaming reader" in w for w in ctx.warnings)
