@@ -130,3 +130,37 @@ def test_ingest_mcap_names_the_stage_for_bags(tmp_path):
             ingest_mcap({}, IngestMcapParams(path=str(target)), ctx)
     with pytest.raises(DataError, match=r"1 \.db3 files: read ROS 1 and ROS 2 bags with ingest.rosbag"):
         ingest_mcap({}, IngestMcapParams(path=str(tmp_path / BAGS["sqlite3"])), ctx)
+
+
+def test_episode_splitting_and_log_times_on_a_ros1_bag(tmp_path):
+    from rosbags.rosbag1 import Writer
+
+    from tests.plugins.ingest.rosbag_writers import ROS1, _msgs
+
+    bag = tmp_path / "split.bag"
+    with Writer(bag) as w:
+        conns = {}
+        for k in range(9):
+            t, msgs = _msgs(ROS1, k, 5, 90.0, "Twist", "PoseStamped")
+            if k % 3 == 0:
+                msgs["/reset"] = ("std_msgs/msg/Empty", ROS1.types["std_msgs/msg/Empty"]())
+            for topic, (typ, msg) in msgs.items():
+                if topic not in conns:
+                    conns[topic] = w.add_connection(topic, typ, typestore=ROS1)
+                w.write(conns[topic], t + (k >= 6) * 5 * 10**9 + 1000, ROS1.serialize_ros1(msg, typ))
+    df, ctx = run(tmp_path, path=str(bag), episodes="marker", marker_topic="/reset")
+    assert df["episode"].to_list() == [f"split#{1 + k // 3}" for k in range(9)]
+    gap, _ = run(tmp_path, path=str(bag), episodes="gap", gap=2.0, time_source="log")
+    assert gap["episode"].to_list() == ["split#0"] * 6 + ["split#1"] * 3
+    assert gap["t"][6] - gap["t"][5] == pytest.approx(5.1, abs=1e-6)  # log times, not stamps
+
+
+def test_upstream_files_table(tmp_path):
+    from pipeline import Table
+
+    bags = [write_bag(tmp_path / "a.bag", "ros1", n=2), write_bag(tmp_path / "b", "sqlite3", n=3)]
+    ctx = SimpleContext(files_dir=tmp_path / "files", scratch_dir=tmp_path / "scratch")
+    files = Table(pl.DataFrame({"path": [str(b) for b in bags]}), source="recorder")
+    table = ingest_rosbag({"files": files}, IngestRosbagParams(topics=TOPICS), ctx)
+    df = table.df.collect()
+    assert dict(df.group_by("source").len().iter_rows()) == {"recorder/a.bag": 2, "recorder/b": 3}

@@ -167,3 +167,18 @@ def test_align_grid_and_linear_rules():
     lo, hi, w = align.match_linear(np.array([5, 10, 20, 30, 40, 41]), t)
     assert lo.tolist() == [-1, 0, 2, 2, 3, -1] and hi.tolist() == [-1, 0, 2, 3, 3, -1]
     assert w.tolist() == [0, 0, 0, 0.5, 0, 0]
+
+
+def test_single_mcap_files_ros1_and_json(tmp_path):
+    from tests.plugins.ingest.conftest import write_raw
+    from tests.plugins.ingest.rosbag_writers import write_mcap
+
+    ros1 = write_mcap(tmp_path / "r1.mcap", "ros1", n=4)
+    df, _ = run(tmp_path, path=str(ros1), columns={"x": "/pose.pose.position.x",
+                                                  "w": "/cmd_vel.angular.z"}, clock="/scan")
+    assert df["x"].to_list() == pytest.approx([0.0, 0.1, 0.2, 0.3])
+    assert df["w"].to_list() == pytest.approx([0.0, -0.002, -0.004, -0.006])  # no header: log time
+    js = write_raw(tmp_path / "j.mcap", n=3, json_scans=True)
+    df, _ = run(tmp_path, path=str(js), columns={"r": "/scan.ranges[1]", "amin": "/scan.angle_min"},
+                rate=10.0)
+    assert df.height == 3 and df["r"].to_list() == pytest.approx([0.53125 + k / 1024 for k in range(3)])
