@@ -12,7 +12,8 @@ to a temporary folder, then read
 - ``rosbag``: the ``ingest.rosbag`` stage function on the same file (target: within 1.5x of
   ``stage``; a single ``.mcap`` goes to the same streaming reader, ROS 1 and JSON encodings
   included), and, for scale, its general path, rosbags' ``AnyReader`` (what ROS 1 bags and
-  ROS 2 bag folders are read with), forced on the same file;
+  ROS 2 bag folders are read with), forced on the same file, and ``ingest.rosbag`` on the
+  same messages as a ROS 1 bag (uncompressed);
 - LaserScan decoding alone, on 1,000 payloads in memory: ours (numpy over the CDR payload)
   against mcap-ros2-support's decoder to Python objects (it builds the ranges list element
   by element), for scale.
@@ -33,6 +34,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import polars as pl
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -155,7 +157,22 @@ def anyreader_path(path: Path, scratch: Path) -> int:
     job = McapJob(str(path), path.stem, str(scratch / "part.arrow"), IngestMcapParams().options())
     report = FileReport(source=str(path))
     rosbag_reader._read_any(job, report, None)
-    return report.scans
+    n = pl.read_ipc(job.part).height  # read back, as the stages' callers do (no stage overhead)
+    assert n == report.scans
+    return n
+
+
+def write_ros1_bag(mcap_path: Path, bag_path: Path) -> None:
+    """The same messages as a ROS 1 bag (rosbags' writer, CDR converted to ROS 1 by rosbags)."""
+    from rosbags.rosbag1 import Writer as Ros1Writer
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    with open(mcap_path, "rb") as f, Ros1Writer(bag_path) as w:
+        conns = {}
+        for schema, channel, msg in make_reader(f).iter_messages():
+            if channel.topic not in conns:
+                conns[channel.topic] = w.add_connection(channel.topic, schema.name, typestore=ts)
+            w.write(conns[channel.topic], msg.log_time, ts.cdr_to_ros1(msg.data, schema.name))
 
 
 def scan_payloads(path: Path, limit: int):
@@ -184,14 +201,29 @@ def main() -> None:
             f"wrote {n_scans} scans ({n_msgs} messages, {path.stat().st_size / 1e6:.1f} MB) in {time.perf_counter() - t0:.1f} s"
         )
         # interleaved, best of each: on a shared machine load comes and goes between runs
-        t_bare = t_file = t_numpy = t_stage = t_rosbag = t_any = float("inf")
+        bag = Path(tmp) / "log.bag"
+        write_ros1_bag(path, bag)
+        t_bare = t_file = t_numpy = t_stage = t_rosbag = t_any = t_ros1 = float("inf")
+        pairs: dict[str, list[float]] = {"rosbag": [], "any": [], "ros1": []}
         for i in range(repeat):
-            t_rosbag = min(t_rosbag, best(lambda i=i: rosbag_stage(path, Path(tmp) / f"rb{i}"), 1))
-            t_any = min(t_any, best(lambda i=i: anyreader_path(path, Path(tmp) / f"any{i}"), 1))
             t_bare = min(t_bare, best(lambda: bare(path), 1))
             t_file = min(t_file, best(lambda: bare_file_order(path), 1))
             t_numpy = min(t_numpy, best(lambda: numpy_decode(path), 1))
-            t_stage = min(t_stage, best(lambda i=i: stage(path, Path(tmp) / f"scratch{i}"), 1))
+            # each ingest.rosbag variant is timed right after an ingest.mcap run: the ratio of
+            # such a pair sees the same machine load, the median of the pairs is the figure
+            for key, fn, target in (
+                ("rosbag", rosbag_stage, path), ("any", anyreader_path, path), ("ros1", rosbag_stage, bag)
+            ):
+                t_m = best(lambda i=i, key=key: stage(path, Path(tmp) / f"m{key}{i}"), 1)
+                t_r = best(lambda i=i, key=key, fn=fn, target=target: fn(target, Path(tmp) / f"{key}{i}"), 1)
+                pairs[key].append(t_r / t_m)
+                t_stage = min(t_stage, t_m)
+                if key == "rosbag":
+                    t_rosbag = min(t_rosbag, t_r)
+                elif key == "any":
+                    t_any = min(t_any, t_r)
+                else:
+                    t_ros1 = min(t_ros1, t_r)
         subset = min(1_000, n_scans)
         schema, payloads = scan_payloads(path, subset)
         ros2_decode = DecoderFactory().decoder_for("cdr", schema)
@@ -204,6 +236,7 @@ def main() -> None:
         "ingest.mcap stage (serial)": n_msgs / t_stage,
         "ingest.rosbag stage (serial)": n_msgs / t_rosbag,
         "  its AnyReader path, same file": n_msgs / t_any,
+        "ingest.rosbag, ROS 1 .bag": n_msgs / t_ros1,
     }
     for name, r in rate.items():
         print(f"{name:32s} {r:>10,.0f} messages/s")
@@ -214,12 +247,16 @@ def main() -> None:
         f"ratio stage / bare iteration time: {ratio:.2f}x (target <= 2x): {'OK' if ratio <= 2 else 'MISSED'}"
     )
     print(f"ratio stage / bare iteration in file order: {t_stage / t_file:.2f}x")
-    r_bag = t_rosbag / t_stage
+    r_bag = float(np.median(pairs["rosbag"]))
     print(
-        f"ratio ingest.rosbag / ingest.mcap, same MCAP file: {r_bag:.2f}x (target <= 1.5x): "
-        f"{'OK' if r_bag <= 1.5 else 'MISSED'}"
+        f"ratio ingest.rosbag / ingest.mcap, same MCAP file (median of {repeat} adjacent pairs): "
+        f"{r_bag:.2f}x (target <= 1.5x): {'OK' if r_bag <= 1.5 else 'MISSED'}"
     )
-    print(f"ratio AnyReader path / ingest.mcap, same MCAP file: {t_any / t_stage:.2f}x")
+    print(f"ratio AnyReader path / ingest.mcap, same MCAP file: {np.median(pairs['any']):.2f}x")
+    print(
+        "ratio ingest.rosbag on the ROS 1 bag / ingest.mcap on the MCAP file: "
+        f"{np.median(pairs['ros1']):.2f}x"
+    )
     print(f"numpy decode vs mcap-ros2's decoder: {t_ros2 / t_ours:.0f}x faster per scan")
 
 
