@@ -95,6 +95,8 @@ def run(
         print(json.dumps(summary, indent=1, default=str))
         return
     _print_summary(summary)
+    if summary.get("run_id"):
+        out.print(f"run {summary['run_id']} (pipe runs show {summary['run_id']})", highlight=False)
 
 
 def _print_summary(summary: dict[str, Any]) -> None:
@@ -289,6 +291,52 @@ def cache_clear(
         _fail(exc)
         return
     out.print(f"removed {len(doomed)} entries from {root}; kept {len(keep_keys)}")
+
+
+@app.command("runs")
+def runs_cmd(
+    args: Annotated[list[str] | None, typer.Argument(help="[CONFIG] | show ID | diff A B", show_default=False)] = None,
+    cache: Annotated[Path | None, typer.Option(help="Cache folder (default: the config's, else the project's).")] = None,
+    limit: Annotated[int, typer.Option(help="Show at most this many runs.")] = 50,
+    as_json: Annotated[bool, typer.Option("--json")] = False,
+) -> None:
+    """The run history: `pipe runs [CONFIG]` lists runs, `pipe runs show ID` one run, `pipe runs diff A B` changes."""
+    from pipeline.history_cli import diff_command, list_command, show_command
+
+    args = list(args or [])
+    try:
+        if args and args[0] in ("show", "diff"):
+            want = 2 if args[0] == "show" else 3
+            if len(args) != want:
+                raise ConfigError(f"usage: pipe runs {'show ID' if want == 2 else 'diff A B'}")
+            root = _cache_root(None, cache)
+            (show_command if want == 2 else diff_command)(root, args[1:], as_json, out)
+            return
+        if len(args) > 1:
+            raise ConfigError("usage: pipe runs [CONFIG] | pipe runs show ID | pipe runs diff A B")
+        config = Path(args[0]) if args else None
+        name = _load(config, cache)[1].name if config is not None else None
+        list_command(_cache_root(config, cache), name, limit, as_json, out)
+    except PipeError as exc:
+        _fail(exc)
+
+
+@app.command()
+def ui(
+    config: Annotated[list[Path] | None, typer.Argument(help="Pipeline YAML files to show (default: configs/*.yaml).")] = None,
+    port: Annotated[int, typer.Option(help="Port on 127.0.0.1.")] = 8765,
+    host: Annotated[str, typer.Option(help="Address to bind; other than loopback exposes the view to the network.")] = "127.0.0.1",
+) -> None:
+    """Serve a read-only local web view of pipelines, stages, cached outputs, run history and reports."""
+    from pipeline.ui.app import find_configs, serve
+
+    try:
+        configs = list(config or []) or find_configs(project_root(Path.cwd()))
+        if not configs:
+            raise ConfigError("no pipeline configs given and none found under configs/")
+        serve(configs, host=host, port=port, echo=out.print)
+    except PipeError as exc:
+        _fail(exc)
 
 
 def normalise_argv(argv: list[str]) -> list[str]:

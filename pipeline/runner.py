@@ -27,8 +27,9 @@ from typing import Any
 
 from pipeline.cache import Cache, Staging
 from pipeline.codehash import code_hash
-from pipeline.config import Pipeline, Ref, StageNode
+from pipeline.config import Pipeline, Ref, StageNode, project_root
 from pipeline.errors import ConfigError, PipeError, Problem, StageError
+from pipeline.history import History
 from pipeline.plugins import PluginManager
 from pipeline.progress import Progress
 from pipeline.table import Table, as_table
@@ -98,8 +99,11 @@ class Runner:
         force: Iterable[str] | None = None,
         until: str | None = None,
         progress: bool = False,
+        record: bool = True,
     ):
         self.pipeline = pipeline
+        self.history = History(pipeline.cache_dir) if record else None
+        self.run_id: str | None = None
         self.pm = pm
         self.cache = Cache(pipeline.cache_dir)
         self.jobs = max(1, jobs)
@@ -168,11 +172,31 @@ class Runner:
 
     # -- running ------------------------------------------------------------
     def run(self) -> dict[str, Any]:
+        """Run the plan; the run is recorded in the cache's history (``pipe runs``) from start to end."""
+        if self.history is None:
+            return self._run()
+        path = Path(self.pipeline.path) if self.pipeline.path else None
+        self.run_id = self.history.begin(pipeline=self.pipeline.name, config=path or Path("<config>"),
+                                         project=project_root(path.resolve().parent) if path else None)
+        try:
+            summary = self._run()
+        except PipeError as exc:
+            self.history.finish(self.run_id, getattr(exc, "summary", None) or {"ok": False, "error": str(exc)})
+            raise
+        except BaseException as exc:  # Ctrl-C, a crash in the engine: the run did not end normally
+            self.history.finish(self.run_id, getattr(exc, "summary", None) or {"ok": False, "error": repr(exc)},
+                                status="interrupted" if isinstance(exc, KeyboardInterrupt) else "failed")
+            raise
+        self.history.finish(self.run_id, summary)
+        return summary
+
+    def _run(self) -> dict[str, Any]:
         started = time.perf_counter()
         plan = self.plan()
         self._keys = {p.stage_id: p.key for p in plan}
         by_id = {p.stage_id: p for p in plan}
         summary: dict[str, Any] = {
+            "run_id": self.run_id,
             "pipeline": self.pipeline.name,
             "config": str(self.pipeline.path),
             "cache": str(self.pipeline.cache_dir),

@@ -1,0 +1,260 @@
+"""Run history: one record per ``pipe run``, kept beside the cache in an SQLite file.
+
+Why SQLite (the standard library's ``sqlite3``) and not Parquet parts: a run
+is written twice (a ``running`` row when it starts, its outcome when it ends)
+and read by id, by pipeline and newest first; concurrent runs on one cache
+append at once. SQLite gives atomic transactions, a lock with a timeout and
+indexed reads for free, where Parquet parts would need a part per write, a
+compaction step and our own locking. WAL mode lets the web view read while a
+run writes.
+
+A run killed before it could record its end (SIGKILL, a power cut) stays
+``running`` in the file; readers report it as ``interrupted`` once its process
+is gone (same host, pid no longer alive) and write that back.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import secrets
+import socket
+import sqlite3
+import subprocess
+import time
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+HISTORY_FILE = "history.sqlite"
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS runs (
+    id TEXT PRIMARY KEY,
+    pipeline TEXT NOT NULL,
+    config TEXT NOT NULL,
+    config_hash TEXT NOT NULL,
+    overrides TEXT NOT NULL,
+    git_rev TEXT,
+    started REAL NOT NULL,
+    finished REAL,
+    status TEXT NOT NULL,
+    host TEXT NOT NULL,
+    pid INTEGER NOT NULL,
+    seconds REAL,
+    error TEXT
+);
+CREATE INDEX IF NOT EXISTS runs_by_pipeline ON runs (pipeline, started);
+CREATE TABLE IF NOT EXISTS stages (
+    run_id TEXT NOT NULL REFERENCES runs (id),
+    position INTEGER NOT NULL,
+    stage_id TEXT NOT NULL,
+    type TEXT NOT NULL,
+    status TEXT NOT NULL,
+    seconds REAL,
+    key TEXT,
+    rows TEXT NOT NULL,
+    metrics TEXT NOT NULL,
+    warnings TEXT NOT NULL,
+    error TEXT,
+    PRIMARY KEY (run_id, position)
+);
+"""
+
+
+@dataclass
+class RunRecord:
+    """One run as stored: who, what, when, how it ended, and its stages."""
+
+    id: str
+    pipeline: str
+    config: str
+    config_hash: str
+    overrides: dict[str, Any]
+    git_rev: str | None
+    started: float
+    finished: float | None
+    status: str  # running | ok | failed | interrupted
+    host: str
+    pid: int
+    seconds: float | None
+    error: str | None
+    stages: list[dict[str, Any]] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+def new_run_id(now: float | None = None) -> str:
+    """Sortable and readable: UTC start time plus 4 random hex digits (``20261215-132701-a3f9``)."""
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime(now if now is not None else time.time()))
+    return f"{stamp}-{secrets.token_hex(2)}"
+
+
+def config_digest(path: Path) -> str:
+    """A hash of the config file's bytes (empty when it cannot be read)."""
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:16]
+    except OSError:
+        return ""
+
+
+def git_revision(folder: Path) -> str | None:
+    """The git commit of ``folder``'s work tree (``+dirty`` when it has changes); None outside git."""
+    try:
+        rev = subprocess.run(["git", "-C", str(folder), "rev-parse", "HEAD"], capture_output=True, text=True,
+                             timeout=5, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(folder), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=5, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return f"{rev[:12]}+dirty" if dirty else rev[:12]
+
+
+class History:
+    """The run history of one cache folder (``<cache>/history.sqlite``)."""
+
+    def __init__(self, cache_dir: Path):
+        self.path = Path(cache_dir) / HISTORY_FILE
+
+    @contextmanager
+    def _connect(self) -> Iterator[sqlite3.Connection]:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        con = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
+        try:
+            con.execute("PRAGMA journal_mode=WAL")
+            con.execute("PRAGMA busy_timeout=30000")
+            con.executescript(_SCHEMA)
+            yield con
+        finally:
+            con.close()
+
+    # -- writing ------------------------------------------------------------
+    def begin(self, *, pipeline: str, config: Path, overrides: Mapping[str, Any] | None = None,
+              project: Path | None = None, run_id: str | None = None) -> str:
+        """Record a run as ``running``; returns its id."""
+        started = time.time()
+        run_id = run_id or new_run_id(started)
+        row = (run_id, pipeline, str(config), config_digest(config), json.dumps(dict(overrides or {}), default=str),
+               git_revision(project) if project is not None else None, started, "running",
+               socket.gethostname(), os.getpid())
+        with self._connect() as con:
+            con.execute("INSERT INTO runs (id, pipeline, config, config_hash, overrides, git_rev, started, status, "
+                        "host, pid) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", row)
+        return run_id
+
+    def finish(self, run_id: str, summary: Mapping[str, Any], status: str | None = None) -> None:
+        """Record how a run ended: its status, seconds, error and every stage's result."""
+        status = status or ("ok" if summary.get("ok") else "failed")
+        stages = [
+            (run_id, i, s.get("id", ""), s.get("type", ""), s.get("status", ""), s.get("seconds"), s.get("key"),
+             json.dumps({k: v.get("rows") for k, v in (s.get("outputs") or {}).items()}),
+             json.dumps(s.get("metrics") or {}, default=str), json.dumps(s.get("warnings") or []), s.get("error"))
+            for i, s in enumerate(summary.get("stages") or [])
+        ]
+        with self._connect() as con:
+            con.execute("BEGIN IMMEDIATE")
+            con.execute("UPDATE runs SET finished = ?, status = ?, seconds = ?, error = ? WHERE id = ?",
+                        (time.time(), status, summary.get("seconds"), summary.get("error"), run_id))
+            if summary.get("overrides"):  # the overrides of `pipe run --set`, as the run summary records them
+                con.execute("UPDATE runs SET overrides = ? WHERE id = ?",
+                            (json.dumps(summary["overrides"], default=str), run_id))
+            con.execute("DELETE FROM stages WHERE run_id = ?", (run_id,))
+            con.executemany("INSERT INTO stages VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", stages)
+            con.execute("COMMIT")
+
+    # -- reading ------------------------------------------------------------
+    def runs(self, pipeline: str | None = None, limit: int | None = None) -> list[RunRecord]:
+        """Runs, newest first (of one pipeline when named), without their stages."""
+        if not self.path.exists():
+            return []
+        sql = "SELECT * FROM runs" + (" WHERE pipeline = ?" if pipeline else "") + " ORDER BY started DESC, id DESC"
+        if limit:
+            sql += f" LIMIT {int(limit)}"
+        with self._connect() as con:
+            con.row_factory = sqlite3.Row
+            rows = [self._record(r) for r in con.execute(sql, (pipeline,) if pipeline else ())]
+        return self._settle(rows)
+
+    def get(self, run_id: str) -> RunRecord:
+        """One run with its stages; ``run_id`` may be a unique prefix. KeyError if there is none."""
+        if not self.path.exists():
+            raise KeyError(run_id)
+        with self._connect() as con:
+            con.row_factory = sqlite3.Row
+            found = list(con.execute("SELECT * FROM runs WHERE id LIKE ? ORDER BY id", (f"{run_id}%",)))
+            if len(found) != 1:
+                raise KeyError(run_id if not found else f"{run_id} (ambiguous: {len(found)} runs)")
+            rec = self._record(found[0])
+            rec.stages = [
+                {"id": s["stage_id"], "type": s["type"], "status": s["status"], "seconds": s["seconds"],
+                 "key": s["key"], "rows": json.loads(s["rows"]), "metrics": json.loads(s["metrics"]),
+                 "warnings": json.loads(s["warnings"]), "error": s["error"]}
+                for s in con.execute("SELECT * FROM stages WHERE run_id = ? ORDER BY position", (rec.id,))
+            ]
+        return self._settle([rec])[0]
+
+    @staticmethod
+    def _record(r: sqlite3.Row) -> RunRecord:
+        return RunRecord(id=r["id"], pipeline=r["pipeline"], config=r["config"], config_hash=r["config_hash"],
+                         overrides=json.loads(r["overrides"]), git_rev=r["git_rev"], started=r["started"],
+                         finished=r["finished"], status=r["status"], host=r["host"], pid=r["pid"],
+                         seconds=r["seconds"], error=r["error"])
+
+    def _settle(self, records: list[RunRecord]) -> list[RunRecord]:
+        """Mark ``running`` records whose process is gone as ``interrupted`` (and store that)."""
+        dead = [r for r in records if r.status == "running" and not _alive(r.host, r.pid)]
+        if dead:
+            with self._connect() as con:
+                con.executemany("UPDATE runs SET status = 'interrupted' WHERE id = ? AND status = 'running'",
+                                [(r.id,) for r in dead])
+            for r in dead:
+                r.status = "interrupted"
+        return records
+
+
+def _alive(host: str, pid: int) -> bool:
+    if host != socket.gethostname():
+        return True  # another machine's run: we cannot tell, so it stays "running"
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def diff_runs(a: RunRecord, b: RunRecord) -> dict[str, Any]:
+    """What changed from run ``a`` to run ``b``: overrides, config, and per stage key, status, rows, metrics."""
+    out: dict[str, Any] = {"a": a.id, "b": b.id, "config": {}, "overrides": {}, "stages": {}}
+    for name in ("config", "config_hash", "git_rev", "status"):
+        if getattr(a, name) != getattr(b, name):
+            out["config"][name] = [getattr(a, name), getattr(b, name)]
+    for k in sorted(set(a.overrides) | set(b.overrides)):
+        if a.overrides.get(k) != b.overrides.get(k):
+            out["overrides"][k] = [a.overrides.get(k), b.overrides.get(k)]
+    sa, sb = {s["id"]: s for s in a.stages}, {s["id"]: s for s in b.stages}
+    for sid in list(dict.fromkeys([*sa, *sb])):
+        x, y = sa.get(sid, {}), sb.get(sid, {})
+        change: dict[str, Any] = {}
+        for name in ("key", "status", "rows"):
+            if x.get(name) != y.get(name):
+                change[name] = [x.get(name), y.get(name)]
+        mx, my = x.get("metrics") or {}, y.get("metrics") or {}
+        metrics = {m: [mx.get(m), my.get(m)] for m in sorted(set(mx) | set(my)) if mx.get(m) != my.get(m)}
+        if metrics:
+            change["metrics"] = metrics
+        if change:
+            out["stages"][sid] = change
+    return out
+
+
+__all__ = ["HISTORY_FILE", "History", "RunRecord", "config_digest", "diff_runs", "git_revision", "new_run_id"]

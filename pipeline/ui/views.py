@@ -1,0 +1,222 @@
+"""What the web view shows, gathered from configs, the cache and the run history (no HTTP here).
+
+Everything is read-only: pipelines are loaded and planned (keys and cache
+status), cache entries are read, nothing runs and nothing is written except
+the history's own bookkeeping of interrupted runs.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import polars as pl
+
+from pipeline.cache import Cache
+from pipeline.config import Pipeline, load_pipeline
+from pipeline.errors import PipeError
+from pipeline.history import History, RunRecord
+from pipeline.plugins import PluginManager, get_plugin_manager
+from pipeline.runner import Runner
+from pipeline.ui.svg import dag_svg, line_plot
+
+KEY = re.compile(r"[0-9a-f]{32}")
+HEAD_ROWS = 10
+IMAGE_SUFFIXES = (".png", ".svg", ".jpg", ".jpeg", ".gif")
+
+
+class NotFound(LookupError):
+    """A pipeline, stage, run or file the view does not have."""
+
+
+@dataclass
+class Workspace:
+    """The configs a ``pipe ui`` serves, loaded afresh on every request (edits show on reload)."""
+
+    configs: Sequence[Path]
+    pm: PluginManager | None = None
+
+    def __post_init__(self) -> None:
+        self.pm = self.pm or get_plugin_manager()
+        self.configs = [Path(c).resolve() for c in self.configs]
+
+    def pipelines(self) -> list[dict[str, Any]]:
+        out = []
+        for path in self.configs:
+            try:
+                p = load_pipeline(path, self.pm)
+                out.append({"name": p.name, "path": str(path), "stages": len(p.stages), "description": p.description,
+                            "error": None})
+            except PipeError as exc:
+                out.append({"name": path.stem, "path": str(path), "stages": 0, "description": "", "error": str(exc)})
+        return out
+
+    def load(self, name: str) -> Pipeline:
+        for path in self.configs:
+            try:
+                p = load_pipeline(path, self.pm)
+            except PipeError:
+                continue
+            if p.name == name:
+                return p
+        raise NotFound(f"no pipeline named {name!r}")
+
+    def caches(self) -> list[Path]:
+        roots = []
+        for path in self.configs:
+            try:
+                roots.append(load_pipeline(path, self.pm).cache_dir.resolve())
+            except PipeError:
+                continue
+        return list(dict.fromkeys(roots))
+
+
+def plan_status(ws: Workspace, p: Pipeline) -> dict[str, dict[str, Any]]:
+    """Each stage's key and whether its entry is cached (what ``pipe run --dry-run`` would say)."""
+    plan = Runner(p, ws.pm, record=False).plan()
+    return {s.stage_id: {"key": s.key, "status": s.action, "type": s.stage_type} for s in plan}
+
+
+def pipeline_view(ws: Workspace, name: str) -> dict[str, Any]:
+    p = ws.load(name)
+    status = plan_status(ws, p)
+    upstream = {sid: p.stages[sid].upstream for sid in p.order}
+    svg = dag_svg(p.order, upstream, {s: p.stages[s].type for s in p.order},
+                  {s: v["status"] for s, v in status.items()}, {s: f"/p/{name}/stage/{s}" for s in p.order})
+    report = _report_stage(p, status)
+    return {"pipeline": p, "status": status, "dag": svg, "runs": History(p.cache_dir).runs(p.name, limit=10),
+            "report": report is not None}
+
+
+def stage_view(ws: Workspace, name: str, sid: str) -> dict[str, Any]:
+    p = ws.load(name)
+    if sid not in p.stages:
+        raise NotFound(f"pipeline {name!r} has no stage {sid!r}")
+    node = p.stages[sid]
+    st = plan_status(ws, p)[sid]
+    cache = Cache(p.cache_dir)
+    view: dict[str, Any] = {
+        "pipeline": p, "node": node, "key": st["key"], "status": st["status"],
+        "params": node.params.model_dump(mode="json"),
+        "inputs": {n: [str(r) for r in b] if isinstance(b, list) else [str(b)] for n, b in node.inputs.items()},
+        "outputs": [], "manifest": None, "figures": [], "equations": [],
+    }
+    if not cache.has(st["key"]):
+        return view
+    entry = cache.entry(st["key"])
+    view["manifest"] = entry.manifest
+    for out in entry.manifest.get("outputs", []):
+        table = cache.load(st["key"], out)
+        df = table.df if isinstance(table.df, pl.DataFrame) else table.df.collect()
+        view["outputs"].append({
+            "name": out, "rows": df.height, "schema": [(c, str(t)) for c, t in df.schema.items()],
+            "head": [[_cell(v) for v in row] for row in df.head(HEAD_ROWS).iter_rows()], "columns": df.columns,
+        })
+        shown = ws.pm.hook.pipe_format_table(table=table)
+        if shown:
+            view["equations"].append({"output": out, "text": shown})
+    files_dir = entry.dir / "files"
+    if files_dir.is_dir():
+        view["figures"] = [str(f.relative_to(files_dir)) for f in sorted(files_dir.rglob("*"))
+                           if f.is_file() and f.suffix.lower() in IMAGE_SUFFIXES]
+    return view
+
+
+def runs_view(ws: Workspace, name: str) -> dict[str, Any]:
+    p = ws.load(name)
+    return {"pipeline": p, "runs": History(p.cache_dir).runs(p.name)}
+
+
+def run_view(ws: Workspace, run_id: str) -> RunRecord:
+    for root in ws.caches():
+        try:
+            return History(root).get(run_id)
+        except KeyError:
+            continue
+    raise NotFound(f"no run {run_id!r}")
+
+
+def compare_view(ws: Workspace, name: str, ids: Sequence[str], metric: str | None) -> dict[str, Any]:
+    """The chosen runs side by side: every stage metric as a table row, one chosen metric as a plot."""
+    p = ws.load(name)
+    history = History(p.cache_dir)
+    runs = []
+    for rid in ids:
+        try:
+            runs.append(history.get(rid))
+        except KeyError:
+            raise NotFound(f"no run {rid!r} of {name!r}") from None
+    runs.sort(key=lambda r: r.started)
+    names: list[str] = []
+    values: dict[str, dict[str, Any]] = {}
+    for r in runs:
+        for s in r.stages:
+            for m, v in (s["metrics"] or {}).items():
+                full = f"{s['id']}.{m}"
+                if full not in values:
+                    names.append(full)
+                    values[full] = {}
+                values[full][r.id] = v
+            values.setdefault(f"{s['id']}.seconds", {})[r.id] = s["seconds"]
+    numeric = [n for n in names if all(isinstance(v, int | float) for v in values[n].values())]
+    metric = metric if metric in values else (numeric[0] if numeric else None)
+    plot = ""
+    if metric:
+        ys = [values[metric].get(r.id) for r in runs]
+        plot = line_plot([r.id for r in runs], {metric: [v if isinstance(v, int | float) else None for v in ys]},
+                         f"{metric} across runs")
+    rows = [(n, [_cell(values[n].get(r.id)) for r in runs]) for n in names]
+    return {"pipeline": p, "runs": runs, "rows": rows, "metric": metric, "numeric": numeric, "plot": plot}
+
+
+def report_view(ws: Workspace, name: str) -> dict[str, Any]:
+    """The pipeline's Markdown report as HTML, with its figures served from its cache entry."""
+    from markdown_it import MarkdownIt
+
+    p = ws.load(name)
+    status = plan_status(ws, p)
+    found = _report_stage(p, status)
+    if found is None:
+        raise NotFound(f"pipeline {name!r} has no cached report (a report.markdown stage that has run)")
+    sid, key = found
+    text = (Cache(p.cache_dir).entry_dir(key) / "files" / "report.md").read_text()
+    html = MarkdownIt("commonmark", {"html": False}).enable("table").render(text)
+    runs = History(p.cache_dir).runs(p.name, limit=1)
+    return {"pipeline": p, "stage": sid, "key": key, "html": html, "run": runs[0] if runs else None}
+
+
+def _report_stage(p: Pipeline, status: dict[str, dict[str, Any]]) -> tuple[str, str] | None:
+    cache = Cache(p.cache_dir)
+    for sid in reversed(p.order):
+        if p.stages[sid].type == "report.markdown":
+            key = status[sid]["key"]
+            if cache.has(key) and (cache.entry_dir(key) / "files" / "report.md").is_file():
+                return sid, key
+    return None
+
+
+def resolve_file(ws: Workspace, key: str, relpath: str) -> Path:
+    """A file a stage stored in a cache entry; anything else (other folders, ``..``, links out) is NotFound."""
+    if not KEY.fullmatch(key):
+        raise NotFound("not a cache key")
+    for root in ws.caches():
+        base = (Cache(root).entry_dir(key) / "files").resolve()
+        if not base.is_dir():
+            continue
+        target = (base / relpath).resolve()
+        if target.is_file() and target.is_relative_to(base):
+            return target
+    raise NotFound(f"no file {relpath!r} in entry {key}")
+
+
+def _cell(value: Any) -> str:
+    if isinstance(value, list):
+        inner = ", ".join(_cell(v) for v in value[:6])
+        return f"[{inner}{', …' if len(value) > 6 else ''}] ({len(value)})"
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    text = "" if value is None else str(value)
+    return text if len(text) <= 120 else text[:117] + "…"
