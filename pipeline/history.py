@@ -141,14 +141,19 @@ class History:
               project: Path | None = None, run_id: str | None = None) -> str:
         """Record a run as ``running``; returns its id."""
         started = time.time()
-        run_id = run_id or new_run_id(started)
-        row = (run_id, pipeline, str(config), config_digest(config), json.dumps(dict(overrides or {}), default=str),
-               git_revision(project) if project is not None else None, started, "running",
-               socket.gethostname(), os.getpid())
+        rest = (pipeline, str(config), config_digest(config), json.dumps(dict(overrides or {}), default=str),
+                git_revision(project) if project is not None else None, started, "running",
+                socket.gethostname(), os.getpid())
         with self._connect() as con:
-            con.execute("INSERT INTO runs (id, pipeline, config, config_hash, overrides, git_rev, started, status, "
-                        "host, pid) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", row)
-        return run_id
+            for attempt in range(20):  # ids are random within a second: retry the rare collision
+                rid = run_id if (run_id and attempt == 0) else new_run_id(started)
+                try:
+                    con.execute("INSERT INTO runs (id, pipeline, config, config_hash, overrides, git_rev, started, "
+                                "status, host, pid) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", (rid, *rest))
+                    return rid
+                except sqlite3.IntegrityError:
+                    continue
+        raise RuntimeError(f"could not find a free run id in {self.path}")
 
     def finish(self, run_id: str, summary: Mapping[str, Any], status: str | None = None) -> None:
         """Record how a run ended: its status, seconds, error and every stage's result."""

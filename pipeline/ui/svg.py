@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from html import escape
 
-NODE_W, NODE_H, GAP_X, GAP_Y, PAD = 190, 46, 70, 22, 16
+NODE_W, NODE_H, GAP_X, GAP_Y, PAD = 180, 46, 44, 18, 14
 STATUS_FILL = {"hit": "#d9f2dd", "run": "#fff1c7", "failed": "#f8d7da"}
 STATUS_LABEL = {"hit": "cached", "run": "will run", "failed": "failed"}
 

@@ -113,6 +113,8 @@ def report(inputs: dict[str, Any], params: ReportParams, ctx) -> dict[str, Table
                 shutil.copyfile(path, out_dir / name)
                 files.append(str(out_dir / name))
                 lines += [f"![{ref}]({name})", ""]
+    lines += ["---", "", "*The run that wrote this report: its `run_id` is in [summary.json](../summary.json) beside "
+              "this folder; `pipe runs show RUN_ID` prints it and `pipe ui` shows it beside the others.*", ""]
     report_path = out_dir / "report.md"
     report_path.write_text("\n".join(lines))
     ctx.metric("comparisons", len(rows))
