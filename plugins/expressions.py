@@ -28,6 +28,7 @@ of the offending character, so a config loader can point inside the string.
 from __future__ import annotations
 
 import math
+import operator
 import re
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -348,6 +349,15 @@ def parse(
     return Expr(text=text, tree=tree, names=frozenset(parser.names), functions=functions)
 
 
+# numpy's ufuncs, not Python's operators: 1/0 on floats is inf (as on arrays), not ZeroDivisionError.
+_NUMPY_OPS: Mapping[str, Callable[[Any, Any], Any]] = {
+    "+": np.add, "-": np.subtract, "*": np.multiply, "/": np.divide, "^": np.power,
+}
+_SYMPY_OPS: Mapping[str, Callable[[Any, Any], Any]] = {
+    "+": operator.add, "-": operator.sub, "*": operator.mul, "/": operator.truediv, "^": operator.pow,
+}
+
+
 def _evaluate(node: Node, env: Mapping[str, Any], functions: Mapping[str, Function]) -> Any:
     kind = node[0]
     if kind == "num":
@@ -360,16 +370,7 @@ def _evaluate(node: Node, env: Mapping[str, Any], functions: Mapping[str, Functi
     if kind == "call":
         args = [_evaluate(a, env, functions) for a in node[2]]
         return functions[node[1]].numpy(*args)
-    left, right = _evaluate(node[1], env, functions), _evaluate(node[2], env, functions)
-    if kind == "+":
-        return left + right
-    if kind == "-":
-        return left - right
-    if kind == "*":
-        return left * right
-    if kind == "/":
-        return np.divide(left, right)
-    return np.power(left, right)
+    return _NUMPY_OPS[kind](_evaluate(node[1], env, functions), _evaluate(node[2], env, functions))
 
 
 def _to_sympy(node: Node, table: Mapping[str, Any], rational: bool, sp: Any, functions: Mapping[str, Function]) -> Any:
@@ -388,17 +389,8 @@ def _to_sympy(node: Node, table: Mapping[str, Any], rational: bool, sp: Any, fun
     if kind == "call":
         fn = getattr(sp, functions[node[1]].sympy)
         return fn(*[_to_sympy(a, table, rational, sp, functions) for a in node[2]])
-    left = _to_sympy(node[1], table, rational, sp, functions)
-    right = _to_sympy(node[2], table, rational, sp, functions)
-    if kind == "+":
-        return left + right
-    if kind == "-":
-        return left - right
-    if kind == "*":
-        return left * right
-    if kind == "/":
-        return left / right
-    return left**right
+    return _SYMPY_OPS[kind](_to_sympy(node[1], table, rational, sp, functions),
+                            _to_sympy(node[2], table, rational, sp, functions))
 
 
 __all__ = ["CONSTANTS", "FUNCTIONS", "Expr", "ExpressionError", "Function", "parse"]
