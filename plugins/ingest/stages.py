@@ -17,6 +17,7 @@ from typing import Literal
 
 import polars as pl
 from pydantic import Field, model_validator
+from rosbags.typesys import Stores
 
 from pipeline import DataError, Params, StageContext, Table, data_errors
 from plugins.errors import InputError
@@ -247,6 +248,13 @@ def read_scan_logs(ctx: StageContext, params: _ScanLogParams, files: list[Path],
     return Table(pl.scan_ipc(parts), meta=meta)
 
 
+def check_typestore(name: str | None) -> None:
+    """Reject a typestore name rosbags does not have, listing the ones it has."""
+    names = [s.value for s in Stores if s.value != "empty"]
+    if name is not None and name not in names:
+        raise ValueError(f"unknown typestore {name!r}; one of {', '.join(names)}")
+
+
 class IngestRosbagParams(_ScanLogParams):
     """Parameters of ingest.rosbag."""
 
@@ -276,11 +284,7 @@ class IngestRosbagParams(_ScanLogParams):
 
     @model_validator(mode="after")
     def _known_typestore(self) -> IngestRosbagParams:
-        from rosbags.typesys import Stores
-
-        names = [s.value for s in Stores if s.value != "empty"]
-        if self.typestore is not None and self.typestore not in names:
-            raise ValueError(f"unknown typestore {self.typestore!r}; one of {', '.join(names)}")
+        check_typestore(self.typestore)
         return self
 
     def options(self) -> McapOptions:
@@ -360,7 +364,7 @@ class IngestTopicsParams(Params):
             raise ValueError("set exactly one of `clock` (a topic) and `rate` (Hz) for the rows")
         for name, spec in self.columns.items():
             parse_field(name, spec)  # InputError is a ValueError: reported as a config error
-        IngestRosbagParams._known_typestore(self)
+        check_typestore(self.typestore)
         return self
 
     def options(self) -> TopicsOptions:

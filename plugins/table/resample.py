@@ -15,7 +15,9 @@ nothing logged after its tick):
   nulls (counted): nothing is invented. Samples after the last tick are not
   used.
 
-Times: a float column is seconds, an integer one nanoseconds. Float seconds of
+Times: a float column is seconds, an integer one nanoseconds; the output's time
+column holds the ticks, and so do ``t`` and ``t_ns`` beside it (ingest.topics
+writes both). Float seconds of
 epoch stamps carry ~0.2 microseconds of rounding noise, so they are rounded to
 ``resolution`` before being compared with the grid; otherwise a 40 Hz sample
 stamped on a 4 Hz tick could fall a hair before it.
@@ -30,6 +32,8 @@ import polars as pl
 
 from plugins.errors import InputError
 from plugins.ingest.align import grid, match_latest
+
+TIME_COLUMNS = {"t", "t_ns"}  # beside the time column, also set to the ticks (in their unit)
 
 
 @dataclass
@@ -136,10 +140,12 @@ def resample(
             raise InputError(f"time column {time!r} has nulls", where=f"group {g[by][0] if by else ''}")
         t = _times_ns(g[time], resolution)
         ticks = grid(int(t[0]), int(t[-1]), rate)
-        out, empty = (_latest(g, t, ticks) if rule == "latest" else _mean(g, t, ticks, {time, *keys}))
+        skip = {time, *keys, *(TIME_COLUMNS & set(g.columns))}
+        out, empty = _latest(g, t, ticks) if rule == "latest" else _mean(g, t, ticks, skip)
         stats.empty_windows += empty
-        tick_col = pl.Series(time, ticks if g[time].dtype.is_integer() else ticks / 1e9)
-        out = out.with_columns(tick_col.cast(g[time].dtype))
+        for name in {time, *(TIME_COLUMNS & set(g.columns))}:  # t and t_ns of ingest.topics
+            tick_col = pl.Series(name, ticks if g[name].dtype.is_integer() else ticks / 1e9)
+            out = out.with_columns(tick_col.cast(g[name].dtype))
         if by:
             out = out.with_columns(pl.lit(g[by][0], dtype=g[by].dtype).alias(by))
         frames.append(out.select(g.columns))

@@ -79,7 +79,7 @@ def _msgs(ts, k: int, beams: int, fov: float, cmd_type: str, pose_type: str, fra
 
 def write_bag(
     path: Path, fmt: str = "ros1", n: int = 20, beams: int = 682, fov: float = 240.0,
-    cmd_type: str = "Twist", pose_type: str = "PoseStamped", compress: bool = False,
+    cmd_type: str = "Twist", pose_type: str = "PoseStamped", compress: bool | str = False,
 ) -> Path:
     """Write a bag: ``fmt`` is ros1 (``.bag``), sqlite3 or mcap (ROS 2 folders)."""
     ts = ROS1 if fmt == "ros1" else ROS2
@@ -87,7 +87,8 @@ def write_bag(
     if fmt == "ros1":
         writer = Ros1Writer(path)
         if compress:
-            writer.set_compression(Ros1Writer.CompressionFormat.BZ2)
+            fmt1 = Ros1Writer.CompressionFormat.LZ4 if compress == "lz4" else Ros1Writer.CompressionFormat.BZ2
+            writer.set_compression(fmt1)
         serialize = ts.serialize_ros1
     else:
         plugin = StoragePlugin.SQLITE3 if fmt == "sqlite3" else StoragePlugin.MCAP

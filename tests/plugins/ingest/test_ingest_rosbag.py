@@ -74,6 +74,8 @@ def test_pose_of_a_child_frame_from_tf(tmp_path, fmt):
     assert_known(df, 8, 682)  # the map -> odom transform (x = 100) is not taken
     with pytest.raises(DataError, match="set pose_frame"):
         run(tmp_path, path=str(bag), topics=topics)
+    with pytest.raises(ValueError, match="unknown typestore 'ros3'; one of"):
+        IngestRosbagParams(path=str(bag), typestore="ros3")
 
 
 @pytest.mark.parametrize(("beams", "fov"), [(1081, 270.0), (720, 360.0), (1, 0.0)])
@@ -115,8 +117,8 @@ def test_a_folder_of_mixed_bags_one_episode_each(tmp_path):
 
 
 def test_compressed_bags_read_the_same(tmp_path):
-    for fmt in ("ros1", "mcap"):
-        bag = write_bag(tmp_path / f"z_{BAGS[fmt]}", fmt, n=5, compress=True)
+    for fmt, how in (("ros1", "bz2"), ("ros1", "lz4"), ("mcap", "zstd")):
+        bag = write_bag(tmp_path / f"{how}_{BAGS[fmt]}", fmt, n=5, compress=how)
         df, _ = run(tmp_path, path=str(bag))
         assert_known(df, 5, 682)
 

@@ -80,3 +80,11 @@ def test_stage_metrics_and_errors(tmp_path):
     assert ctx.metrics["rows_in"] == 41 and ctx.metrics["rows_out"] == 5
     with pytest.raises(DataError, match="no column 'time'"):
         resample_stage({"table": Table(scans())}, ResampleParams(rate=4.0, time="time"), ctx)
+
+
+def test_t_and_t_ns_both_become_the_ticks():
+    df = scans(11).with_columns(t_ns=pl.Series([int(T0 * 1e9) + k * 25_000_000 for k in range(11)]))
+    for rule in ("latest", "mean"):
+        out, _ = resample(df, 4.0, rule, time="t_ns")
+        assert out["t_ns"].to_list() == [int(T0 * 1e9), int(T0 * 1e9) + 250_000_000]
+        np.testing.assert_allclose(out["t"].to_numpy() - T0, [0, 0.25], atol=1e-6)
