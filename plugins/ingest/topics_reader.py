@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import polars as pl
+import pyarrow as pa
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 
@@ -234,13 +234,23 @@ def _read(job: TopicsJob, report: TopicsReport) -> None:
     if len(rows) == 0:
         what = f"no messages on the clock topic {opt.clock!r}" if opt.clock else "no samples"
         raise _Problem(f"{what}: no rows")
-    data = {"episode": [job.stem] * len(rows), "t": rows / 1e9, "t_ns": rows}
+    # pyarrow, not polars, in the worker (as mcap_reader): polars' thread pool does not
+    # survive a fork, and a worker may be forked
+    data = {
+        "episode": pa.array([job.stem] * len(rows), pa.string()),
+        "t": pa.array(rows / 1e9), "t_ns": pa.array(rows, pa.int64()),
+    }
     for spec in opt.specs:
         col = _column(opt, spec, rows, *series[spec.column])
         report.missing[spec.column] = sum(v is None for v in col)
-        data[spec.column] = pl.Series(spec.column, col, strict=False)
-    data["source"] = [job.label or job.path] * len(rows)
-    pl.DataFrame(data).write_ipc(job.part)
+        try:
+            data[spec.column] = pa.array(col)
+        except (pa.ArrowInvalid, pa.ArrowTypeError) as exc:
+            raise _Problem(f"column {spec.column!r} ({spec.text}): mixed value types ({exc})") from None
+    data["source"] = pa.array([job.label or job.path] * len(rows), pa.string())
+    table = pa.table(data)
+    with pa.OSFile(job.part, "wb") as sink, pa.ipc.new_file(sink, table.schema) as writer:
+        writer.write_table(table)
     report.rows = len(rows)
     report.part = job.part
 

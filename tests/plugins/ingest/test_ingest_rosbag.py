@@ -166,3 +166,32 @@ def test_upstream_files_table(tmp_path):
     table = ingest_rosbag({"files": files}, IngestRosbagParams(topics=TOPICS), ctx)
     df = table.df.collect()
     assert dict(df.group_by("source").len().iter_rows()) == {"recorder/a.bag": 2, "recorder/b": 3}
+
+
+def test_bags_are_read_in_worker_processes_and_fingerprinted_whole(tmp_path):
+    import concurrent.futures
+    import multiprocessing
+    import time
+
+    from plugins.ingest.stages import IngestTopicsParams, ingest_topics, rosbag_fingerprint
+
+    class PoolContext(SimpleContext):  # forkserver workers, as the engine's process pool
+        def map(self, fn, items, desc=""):
+            mp = multiprocessing.get_context("forkserver")
+            with concurrent.futures.ProcessPoolExecutor(2, mp_context=mp) as pool:
+                return list(pool.map(fn, items))
+
+    root = tmp_path / "logs"
+    root.mkdir()
+    write_bag(root / "a.bag", "ros1", n=3)
+    bag_b = write_bag(root / "b", "sqlite3", n=4)
+    ctx = PoolContext(files_dir=tmp_path, scratch_dir=tmp_path / "scratch")
+    df = ingest_rosbag({}, IngestRosbagParams(path=str(root), topics=TOPICS), ctx).df.collect()
+    assert dict(df.group_by("episode").len().iter_rows()) == {"a": 3, "b": 4}
+    topics = IngestTopicsParams(path=str(root), columns={"v": "/cmd_vel.linear.x"}, clock="/scan")
+    assert ingest_topics({}, topics, ctx).df.collect().height == 7
+    params = IngestRosbagParams(path=str(root))
+    before = rosbag_fingerprint(params)
+    time.sleep(0.01)
+    (bag_b / "metadata.yaml").write_text((bag_b / "metadata.yaml").read_text() + "\n")
+    assert rosbag_fingerprint(params) != before  # a change inside a bag folder rereads it
