@@ -355,7 +355,9 @@ class IngestTopicsParams(Params):
         None, description="rosbags typestore for types the bag stores no definition of."
     )
     on_error: Literal["fail", "skip"] = Field(
-        "fail", description="On a bad bag: fail, or skip it (warned, counted) and read the rest."
+        "fail",
+        description="On a bad bag: fail, or skip it (warned, counted) and read the rest; an "
+        "unindexed or cut ROS 1 bag is then read from its start as far as it goes (warned).",
     )
 
     @model_validator(mode="after")
@@ -372,6 +374,7 @@ class IngestTopicsParams(Params):
             specs=tuple(parse_field(k, v) for k, v in self.columns.items()),
             clock=self.clock, rate=self.rate, match=self.match, tolerance=self.tolerance,
             max_age=self.max_age, time_source=self.time_source, typestore=self.typestore,
+            recover=self.on_error == "skip",
         )
 
 

@@ -20,15 +20,19 @@ from __future__ import annotations
 
 import contextlib
 import json
+import mmap
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pyarrow as pa
 from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.msg import normalize_msgtype
 
-from plugins.ingest import align
+from plugins.ingest import align, ros1_stream
 from plugins.ingest.decoders import DecodeProblem
 from plugins.ingest.fields import FieldSpec, extract, header_stamp_ns
 from plugins.ingest.mcap_reader import _Problem, check_one_type, schema_deserializer
@@ -47,6 +51,7 @@ class TopicsOptions:
     max_age: float | None = None  # s, latest
     time_source: str = "header"  # header | log
     typestore: str | None = None
+    recover: bool = False  # read unindexed or cut ROS 1 bags from their start (on_error: skip)
 
 
 @dataclass(frozen=True)
@@ -70,13 +75,22 @@ class TopicsReport:
     where: str | None = None
 
 
-def _bag_messages(path: Path, topics: set[str], store_name: str | None):
-    """(topic, log time ns, decoded message) of a bag read with rosbags' AnyReader."""
+def _bag_messages(path: Path, topics: set[str], store_name: str | None, report, recover: bool):
+    """(topic, log time ns, decoder, payload) of a bag read with rosbags' AnyReader.
+
+    With ``recover``, an unindexed or cut ROS 1 bag is read from its start instead
+    (``ros1_stream``), as far as it goes.
+    """
     try:
         reader = AnyReader([path], default_typestore=_default_store(path.suffix == ".bag", store_name))
         reader.open()
     except Exception as exc:
-        raise _open_problem(exc) from None
+        problem = _open_problem(exc)
+        if not (recover and path.suffix == ".bag" and "index" in problem.message):
+            raise problem from None
+        report.notes.append(f"{path}: {problem.message}; read from its start, unindexed")
+        yield from _ros1_stream_messages(path, topics, store_name, report)
+        return
     try:
         _check_present(topics, {c.topic for c in reader.connections})
         conns = [c for c in reader.connections if c.topic in topics]
@@ -88,6 +102,35 @@ def _bag_messages(path: Path, topics: set[str], store_name: str | None):
     finally:
         with contextlib.suppress(Exception):
             reader.close()
+
+
+def _ros1_stream_messages(path: Path, topics: set[str], store_name: str | None, report):
+    """(topic, log time ns, decoder, payload) of a ROS 1 bag without its index, in file order."""
+    store, fallback = get_typestore(Stores.EMPTY), _default_store(True, store_name)
+    bag = SimpleNamespace(typestore=store, is2=False)  # what _deserializer reads of a reader
+    decoders: dict[int, object] = {}
+    types: dict[str, str] = {}
+    with open(path, "rb") as f, mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as data:
+        try:
+            for conn, t, raw in ros1_stream.stream_messages(data):
+                if conn.topic not in topics:
+                    continue
+                fn = decoders.get(conn.id)
+                if fn is None:
+                    name = normalize_msgtype(conn.msgtype)
+                    if types.setdefault(conn.topic, name) != name:
+                        check_one_type([(conn.topic, types[conn.topic]), (conn.topic, name)])
+                    with contextlib.suppress(Exception):  # no usable definition: the fallback
+                        store.register(get_types_from_msg(conn.msgdef, name))
+                    fn = decoders[conn.id] = _deserializer(bag, fallback, name, conn.topic)
+                yield conn.topic, t, fn, raw
+        except ros1_stream.Cut as cut:
+            report.notes.append(
+                f"{path}: stops being readable at byte offset {cut.offset} ({cut}); kept the "
+                f"first {report.messages} messages"
+            )
+        except ValueError as exc:
+            raise _Problem(str(exc), where="byte offset 0") from None
 
 
 def _mcap_messages(path: Path, topics: set[str]):
@@ -152,7 +195,7 @@ def _collect(job: TopicsJob, report: TopicsReport) -> tuple[dict, dict]:
     stamps: dict[str, list[int]] = {t: [] for t in topics}
     source = (
         _mcap_messages(path, topics) if path.is_file() and path.suffix == ".mcap"
-        else _bag_messages(path, topics, opt.typestore)
+        else _bag_messages(path, topics, opt.typestore, report, opt.recover)
     )
     no_header = 0
     for i, (topic, log_ns, decode, raw) in enumerate(_guarded(source, report)):

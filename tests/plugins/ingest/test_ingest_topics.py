@@ -182,3 +182,14 @@ def test_single_mcap_files_ros1_and_json(tmp_path):
     df, _ = run(tmp_path, path=str(js), columns={"r": "/scan.ranges[1]", "amin": "/scan.angle_min"},
                 rate=10.0)
     assert df.height == 3 and df["r"].to_list() == pytest.approx([0.53125 + k / 1024 for k in range(3)])
+
+
+def test_unindexed_ros1_bag_with_skip_is_read_from_its_start(tmp_path):
+    from tests.plugins.ingest.test_rosbag_bad_input import _unindexed
+
+    bag = _unindexed(write_timeline(tmp_path / "tl.bag", "ros1"))
+    with pytest.raises(DataError, match=r"tl\.bag.*not indexed"):
+        run(tmp_path, path=str(bag), rate=10.0, time_source="log")
+    df, ctx = run(tmp_path, path=str(bag), rate=10.0, time_source="log", on_error="skip")
+    assert df["ax"].to_list() == [1, 2, 3, 4, 4, 4, 4, 4, 9]
+    assert any("read from its start" in w for w in ctx.warnings)
