@@ -127,6 +127,11 @@ def _handlers(reader: AnyReader, fallback, opt):
 
 
 def _read_any(job: McapJob, report: FileReport, store_name: str | None) -> None:
+    """Read a bag with AnyReader; with ``recover``, fall back for bags it cannot open.
+
+    Unindexed or cut ROS 1 bags are streamed from their start (``ros1_stream``);
+    a ROS 2 folder holding one MCAP file goes to ``mcap_reader`` (``_UseMcap``).
+    """
     path = Path(job.path)
     try:
         reader = AnyReader([path], default_typestore=_default_store(path.suffix == ".bag", store_name))

@@ -114,6 +114,8 @@ def test_a_folder_of_mixed_bags_one_episode_each(tmp_path):
     assert ctx.metrics["files_read"] == 4 and ctx.metrics["episodes"] == 4
     df2, _ = run(tmp_path, path=str(root / "*"))  # a glob gives the same bags
     assert df2.sort("episode", "t").equals(df.sort("episode", "t"))
+    df3, _ = run(tmp_path, path=str(root / "c" / "metadata.yaml"))  # a bag by its metadata
+    assert set(df3["episode"]) == {"c"} and df3.height == 5
 
 
 def test_compressed_bags_read_the_same(tmp_path):
