@@ -3,6 +3,11 @@
 A plugin needs nothing from the engine but what this module exports::
 
     from pipeline import hookimpl, StageSpec, Params, Table
+
+and a notebook needs only ``pipeline.run`` (see ``pipeline.api``)::
+
+    run = pipeline.run("configs/door_simplified.yaml", set={"terms.degree": 3})
+    run.table("controller")
 """
 
 import pluggy
@@ -13,6 +18,18 @@ from pipeline.table import Table
 
 hookimpl = pluggy.HookimplMarker("narmax_pipe")
 
+_API = ("Run", "load", "run")
+
+
+def __getattr__(name: str):
+    """``pipeline.run``, ``pipeline.load``, ``pipeline.Run``: imported on first use, so that
+    plugins importing ``hookimpl`` do not load the runner, the cache and the CLI's modules."""
+    if name in _API:
+        from pipeline import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'pipeline' has no attribute {name!r}")
+
 __all__ = [
     "ConfigError",
     "DataError",
@@ -20,10 +37,13 @@ __all__ = [
     "NoParams",
     "Params",
     "PipeError",
+    "Run",
     "SimpleContext",
     "StageContext",
     "StageError",
     "StageSpec",
     "Table",
     "hookimpl",
+    "load",
+    "run",
 ]

@@ -19,6 +19,12 @@ File shape::
       - id: logs
         uses: ingest.mcap
         inputs: [runs]             # or a mapping {files: runs.logs}
+      - id: model
+        uses: narmax.ope
+        matrix: {criterion: [aic, bic]}  # optional: one stage per combination (pipeline.matrix)
+
+A pipeline may also come as a dict of the same shape (``pipeline_from_dict``)
+and take command-line overrides (``pipeline.overrides``).
 """
 
 from __future__ import annotations
@@ -33,13 +39,15 @@ from typing import Any
 
 from pydantic import ValidationError
 
+from pipeline import matrix as matrix_
 from pipeline.errors import ConfigError, PipeError, Problem
+from pipeline.overrides import apply_overrides, parse_overrides
 from pipeline.plugins import PluginManager
 from pipeline.stage import Params, StageSpec
 from pipeline.yamlpos import Marks, load_yaml
 
 TOP_KEYS = ("name", "description", "cache", "output", "plugins", "vars", "stages")
-STAGE_KEYS = ("id", "uses", "inputs", "with", "description")
+STAGE_KEYS = ("id", "uses", "inputs", "with", "matrix", "description")
 ID_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 VAR_RE = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}")
 ROOT_MARKERS = ("pyproject.toml", ".git", "pipe.toml")
@@ -66,6 +74,8 @@ class StageNode:
     line: int | None = None
     column: int | None = None
     description: str = ""
+    variant: dict[str, Any] = field(default_factory=dict)  # swept parameter -> value (pipeline.matrix)
+    base: str = ""  # the id in the file, for a variant of a swept stage
 
     @property
     def upstream(self) -> list[str]:
@@ -87,11 +97,21 @@ class Pipeline:
     order: list[str]
     plugins: list[str] = field(default_factory=list)
     description: str = ""
+    variants: dict[str, list[str]] = field(default_factory=dict)  # swept stage id -> its variants' ids
+    overrides: list[str] = field(default_factory=list)  # the ``--set`` overrides applied, as given
+
+    def resolve(self, stage_id: str) -> list[str]:
+        """The stage ids a name stands for: itself, or every variant of a swept stage; [] if unknown."""
+        if stage_id in self.stages:
+            return [stage_id]
+        return list(self.variants.get(stage_id, []))
 
     def downstream(self, stage_id: str) -> set[str]:
-        """Every stage that depends on ``stage_id``, directly or not."""
+        """Every stage that depends on ``stage_id``, directly or not (all variants' for a swept stage)."""
         out: set[str] = set()
-        frontier = [stage_id]
+        frontier = self.resolve(stage_id)
+        if stage_id not in self.stages:
+            out |= set(frontier)
         while frontier:
             current = frontier.pop()
             for node in self.stages.values():
@@ -102,8 +122,8 @@ class Pipeline:
 
     def upstream_closure(self, stage_id: str) -> set[str]:
         """``stage_id`` and every stage it depends on."""
-        out = {stage_id}
-        frontier = [stage_id]
+        out = set(self.resolve(stage_id))
+        frontier = list(out)
         while frontier:
             for up in self.stages[frontier.pop()].upstream:
                 if up not in out:
@@ -129,8 +149,26 @@ class _Collector:
     def __init__(self, file: str, marks: Marks, key_marks: Marks):
         self.file, self.marks, self.key_marks = file, marks, key_marks
         self.problems: list[Problem] = []
+        self.labels: dict[tuple, str] = {}  # paths written by overrides -> '--set ...'
+        self.alias: dict[tuple, tuple] = {}  # paths made by a matrix -> the matrix key's path
+
+    def _redirect(self, path: tuple) -> tuple[str | None, tuple]:
+        for n in range(len(path), 0, -1):
+            if path[:n] in self.alias:
+                path = self.alias[path[:n]] + path[n:]
+                break
+        for n in range(len(path), 0, -1):
+            if path[:n] in self.labels:
+                return self.labels[path[:n]], path
+        return None, path
 
     def add(self, message: str, path: tuple = (), stage: str | None = None, key: bool = False) -> None:
+        label, path = self._redirect(path)
+        if label is not None:
+            problem = Problem(message, label, None, None, stage)
+            if problem not in self.problems:
+                self.problems.append(problem)
+            return
         pos = None
         if key:
             pos = self.key_marks.get(path)
@@ -141,7 +179,9 @@ class _Collector:
                 break
             probe = probe[:-1]
         line, column = pos if pos else (None, None)
-        self.problems.append(Problem(message, self.file, line, column, stage))
+        problem = Problem(message, self.file, line, column, stage)
+        if problem not in self.problems:  # each combination of a matrix would repeat it
+            self.problems.append(problem)
 
 
 def _type_name(value: Any) -> str:
@@ -209,8 +249,86 @@ def _parse_ref(text: Any, path: tuple, stage_id: str, c: _Collector) -> tuple[st
     return stage, (output or None)
 
 
-def load_pipeline(path: str | Path, pm: PluginManager, *, cache_dir: str | Path | None = None) -> Pipeline:
-    """Read, validate and bind a pipeline file. Raises ``ConfigError`` listing every problem."""
+MAX_VARIANTS = 1000  # combinations of one matrix; far beyond that is a typo, not a sweep
+
+
+def _check_matrix(grid: Any, with_: dict, spath: tuple, sid: str, c: _Collector) -> list[dict] | None:
+    """The combinations of a stage's ``matrix``, or None (with problems added) when it is malformed."""
+    mpath = spath + ("matrix",)
+    if not isinstance(grid, dict) or not grid:
+        c.add(f"'matrix' must be a mapping of parameters to lists of values, got {_type_name(grid)}", mpath, sid)
+        return None
+    ok = True
+    for key, values in grid.items():
+        if not isinstance(key, str) or not key:
+            c.add(f"a matrix key must be a parameter name, got {key!r}", mpath, sid)
+            ok = False
+        elif not isinstance(values, list) or not values:
+            c.add(f"matrix {key!r} must be a non-empty list of values, got {_type_name(values)}",
+                  mpath + (key,), sid)
+            ok = False
+        elif _has_dotted(with_, key):
+            c.add(f"parameter {key!r} is set in both 'with' and 'matrix'; keep one", mpath + (key,), sid,
+                  key=True)
+            ok = False
+    if not ok:
+        return None
+    count = 1
+    for values in grid.values():
+        count *= len(values)
+    if count > MAX_VARIANTS:
+        c.add(f"'matrix' expands to {count} stages, more than {MAX_VARIANTS}", mpath, sid)
+        return None
+    return matrix_.combinations(grid)
+
+
+def _has_dotted(mapping: Any, dotted: str) -> bool:
+    for key in dotted.split("."):
+        if not isinstance(mapping, dict) or key not in mapping:
+            return False
+        mapping = mapping[key]
+    return True
+
+
+def _stage_params(spec: StageSpec, raw: dict, with_: dict, variables: Mapping[str, Any], spath: tuple,
+                  sid: str, c: _Collector) -> tuple[Params | None, list[tuple[dict, Params]] | None]:
+    """A stage's validated params and, for a stage with a ``matrix``, every combination's."""
+    undefined: list[str] = []
+    substituted = _substitute(with_, variables, undefined.append)
+    grid = raw.get("matrix")
+    combos: list[dict] | None = [{}]
+    if grid is not None:
+        grid = _substitute(grid, variables, undefined.append)
+        combos = _check_matrix(grid, with_, spath, sid, c)
+    for var in dict.fromkeys(undefined):
+        c.add(f"undefined variable ${{{var}}}{_hint(var, list(variables))}; define it under 'vars'",
+              spath + ("with",), sid)
+    if undefined or combos is None:
+        return None, None
+    if grid is None:
+        return _validate_params(spec, substituted, spath + ("with",), sid, c), None
+    for key in grid:
+        c.alias[spath + ("with", *key.split("."))] = spath + ("matrix", key)
+    sweep: list[tuple[dict, Params]] = []
+    for combo in combos:
+        merged = substituted
+        for key, value in combo.items():
+            merged = matrix_.set_dotted(merged, key, value)
+        params = _validate_params(spec, merged, spath + ("with",), sid, c)
+        if params is not None:
+            sweep.append((combo, params))
+    if len(sweep) < len(combos):
+        return None, None
+    return sweep[0][1], sweep
+
+
+def load_pipeline(path: str | Path, pm: PluginManager, *, cache_dir: str | Path | None = None,
+                  overrides: Mapping[str, Any] | list[str] | None = None) -> Pipeline:
+    """Read, validate and bind a pipeline file. Raises ``ConfigError`` listing every problem.
+
+    ``overrides`` are ``STAGE.PARAM=VALUE`` strings (or a mapping) applied
+    before validation, see ``pipeline.overrides``.
+    """
     path = Path(path)
     file = str(path)
     try:
@@ -218,10 +336,34 @@ def load_pipeline(path: str | Path, pm: PluginManager, *, cache_dir: str | Path 
     except OSError as exc:
         raise ConfigError(Problem(f"cannot read the pipeline file: {exc.strerror or exc}", file)) from None
     doc, marks, key_marks = load_yaml(data, file)
-    c = _Collector(file, marks, key_marks)
+    return _build_pipeline(doc, _Collector(file, marks, key_marks), path, path.resolve().parent, pm,
+                           cache_dir, overrides)
+
+
+def pipeline_from_dict(doc: Mapping[str, Any], pm: PluginManager, *, base_dir: str | Path | None = None,
+                       cache_dir: str | Path | None = None,
+                       overrides: Mapping[str, Any] | list[str] | None = None) -> Pipeline:
+    """Validate and bind a pipeline given as a dict of the YAML file's shape.
+
+    Relative paths (plugins, cache) resolve against ``base_dir`` (default: the
+    current folder). Problems name the place as ``<dict>`` with no line.
+    """
+    if not isinstance(doc, Mapping):
+        raise ConfigError(f"a pipeline must be a mapping with 'name' and 'stages', got {_type_name(doc)}")
+    base = Path(base_dir or Path.cwd()).resolve()
+    doc = matrix_.deep_copy(dict(doc))  # overrides edit it; the caller's dict stays as it was
+    return _build_pipeline(doc, _Collector("<dict>", {}, {}), Path("<dict>"), base, pm, cache_dir, overrides)
+
+
+def _build_pipeline(doc: Any, c: _Collector, path: Path, base_dir: Path, pm: PluginManager,
+                    cache_dir: str | Path | None, overrides: Mapping[str, Any] | list[str] | None) -> Pipeline:
     if not isinstance(doc, dict):
         c.add(f"a pipeline file must be a mapping with 'name' and 'stages', got {_type_name(doc)}")
         raise ConfigError(c.problems)
+    parsed, problems = parse_overrides(overrides)
+    written, more = apply_overrides(doc, parsed)
+    c.problems += problems + more
+    c.labels.update(written)
 
     for key in doc:
         if key not in TOP_KEYS:
@@ -231,7 +373,6 @@ def load_pipeline(path: str | Path, pm: PluginManager, *, cache_dir: str | Path 
     if not isinstance(name, str) or not name.strip():
         c.add("'name' is required and must be a non-empty string", ("name",) if "name" in doc else ())
         name = path.stem
-    base_dir = path.resolve().parent
     root = project_root(base_dir)
 
     # plugins named by the config are registered before stage types are resolved
@@ -272,6 +413,7 @@ def load_pipeline(path: str | Path, pm: PluginManager, *, cache_dir: str | Path 
 
     # pass 1: ids, types, params
     nodes: dict[str, StageNode] = {}
+    sweeps: dict[str, list[tuple[dict, Params]]] = {}
     raw_inputs: dict[str, tuple[Any, tuple]] = {}
     for i, raw in enumerate(raw_stages):
         spath = ("stages", i)
@@ -306,14 +448,10 @@ def load_pipeline(path: str | Path, pm: PluginManager, *, cache_dir: str | Path 
         if not isinstance(with_, dict):
             c.add(f"'with' must be a mapping of parameters, got {_type_name(with_)}", spath + ("with",), sid)
             with_ = {}
-
-        undefined: list[str] = []
-        substituted = _substitute(with_, variables, undefined.append)
-        for var in dict.fromkeys(undefined):
-            c.add(f"undefined variable ${{{var}}}{_hint(var, list(variables))}; define it under 'vars'",
-                  spath + ("with",), sid)
-        params = None if undefined else _validate_params(spec, substituted, spath + ("with",), sid, c)
-        line, column = marks.get(spath, (None, None))
+        params, sweep = _stage_params(spec, raw, with_, variables, spath, sid, c)
+        if sweep:
+            sweeps[sid] = sweep
+        line, column = c.marks.get(spath, (None, None))
         description = raw.get("description") or ""
         if params is not None:
             nodes[sid] = StageNode(sid, uses, spec, params, {}, line, column, str(description))
@@ -343,6 +481,7 @@ def load_pipeline(path: str | Path, pm: PluginManager, *, cache_dir: str | Path 
 
     if c.problems:
         raise ConfigError(c.problems)
+    nodes, order, variants = matrix_.expand(nodes, order, sweeps)
 
     cache = Path(cache_dir) if cache_dir else None
     if cache is None:
@@ -350,7 +489,8 @@ def load_pipeline(path: str | Path, pm: PluginManager, *, cache_dir: str | Path 
         cache = cache if cache.is_absolute() else root / cache
     output = Path(doc["output"]) if isinstance(doc.get("output"), str) else Path("datasets/runs") / name
     output = output if output.is_absolute() else root / output
-    return Pipeline(name, path, cache, output, nodes, order, loaded, str(doc.get("description") or ""))
+    return Pipeline(name, path, cache, output, nodes, order, loaded, str(doc.get("description") or ""),
+                    variants, [o.text for o in parsed])
 
 
 def _bind_inputs(node: StageNode, raw: Any, ipath: tuple, nodes: dict[str, StageNode], known_ids: list[str],

@@ -60,6 +60,18 @@ def pipe_format_table(table: Any) -> str | None:
     """
 
 
+@hookspec(firstresult=True)
+def pipe_export_table(table: Any, format: str) -> str | bytes | None:
+    """Render a stored table as a file in ``format``, for ``pipe export`` and ``Run.export`` (``firstresult``).
+
+    Called with the ``pipeline.Table`` of the output the user named and the
+    format they asked for (``python``, ``json``, ``latex``, ``c`` or one a
+    plugin defines). A plugin that recognises the table (typically by
+    ``table.meta["kind"]``) and the format returns the file's text or bytes;
+    all others return None. The engine writes the result and knows nothing
+    of what it means (the narmax plugin exports models as code and equations).
+    """
+
 # ---------------------------------------------------------------------------
 # Run lifecycle: for logging, metrics and notifications. Exceptions raised by
 # these hooks abort the run, so keep them cheap and robust.

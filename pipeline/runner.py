@@ -27,7 +27,7 @@ from typing import Any
 
 from pipeline.cache import Cache, Staging
 from pipeline.codehash import code_hash
-from pipeline.config import Pipeline, Ref, StageNode
+from pipeline.config import Pipeline, Ref, StageNode, _hint
 from pipeline.errors import ConfigError, PipeError, Problem, StageError
 from pipeline.plugins import PluginManager
 from pipeline.progress import Progress
@@ -111,11 +111,14 @@ class Runner:
         self._keys: dict[str, str] = {}  # stage id -> cache key, fixed when a run is planned
         self._lock = threading.Lock()
         problems = []
-        for sid in self.force - {"*"}:
-            if sid not in pipeline.stages:
-                problems.append(Problem(f"--force names unknown stage {sid!r}", str(pipeline.path)))
-        if until is not None and until not in pipeline.stages:
-            problems.append(Problem(f"--until names unknown stage {until!r}", str(pipeline.path)))
+        known = list(pipeline.stages) + list(pipeline.variants)
+        for sid in sorted(self.force - {"*"}):
+            if not pipeline.resolve(sid):
+                problems.append(Problem(f"--force names unknown stage {sid!r}{_hint(sid, known)}",
+                                        str(pipeline.path)))
+        if until is not None and not pipeline.resolve(until):
+            problems.append(Problem(f"--until names unknown stage {until!r}{_hint(until, known)}",
+                                    str(pipeline.path)))
         if problems:
             raise ConfigError(problems)
 
@@ -178,6 +181,7 @@ class Runner:
             "cache": str(self.pipeline.cache_dir),
             "output": str(self.pipeline.output_dir),
             "jobs": self.jobs,
+            **({"overrides": list(self.pipeline.overrides)} if self.pipeline.overrides else {}),
             "ok": False,
             "stages": [],
         }
@@ -266,7 +270,8 @@ class Runner:
         with self._lock:
             if k not in self._tables:
                 loaded = self.cache.load(keys[ref.stage], ref.output)
-                self._tables[k] = dataclasses.replace(loaded, source=str(ref))
+                variant = dict(self.pipeline.stages[ref.stage].variant)
+                self._tables[k] = dataclasses.replace(loaded, source=str(ref), variant=variant)
             return self._tables[k]
 
     def _stage(self, p: PlannedStage, executor) -> dict[str, Any]:

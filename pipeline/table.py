@@ -7,6 +7,7 @@ output and stopping rule without an extra file.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -30,6 +31,9 @@ class Table:
     source:
         Set by the engine on tables it hands to a stage: ``"stage_id.output"``
         of the upstream output, so a stage taking many inputs can tell them apart.
+    variant:
+        Set by the engine too: for an output of a swept stage (``matrix:``),
+        the swept parameters and their values, e.g. ``{"degree": 2}``.
     files:
         Names of string columns that hold paths of files the stage wrote into
         ``ctx.files_dir``. The engine stores those files beside the table in
@@ -40,6 +44,7 @@ class Table:
     meta: Mapping[str, Any] = field(default_factory=dict)
     files: tuple[str, ...] = ()
     source: str = ""
+    variant: Mapping[str, Any] = field(default_factory=dict)
 
     @property
     def height(self) -> int:
@@ -48,7 +53,7 @@ class Table:
         return self.df.height
 
     def with_df(self, df: pl.DataFrame) -> Table:
-        return Table(df, self.meta, self.files, self.source)
+        return dataclasses.replace(self, df=df)
 
 
 def as_table(value: Table | pl.DataFrame) -> Table:

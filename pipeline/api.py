@@ -1,0 +1,146 @@
+"""The Python API: run a pipeline from a notebook and read its tables.
+
+::
+
+    import pipeline
+
+    run = pipeline.run("configs/door_simplified.yaml", set={"terms.degree": 3}, until="validate")
+    run.table("controller")            # the polars DataFrame of the stage's first output
+    run.table("validate.metrics")      # a named output
+    run.meta("controller")             # its metadata (a model's output, lags, ...)
+    run.summary["stages"]              # what ran, what hit the cache, rows, metrics
+
+It is the command line's ``pipe run`` without the printing: the same
+validation, cache and exceptions (``ConfigError`` for a bad config or
+override, ``StageError`` for a failing stage, both ``PipeError``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import polars as pl
+
+from pipeline.cache import Cache
+from pipeline.config import Pipeline, _hint, load_pipeline, pipeline_from_dict
+from pipeline.errors import ConfigError, PipeError, Problem
+from pipeline.matrix import split_ref
+from pipeline.plugins import PluginManager, get_plugin_manager
+from pipeline.runner import Runner
+from pipeline.table import Table
+
+Overrides = Mapping[str, Any] | Iterable[str] | None
+
+
+def load(config: str | Path | Mapping[str, Any], *, set: Overrides = None, cache: str | Path | None = None,
+         pm: PluginManager | None = None) -> Pipeline:
+    """Validate a pipeline (a YAML path or a dict of its shape) with overrides applied; nothing runs."""
+    pm = pm or get_plugin_manager()
+    overrides = set if isinstance(set, Mapping) or set is None else list(set)
+    if isinstance(config, Mapping):
+        return pipeline_from_dict(config, pm, cache_dir=cache, overrides=overrides)
+    return load_pipeline(config, pm, cache_dir=cache, overrides=overrides)
+
+
+def run(config: str | Path | Mapping[str, Any], *, set: Overrides = None, until: str | None = None,
+        force: bool | str | Iterable[str] | None = None, jobs: int = 1, executor: str | None = None,
+        cache: str | Path | None = None, pm: PluginManager | None = None, progress: bool = False) -> Run:
+    """Run a pipeline, reusing cached stages, and return a :class:`Run` to read its outputs.
+
+    Parameters
+    ----------
+    config:
+        A pipeline YAML path, or a dict of the same shape (relative paths
+        resolve against the current folder).
+    set:
+        Overrides: ``{"terms.degree": 3, "vars.seed": 2}`` (values as given)
+        or ``["terms.degree=3"]`` (values read as YAML), as ``pipe run --set``.
+    until, force, jobs, executor:
+        As ``pipe run``: run only ``until`` and what it needs; rerun the
+        named stages (``True``: all) and what depends on them.
+    pm:
+        A plugin manager (default: built-ins and installed plugins).
+    """
+    pm = pm or get_plugin_manager()
+    pipe = load(config, set=set, cache=cache, pm=pm)
+    if force is True:
+        forced: list[str] = ["*"]
+    elif isinstance(force, str):
+        forced = [force]
+    else:
+        forced = list(force or ())
+    runner = Runner(pipe, pm, jobs=jobs, executor=executor or "process", force=forced, until=until,
+                    progress=progress)
+    return Run(pipe, runner.run(), runner.cache, pm)
+
+
+def resolve_output(pipe: Pipeline, ref: str) -> tuple[str, str]:
+    """``stage`` or ``stage.output`` -> (stage id, output name); a ``ConfigError`` with a hint if unknown."""
+    sid, output = split_ref(ref)
+    where = str(pipe.path)
+    if sid not in pipe.stages:
+        if sid in pipe.variants:
+            raise ConfigError(Problem(f"stage {sid!r} is swept by a matrix; name one variant: "
+                                      + ", ".join(pipe.variants[sid]), where))
+        known = list(pipe.stages) + list(pipe.variants)
+        raise ConfigError(Problem(f"no stage {sid!r}{_hint(sid, known)}; stages: {', '.join(pipe.order)}", where))
+    outputs = pipe.stages[sid].spec.outputs
+    output = output or outputs[0]
+    if output not in outputs:
+        raise ConfigError(Problem(f"stage {sid!r} has no output {output!r}{_hint(output, outputs)}; "
+                                  f"outputs: {', '.join(outputs)}", where))
+    return sid, output
+
+
+@dataclass
+class Run:
+    """The outcome of :func:`run`: the validated pipeline, its summary, and its outputs in the cache."""
+
+    pipeline: Pipeline
+    summary: dict[str, Any]
+    cache: Cache
+    pm: PluginManager = field(repr=False)
+
+    @property
+    def ok(self) -> bool:
+        return bool(self.summary.get("ok"))
+
+    @property
+    def stages(self) -> list[str]:
+        """The ids of the stages this run covered, in run order."""
+        return [s["id"] for s in self.summary["stages"]]
+
+    def key(self, stage_id: str) -> str:
+        """The cache key of a stage of this run."""
+        for s in self.summary["stages"]:
+            if s["id"] == stage_id:
+                return s["key"]
+        raise PipeError(f"stage {stage_id!r} was not part of this run (until={self.stages[-1]!r}?); "
+                        f"stages run: {', '.join(self.stages)}")
+
+    def output(self, ref: str) -> Table:
+        """The stored :class:`~pipeline.Table` of ``stage`` or ``stage.output`` (frame, meta, files)."""
+        sid, output = resolve_output(self.pipeline, ref)
+        return self.cache.load(self.key(sid), output)
+
+    def table(self, ref: str) -> pl.DataFrame:
+        """The polars DataFrame of ``stage`` (its first output) or ``stage.output``."""
+        return self.output(ref).df
+
+    def meta(self, ref: str) -> dict[str, Any]:
+        """The metadata of an output (a model's output name, lags, stopping rule, ...)."""
+        return dict(self.output(ref).meta)
+
+    def files(self, ref: str) -> list[Path]:
+        """The files an output lists (MCAP logs, figures), as absolute paths in the cache."""
+        table = self.output(ref)
+        return [Path(p) for col in table.files for p in table.df.get_column(col).drop_nulls()]
+
+    def export(self, ref: str, format: str) -> str | bytes:
+        """An output rendered by the plugin that knows its kind (``pipe export``), e.g. a model as C."""
+        from pipeline.exporting import export_table
+
+        return export_table(self.pm, self.output(ref), format, ref)
