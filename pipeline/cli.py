@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import sys
 import traceback
 from pathlib import Path
@@ -16,6 +17,7 @@ from typing import Annotated, Any
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table as RichTable
 
 from pipeline.cache import Cache
@@ -45,9 +47,13 @@ def _fail(exc: BaseException) -> None:
     raise typer.Exit(code)
 
 
-def _load(config: Path, cache: Path | None = None):
+def _load(config: Path, cache: Path | None = None, overrides: list[str] | None = None):
     pm = get_plugin_manager()
-    return pm, load_pipeline(config, pm, cache_dir=cache)
+    return pm, load_pipeline(config, pm, cache_dir=cache, overrides=overrides)
+
+
+SET_HELP = ("Override a parameter: STAGE.PARAM=VALUE (VALUE read as YAML; nested STAGE.A.B=...; "
+            "vars.NAME=...; sweep with STAGE.matrix.PARAM=[...]). Repeatable.")
 
 
 @app.callback()
@@ -66,24 +72,27 @@ def run(
     executor: Annotated[str, typer.Option(help="Executor for per-item work.")] = "process",
     cache: Annotated[Path | None, typer.Option(help="Cache folder (overrides the config).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a machine-readable run summary.")] = False,
+    set_: Annotated[list[str] | None, typer.Option("--set", help=SET_HELP)] = None,
 ) -> None:
     """Run a pipeline, reusing every cached stage whose code, params and inputs are unchanged."""
     try:
-        pm, pipeline = _load(config, cache)
+        pm, pipeline = _load(config, cache, set_)
         runner = Runner(pipeline, pm, jobs=jobs or default_jobs(), executor=executor,
                         force=[("*" if f == "*" else f) for f in (force or [])], until=until,
                         progress=(not as_json) and sys.stderr.isatty())
         if dry_run:
             plan = runner.plan()
             if as_json:
-                print(json.dumps([{"id": p.stage_id, "type": p.stage_type, "action": p.action, "key": p.key}
-                                  for p in plan], indent=1))
+                print(json.dumps([{"id": p.stage_id, "type": p.stage_type, "action": p.action, "key": p.key,
+                                   "variant": pipeline.stages[p.stage_id].variant} for p in plan],
+                                 indent=1, default=str))
                 return
             table = RichTable("stage", "type", "action", "key", title=f"plan: {pipeline.name}")
             for p in plan:
-                table.add_row(p.stage_id, p.stage_type, "[green]cached[/]" if p.action == "hit" else
+                table.add_row(escape(p.stage_id), p.stage_type, "[green]cached[/]" if p.action == "hit" else
                               "[yellow]run[/]", p.key[:12])
             out.print(table)
+            _print_expansion(pipeline)
             return
         summary = runner.run()
     except PipeError as exc:
@@ -97,16 +106,24 @@ def run(
     _print_summary(summary)
 
 
+def _print_expansion(pipeline) -> None:
+    """One line per swept stage (and the stages that expanded with it) and the overrides applied."""
+    for base, ids in pipeline.variants.items():
+        out.print(f"matrix: {base} -> {len(ids)} stages", highlight=False)
+    for text in pipeline.overrides:
+        out.print(f"override: {text}", highlight=False)
+
+
 def _print_summary(summary: dict[str, Any]) -> None:
     table = RichTable("stage", "type", "status", "seconds", "rows", title=f"{summary['pipeline']}")
     for s in summary["stages"]:
         rows = ", ".join(f"{k}={v['rows']}" for k, v in s.get("outputs", {}).items())
         status = {"hit": "[green]cached[/]", "run": "[yellow]ran[/]"}.get(s["status"], s["status"])
-        table.add_row(s["id"], s["type"], status, f"{s.get('seconds', 0):.2f}", rows)
+        table.add_row(escape(s["id"]), s["type"], status, f"{s.get('seconds', 0):.2f}", rows)
     out.print(table)
     for s in summary["stages"]:
         for w in s.get("warnings", []):
-            out.print(f"[yellow]warning[/] {s['id']}: {w}", highlight=False)
+            out.print(f"[yellow]warning[/] {escape(s['id'])}: {escape(str(w))}", highlight=False)
     out.print(f"done in {summary['seconds']:.2f} s; outputs in {summary['output']}")
 
 
@@ -154,25 +171,22 @@ def show(
     rows: Annotated[int, typer.Option("--rows", "-n", help="Rows to print.")] = 10,
     output: Annotated[Path | None, typer.Option("--output", "-o", help="Write the whole table (.parquet or .csv).")] = None,
     cache: Annotated[Path | None, typer.Option(help="Cache folder (overrides the config).")] = None,
+    set_: Annotated[list[str] | None, typer.Option("--set", help=SET_HELP)] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print schema, meta and rows as JSON.")] = False,
 ) -> None:
     """Schema, row count and head of a cached output (a model prints as its equation)."""
     try:
-        pm, pipeline = _load(config, cache)
-        sid, _, name = stage.partition(".")
-        if sid not in pipeline.stages:
-            raise ConfigError(f"no stage {sid!r} in {config}; stages: {', '.join(pipeline.order)}")
+        pm, pipeline = _load(config, cache, set_)
+        sid, name, table = _cached_output(pm, pipeline, config, stage, set_)
         node = pipeline.stages[sid]
-        name = name or node.spec.outputs[0]
-        if name not in node.spec.outputs:
-            raise ConfigError(f"stage {sid!r} has no output {name!r}; outputs: {', '.join(node.spec.outputs)}")
-        runner = Runner(pipeline, pm)
-        planned = {p.stage_id: p for p in runner.plan()}[sid]
-        if not planned.cached:
-            raise PipeError(f"stage {sid!r} has no cached output for the current config; run "
-                            f"'pipe run {config} --until {sid}' first")
-        table = runner.cache.load(planned.key, name)
     except PipeError as exc:
         _fail(exc)
+        return
+    if as_json:
+        df = table.df
+        print(json.dumps({"stage": sid, "output": name, "type": node.type, "rows": df.height,
+                          "schema": {k: str(v) for k, v in df.schema.items()}, "meta": dict(table.meta),
+                          "files": list(table.files), "head": df.head(rows).to_dicts()}, indent=1, default=str))
         return
     if output is not None:
         _export(table.df, output)
@@ -187,6 +201,20 @@ def show(
 
     with pl.Config(tbl_rows=rows, tbl_cols=12, fmt_str_lengths=60):
         out.print(str(table.df.head(rows)), highlight=False, markup=False)
+
+
+def _cached_output(pm, pipeline, config: Path, ref: str, overrides: list[str] | None):
+    """(stage id, output, Table) of ``STAGE[.OUTPUT]`` as cached for the current config, or a PipeError."""
+    from pipeline.api import resolve_output
+
+    sid, name = resolve_output(pipeline, ref)
+    runner = Runner(pipeline, pm)
+    planned = {p.stage_id: p for p in runner.plan()}[sid]
+    if not planned.cached:
+        command = shlex.join(["pipe", "run", str(config), *[a for o in overrides or [] for a in ("--set", o)],
+                              "--until", sid])
+        raise PipeError(f"stage {sid!r} has no cached output for the current config; run '{command}' first")
+    return sid, name, runner.cache.load(planned.key, name)
 
 
 def _export(df, path: Path) -> None:
@@ -289,6 +317,53 @@ def cache_clear(
         _fail(exc)
         return
     out.print(f"removed {len(doomed)} entries from {root}; kept {len(keep_keys)}")
+
+
+@app.command("export")
+def export_cmd(
+    config: Annotated[Path, typer.Argument(help="Pipeline YAML file.")],
+    stage: Annotated[str, typer.Argument(help="STAGE or STAGE.OUTPUT (a model table).")],
+    format: Annotated[str, typer.Option("--format", "-f", help="python | json | latex | c (or a plugin's).")],
+    output: Annotated[Path | None, typer.Option("--output", "-o", help="File to write (default: stdout).")] = None,
+    cache: Annotated[Path | None, typer.Option(help="Cache folder (overrides the config).")] = None,
+    set_: Annotated[list[str] | None, typer.Option("--set", help=SET_HELP)] = None,
+) -> None:
+    """Export a cached output through the plugin that knows it: a model as code, JSON or equations."""
+    from pipeline.exporting import export_table
+
+    try:
+        pm, pipeline = _load(config, cache, set_)
+        sid, name, table = _cached_output(pm, pipeline, config, stage, set_)
+        result = export_table(pm, table, format, f"{sid}.{name}")
+    except PipeError as exc:
+        _fail(exc)
+        return
+    data = result.encode() if isinstance(result, str) else result
+    if output is None:
+        sys.stdout.buffer.write(data)
+        sys.stdout.flush()
+        return
+    tmp = output.with_name(f".{output.name}.{os.getpid()}.tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, output)
+    err.print(f"wrote {sid}.{name} as {format} to {output}", highlight=False)
+
+
+@app.command()
+def dag(
+    config: Annotated[Path, typer.Argument(help="Pipeline YAML file.")],
+    mermaid: Annotated[bool, typer.Option("--mermaid", help="Print a Mermaid flowchart.")] = False,
+    set_: Annotated[list[str] | None, typer.Option("--set", help=SET_HELP)] = None,
+) -> None:
+    """The pipeline's graph: every stage with its type and the outputs it reads (matrices expanded)."""
+    from pipeline.dag import dag_mermaid, dag_text
+
+    try:
+        _, pipeline = _load(config, None, set_)
+    except PipeError as exc:
+        _fail(exc)
+        return
+    print(dag_mermaid(pipeline) if mermaid else dag_text(pipeline))
 
 
 def normalise_argv(argv: list[str]) -> list[str]:
