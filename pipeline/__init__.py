@@ -12,7 +12,7 @@ and a notebook needs only ``pipeline.run`` (see ``pipeline.api``)::
 
 import pluggy
 
-from pipeline.errors import ConfigError, DataError, PipeError, StageError
+from pipeline.errors import ConfigError, DataError, PipeError, StageError, data_errors
 from pipeline.stage import Input, NoParams, Params, SimpleContext, StageContext, StageSpec
 from pipeline.table import Table
 
@@ -43,6 +43,7 @@ __all__ = [
     "StageError",
     "StageSpec",
     "Table",
+    "data_errors",
     "hookimpl",
     "load",
     "run",
