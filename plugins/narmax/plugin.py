@@ -6,6 +6,7 @@ from plugins.narmax.stages import (
     OpeParams,
     RegressorsParams,
     ValidateParams,
+    export_model_table,
     run_ope,
     run_regressors,
     run_validate,
@@ -60,3 +61,8 @@ def pipe_format_table(table):
     if isinstance(table, Table) and table.meta.get("kind") == MODEL_KIND:
         return format_models(table)
     return None
+
+
+@hookimpl
+def pipe_export_table(table, format):
+    return export_model_table(table, format)

@@ -17,8 +17,9 @@ from pydantic import Field, model_validator
 from pipeline import DataError, Params, StageContext, Table, data_errors
 from plugins.errors import InputError
 from plugins.narmax.criteria import CRITERIA
+from plugins.narmax.export import FORMATS, export
 from plugins.narmax.frols import ALIAS_TOL
-from plugins.narmax.model import Model, models_from_table, models_to_frame
+from plugins.narmax.model import MODEL_KIND, Model, models_from_table, models_to_frame
 from plugins.narmax.ope import ALIAS_SCHEMA, PATH_SCHEMA, identify
 from plugins.narmax.regressors import MAX_CANDIDATES, CandidateSpec, build_regressors
 from plugins.narmax.validation import MODES, select_validation, validate
@@ -307,3 +308,21 @@ def _model_set(tables: list[Table] | Table) -> dict[str, Model]:
     if not models:
         raise DataError("no models to validate", source="models")
     return models
+
+
+def export_model_table(table: Table, format: str) -> str | None:
+    """A model table in an export format (``pipe export``); None for other tables and formats.
+
+    Only the process model is exported: rows with ``kind == "noise"`` (NARMAX
+    noise terms, which need the unobservable residuals) are left out.
+    """
+    if table.meta.get("kind") != MODEL_KIND or format not in FORMATS:
+        return None
+    df = table.df
+    if "kind" in df.columns:
+        df = df.filter(pl.col("kind") != "noise")
+    shared = {k: v for k, v in table.meta.items() if k not in ("kind", "outputs", "per_output")}
+    try:
+        return export(models_from_table(table.with_df(df)), format, shared)
+    except (InputError, ValueError) as exc:
+        raise DataError(f"cannot export the model as {format}: {exc}", source=table.source or "model table") from None

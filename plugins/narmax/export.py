@@ -1,0 +1,205 @@
+"""Identified models as files: a Python module, JSON, LaTeX equations, a C header.
+
+Every export is generated from the parsed terms and the exact coefficients
+(``repr`` of the float64, so a value read back is bit-identical), and is
+self-contained: the Python module and the C header need no import or library.
+
+Variables are named as in :func:`plugins.narmax.model.symbol_name`: ``d(k)``
+is ``d`` and ``d(k-1)`` is ``d_1``. The Python module has one function per
+output taking these as keyword arguments (floats or numpy arrays) and a
+``step`` function for free runs; the C header has one ``static inline``
+function per output, arguments in the order its comment lists.
+
+The exports take the process model only: a model table from a NARMAX fit
+with noise terms marks them ``kind == "noise"``, and the caller filters them
+out (``narmax.stages.export_model_table`` does), since noise terms need the
+unobservable residuals and are not part of the controller.
+"""
+
+from __future__ import annotations
+
+import json
+import keyword
+import math
+import re
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from plugins.narmax.model import Model, symbol_name
+from plugins.narmax.terms import Factor
+
+FORMATS = ("python", "json", "latex", "c")
+_C_KEYWORDS = frozenset((
+    "auto", "break", "case", "char", "const", "continue", "default", "do", "double", "else", "enum", "extern",
+    "float", "for", "goto", "if", "inline", "int", "long", "register", "restrict", "return", "short", "signed",
+    "sizeof", "static", "struct", "switch", "typedef", "union", "unsigned", "void", "volatile", "while",
+))  # fmt: skip
+
+
+def _identifier(name: str, reserved: frozenset[str] | set[str] = frozenset()) -> str:
+    ident = re.sub(r"\W", "_", name)
+    if not ident or ident[0].isdigit():
+        ident = f"_{ident}"
+    if keyword.iskeyword(ident) or ident in reserved:
+        ident += "_"
+    return ident
+
+
+def _number(c: float) -> str:
+    if not math.isfinite(c):
+        raise ValueError(f"cannot export a non-finite coefficient ({c!r})")
+    return repr(float(c))
+
+
+def _product(term: tuple[Factor, ...], var: Callable[[Factor], str], power: Callable[[str, int], str]) -> list[str]:
+    return [var(f) if f.power == 1 else power(var(f), f.power) for f in term]
+
+
+def _sum(model: Model, var: Callable[[Factor], str], power: Callable[[str, int], str]) -> str:
+    parts = []
+    for term, c in zip(model.factors, model.coefficients, strict=True):
+        parts.append("(" + "*".join([_number(c), *_product(term, var, power)]) + ")")
+    return " + ".join(parts) if parts else "0.0"
+
+
+def _args(model: Model) -> list[str]:
+    return [symbol_name(name, lag) for name, lag in model.regressors]
+
+
+def evaluation_order(models: Mapping[str, Model]) -> list[str]:
+    """Outputs in an order where each one's same-step inputs (other outputs at lag 0) come first.
+
+    Raises ``ValueError`` when outputs depend on each other at the same step
+    (no free run can compute them).
+    """
+    order: list[str] = []
+    pending = dict(models)
+    while pending:
+        ready = [o for o, m in pending.items()
+                 if all(not (lag == 0 and name in pending and name != o) for name, lag in m.regressors)]
+        if not ready:
+            raise ValueError(f"outputs {', '.join(pending)} depend on each other at the same step")
+        for o in ready:
+            order.append(o)
+            del pending[o]
+    return order
+
+
+# ---------------------------------------------------------------------------------------- Python
+
+
+def to_python(models: Mapping[str, Model], title: str = "") -> str:
+    """A Python module: ``OUTPUTS``, ``LAGS``, one function per output and ``step``."""
+    names = {o: _identifier(o, {"step", "OUTPUTS", "LAGS"}) for o in models}
+    lags: dict[str, int] = {}
+    for m in models.values():
+        for name, lag in m.regressors:
+            lags[name] = max(lags.get(name, 0), lag)
+    lines = ['"""' + (title or "NARMAX models") + " exported by narmax-pipe.", ""]
+    lines += [f"    {m.equation(precision=6, index='k')}" for m in models.values()]
+    lines += ["", "Arguments: ``name`` is name(k), ``name_j`` is name(k-j); floats or numpy arrays.", '"""', ""]
+    lines.append(f"OUTPUTS = {tuple(models)!r}")
+    lines.append(f"LAGS = {lags!r}  # the deepest lag each variable is used at")
+    for out, m in models.items():
+        args = _args(m)
+        signature = f"*, {', '.join(args)}" if args else ""
+        body = _sum(m, lambda f: symbol_name(f.name, f.lag), lambda x, p: f"{x}**{p}")
+        lines += ["", "", f"def {names[out]}({signature}):", f'    """{m.equation(precision=6, index="k")}"""',
+                  f"    return {body}"]
+    lines += ["", "", _python_step(models, names)]
+    return "\n".join(lines) + "\n"
+
+
+def _python_step(models: Mapping[str, Model], names: Mapping[str, str]) -> str:
+    order = evaluation_order(models)
+    lines = [
+        "def step(history, **now):",
+        '    """One step of a free run at time k: the outputs at k.',
+        "",
+        "    history[name] holds name's past values newest first (history[name][j - 1] is",
+        "    name(k-j)) for every variable used at a lag; now holds the variables used at",
+        "    time k that are not outputs. Append the returned outputs to history for k+1.",
+        '    """',
+        "    env = dict(now)",
+        "    for name, depth in LAGS.items():",
+        "        for j in range(1, depth + 1):",
+        "            env[f'{name}_{j}'] = history[name][j - 1]",
+        "    out = {}",
+    ]
+    for o in order:
+        call = ", ".join(f"{a}=env[{a!r}]" for a in _args(models[o]))
+        lines.append(f"    out[{o!r}] = env[{o!r}] = {names[o]}({call})")
+    lines.append("    return out")
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------------------------ JSON
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def to_json(models: Mapping[str, Model], meta: Mapping[str, Any] | None = None) -> str:
+    """Terms with coefficients, standard errors, ERRs and factors (name, lag, power); lags; metadata."""
+    doc: dict[str, Any] = {"format": "narmax-pipe model", "version": 1, "meta": dict(meta or {}), "outputs": {}}
+    for out, m in models.items():
+        terms = []
+        for i, (term, factors) in enumerate(zip(m.terms, m.factors, strict=True)):
+            terms.append({
+                "term": term,
+                "coefficient": float(m.coefficients[i]),
+                "std_error": None if m.std_errors is None else _finite(m.std_errors[i]),
+                "err": None if m.errs is None else _finite(m.errs[i]),
+                "factors": [{"name": f.name, "lag": f.lag, "power": f.power} for f in factors],
+            })
+        doc["outputs"][out] = {
+            "equation": m.equation(precision=6, index="k"),
+            "terms": terms,
+            "regressors": [{"name": n, "lag": lag} for n, lag in m.regressors],
+            "max_lag": m.max_lag,
+            "meta": dict(m.meta),
+        }
+    return json.dumps(doc, indent=1, default=str, allow_nan=False) + "\n"
+
+
+# ----------------------------------------------------------------------------------------- LaTeX
+
+
+def to_latex(models: Mapping[str, Model], precision: int = 4) -> str:
+    """An ``align`` environment, one equation per output (needs amsmath)."""
+    rows = [m.to_latex(precision=precision, index="k").replace(" = ", " &= ", 1) for m in models.values()]
+    return "\\begin{align}\n" + " \\\\\n".join(f"  {r}" for r in rows) + "\n\\end{align}\n"
+
+
+# --------------------------------------------------------------------------------------------- C
+
+
+def to_c(models: Mapping[str, Model], guard: str = "NARMAX_MODELS_H") -> str:
+    """A C99 header: one ``static inline double NAME(...)`` per output, arguments as commented."""
+    lines = ["/* NARMAX models exported by narmax-pipe.", " *"]
+    lines += [f" *   {m.equation(precision=6, index='k')}" for m in models.values()]
+    lines += [" *", " * Arguments: name is name(k), name_j is name(k-j). */",
+              f"#ifndef {guard}", f"#define {guard}", ""]
+    for out, m in models.items():
+        args = _args(m)
+        params = ", ".join(f"double {a}" for a in args) or "void"
+        body = _sum(m, lambda f: symbol_name(f.name, f.lag), lambda x, p: "*".join([x] * p))
+        lines += [f"/* {m.equation(precision=6, index='k')} */",
+                  f"static inline double {_identifier(out, _C_KEYWORDS)}({params})", "{",
+                  f"    return {body};", "}", ""]
+    lines.append(f"#endif /* {guard} */")
+    return "\n".join(lines) + "\n"
+
+
+def export(models: Mapping[str, Model], format: str, meta: Mapping[str, Any] | None = None) -> str:
+    """The models in one of :data:`FORMATS`; ``ValueError`` for another."""
+    if format == "python":
+        return to_python(models)
+    if format == "json":
+        return to_json(models, meta)
+    if format == "latex":
+        return to_latex(models)
+    if format == "c":
+        return to_c(models)
+    raise ValueError(f"unknown export format {format!r}; known: {', '.join(FORMATS)}")
