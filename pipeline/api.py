@@ -40,9 +40,9 @@ def load(config: str | Path | Mapping[str, Any], *, set: Overrides = None, cache
     """Validate a pipeline (a YAML path or a dict of its shape) with overrides applied; nothing runs."""
     pm = pm or get_plugin_manager()
     overrides = set if isinstance(set, Mapping) or set is None else list(set)
-    if isinstance(config, Mapping):
-        return pipeline_from_dict(config, pm, cache_dir=cache, overrides=overrides)
-    return load_pipeline(config, pm, cache_dir=cache, overrides=overrides)
+    if isinstance(config, str | Path):
+        return load_pipeline(config, pm, cache_dir=cache, overrides=overrides)
+    return pipeline_from_dict(config, pm, cache_dir=cache, overrides=overrides)
 
 
 def run(config: str | Path | Mapping[str, Any], *, set: Overrides = None, until: str | None = None,

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import difflib
 import graphlib
+import itertools
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -150,20 +151,24 @@ class _Collector:
         self.file, self.marks, self.key_marks = file, marks, key_marks
         self.problems: list[Problem] = []
         self.labels: dict[tuple, str] = {}  # paths written by overrides -> '--set ...'
-        self.alias: dict[tuple, tuple] = {}  # paths made by a matrix -> the matrix key's path
+        #: parameter paths a matrix sets -> (the matrix key's path, index of the value being validated)
+        self.alias: dict[tuple, tuple[tuple, int]] = {}
 
-    def _redirect(self, path: tuple) -> tuple[str | None, tuple]:
+    def _redirect(self, path: tuple, key: bool = False) -> tuple[str | None, tuple]:
         for n in range(len(path), 0, -1):
             if path[:n] in self.alias:
-                path = self.alias[path[:n]] + path[n:]
+                target, index = self.alias[path[:n]]
+                at_key = key and n == len(path)  # an unknown parameter: point at the matrix key
+                path = target + (() if at_key else (index,)) + path[n:]
                 break
-        for n in range(len(path), 0, -1):
-            if path[:n] in self.labels:
-                return self.labels[path[:n]], path
+        for written, label in self.labels.items():
+            # the problem is inside what the override wrote, or on the parameter it wrote into
+            if path[: len(written)] == written or (len(path) > 3 and written[: len(path)] == path):
+                return label, path
         return None, path
 
     def add(self, message: str, path: tuple = (), stage: str | None = None, key: bool = False) -> None:
-        label, path = self._redirect(path)
+        label, path = self._redirect(path, key)
         if label is not None:
             problem = Problem(message, label, None, None, stage)
             if problem not in self.problems:
@@ -307,10 +312,10 @@ def _stage_params(spec: StageSpec, raw: dict, with_: dict, variables: Mapping[st
         return None, None
     if grid is None:
         return _validate_params(spec, substituted, spath + ("with",), sid, c), None
-    for key in grid:
-        c.alias[spath + ("with", *key.split("."))] = spath + ("matrix", key)
     sweep: list[tuple[dict, Params]] = []
-    for combo in combos:
+    for combo, indexes in zip(combos, itertools.product(*(range(len(v)) for v in grid.values())), strict=True):
+        for key, i in zip(grid, indexes, strict=True):  # problems point at the value being tried
+            c.alias[spath + ("with", *key.split("."))] = (spath + ("matrix", key), i)
         merged = substituted
         for key, value in combo.items():
             merged = matrix_.set_dotted(merged, key, value)

@@ -81,13 +81,20 @@ def _rebuild_data_error(message: str, source: str | None, where: str | None) -> 
 
 
 class StageError(PipeError):
-    """A stage failed while running; wraps the original error with the stage named once."""
+    """A stage failed while running; wraps the original error with the stage named once.
+
+    A ``PipeError`` cause (a ``DataError`` naming file and place) is shown as
+    its message; any other exception, a bug in a plugin, also with its type
+    (``stage 'terms' (narmax.regressors) failed: KeyError: 'col'``), since a
+    bare ``'col'`` says nothing.
+    """
 
     def __init__(self, stage_id: str, stage_type: str, cause: BaseException):
         self.stage_id = stage_id
         self.stage_type = stage_type
         self.cause = cause
-        super().__init__(f"stage {stage_id!r} ({stage_type}) failed: {cause}")
+        what = str(cause) if isinstance(cause, PipeError) else f"{type(cause).__name__}: {cause}"
+        super().__init__(f"stage {stage_id!r} ({stage_type}) failed: {what}")
 
 
 def data_errors(*types: type[BaseException]) -> Callable[[F], F]:
