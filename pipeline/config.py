@@ -60,6 +60,7 @@ class Ref:
 
     stage: str
     output: str
+    gather: bool = False  # ``stage[*]``: every variant of a swept stage (see pipeline.matrix)
 
     def __str__(self) -> str:
         return f"{self.stage}.{self.output}"
@@ -250,7 +251,7 @@ def _parse_ref(text: Any, path: tuple, stage_id: str, c: _Collector) -> tuple[st
     if not isinstance(text, str) or not text:
         c.add(f"an input must name an upstream stage ('stage' or 'stage.output'), got {text!r}", path, stage_id)
         return None
-    stage, _, output = text.partition(".")
+    stage, output = matrix_.split_ref(text)
     return stage, (output or None)
 
 
@@ -548,6 +549,13 @@ def _bind_inputs(node: StageNode, raw: Any, ipath: tuple, nodes: dict[str, Stage
             if parsed is None:
                 continue
             up, output = parsed
+            gather = up.endswith("[*]")
+            if gather:
+                up = up[:-3]
+                if not spec.many:
+                    c.add(f"input {name!r} takes one stage: only a many input can gather the variants "
+                          f"of {up!r} with '[*]'", p, node.id)
+                    continue
             if up == node.id:
                 c.add(f"stage {node.id!r} cannot take its own output as input", p, node.id)
                 continue
@@ -563,7 +571,7 @@ def _bind_inputs(node: StageNode, raw: Any, ipath: tuple, nodes: dict[str, Stage
                 c.add(f"stage {up!r} ({nodes[up].type}) has no output {output!r}{_hint(output, outputs)}; "
                       f"outputs: {', '.join(outputs)}", p, node.id)
                 continue
-            refs.append(Ref(up, output))
+            refs.append(Ref(up, output, gather))
         if spec.many:
             bound.setdefault(name, []).extend(refs)
         elif refs:

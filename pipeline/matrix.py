@@ -11,9 +11,11 @@ gives six stages ``model[degree=1,criterion=aic]`` ... ``model[degree=3,criterio
 Stages downstream expand with it: a stage whose (single) input is ``model``
 becomes one stage per variant, bound to the matching variant; a stage reached
 through two paths from the same sweep is matched on it, not crossed (DVC and
-Snakemake wildcards behave the same way). A stage that takes ``model`` as a
-``many`` input is not expanded: it receives every variant (its tables carry
-``Table.variant``), which is how sweeps are compared.
+Snakemake wildcards behave the same way); so does a stage that takes it in a
+``many`` input (``narmax.validate``'s models: one validation per variant). An
+input declared ``gather`` (``narmax.compare``), or a many input bound to
+``model[*]`` in the config, is not expanded: it receives every variant (its
+tables carry ``Table.variant``), which is how sweeps are compared.
 
 Expansion happens on the validated graph, so every combination's parameters
 are checked before anything runs, and a variant is an ordinary stage: its
@@ -140,24 +142,27 @@ def expand(nodes: dict[str, StageNode], order: list[str], sweeps: Mapping[str, l
     assigned: dict[str, list[tuple[str, Assignment]]] = {}  # base id -> [(variant id, assignment)]
     for sid in order:
         node = nodes[sid]
+        gathers = {i.name for i in node.spec.input_specs if i.gather}
         options: list[Assignment] = [{}]
-        for bound in node.inputs.values():
-            if isinstance(bound, list):
-                continue
-            merged = {}
-            for a in options:
-                for _, v in assigned[bound.stage]:
-                    m = _merge(a, v)
-                    if m is not None:
-                        merged.setdefault(_key(m), m)
-            options = list(merged.values())
+        for name, bound in node.inputs.items():
+            for ref in bound if isinstance(bound, list) else [bound]:
+                if name in gathers or ref.gather:
+                    continue
+                merged = {}
+                for a in options:
+                    for _, v in assigned[ref.stage]:
+                        m = _merge(a, v)
+                        if m is not None:
+                            merged.setdefault(_key(m), m)
+                options = list(merged.values())
         own = sweeps.get(sid) or [({}, node.params)]
         made: list[tuple[str, Assignment]] = []
         for a in options:
             for combo, params in own:
                 assignment = {**a, sid: tuple(combo.items())} if combo else a
                 vid = variant_id(sid, assignment)
-                inputs = {name: _rebind(bound, assignment, assigned) for name, bound in node.inputs.items()}
+                inputs = {name: _rebind(bound, assignment, assigned, name in gathers)
+                          for name, bound in node.inputs.items()}
                 flat = {name: value for pairs in assignment.values() for name, value in pairs}
                 out[vid] = dataclasses.replace(node, id=vid, params=params, inputs=inputs, variant=flat, base=sid)
                 new_order.append(vid)
@@ -168,9 +173,15 @@ def expand(nodes: dict[str, StageNode], order: list[str], sweeps: Mapping[str, l
     return out, new_order, variants
 
 
-def _rebind(bound: Ref | list[Ref], assignment: Assignment, assigned: dict[str, list[tuple[str, Assignment]]]):
-    if isinstance(bound, list):
-        return [dataclasses.replace(r, stage=vid) for r in bound
-                for vid, v in assigned[r.stage] if _consistent(v, assignment)]
-    (vid,) = [vid for vid, v in assigned[bound.stage] if _consistent(v, assignment)]
-    return dataclasses.replace(bound, stage=vid)
+def _rebind(bound: Ref | list[Ref], assignment: Assignment, assigned: dict[str, list[tuple[str, Assignment]]],
+            gather: bool):
+    """Point each reference at the variants the node's assignment selects: one, or all it agrees with."""
+    refs = bound if isinstance(bound, list) else [bound]
+    out = []
+    for r in refs:
+        chosen = [vid for vid, v in assigned[r.stage] if _consistent(v, assignment)]
+        if not (gather or r.gather):
+            (only,) = chosen  # the assignment includes every swept value of this upstream: exactly one
+            chosen = [only]
+        out += [dataclasses.replace(r, stage=vid, gather=False) for vid in chosen]
+    return out if isinstance(bound, list) else out[0]

@@ -47,12 +47,17 @@ class Input:
 
     ``many`` inputs take a list of upstream outputs and are handed to the
     function as a ``list[Table]``; ``optional`` inputs may be left unbound.
+    Downstream of a swept stage (``matrix:``) a stage expands into one stage
+    per variant; a ``gather`` input (many) instead receives every variant at
+    once, for stages that compare them (``narmax.compare``). A config can ask
+    any many input to gather by naming ``stage[*]``.
     """
 
     name: str
     optional: bool = False
     many: bool = False
     doc: str = ""
+    gather: bool = False
 
 
 @dataclass(frozen=True)

@@ -3,10 +3,12 @@
 from pipeline import Input, StageSpec, Table, hookimpl
 from plugins.narmax.model import MODEL_KIND, format_models
 from plugins.narmax.stages import (
+    CompareParams,
     OpeParams,
     RegressorsParams,
     ValidateParams,
     export_model_table,
+    run_compare,
     run_ope,
     run_regressors,
     run_validate,
@@ -52,6 +54,21 @@ def pipe_register_stages(register):
                 "Validate NARMAX models: one-step-ahead and free-run prediction (coupled models, reset per "
                 "episode), MAE+-SE, RMSE, RRSE, R^2, Spearman, Billings' residual correlation tests, a plot."
             ),
+        )
+    )
+    register(
+        StageSpec(
+            name="narmax.compare",
+            func=run_compare,
+            params=CompareParams,
+            inputs=(
+                Input("models", many=True, gather=True, doc="model tables: every variant of a swept stage"),
+                Input("metrics", many=True, optional=True, gather=True,
+                      doc="narmax.validate metrics, matched to the models by their swept values"),
+            ),
+            outputs=("comparison",),
+            version="1",
+            doc="Compare models (the variants of a sweep): terms, criterion and validation metrics per output.",
         )
     )
 

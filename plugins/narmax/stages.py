@@ -1,4 +1,4 @@
-"""Stages of the narmax plugin: ``narmax.regressors``, ``narmax.ope``, ``narmax.validate``.
+"""Stages of the narmax plugin: ``narmax.regressors``, ``narmax.ope``, ``narmax.validate``, ``narmax.compare``.
 
 Thin adapters: typed parameters, the library's results as ``pipeline.Table``
 values, and library ``InputError`` s reported as ``DataError`` s. The method
@@ -16,6 +16,7 @@ from pydantic import Field, model_validator
 
 from pipeline import DataError, Params, StageContext, Table, data_errors
 from plugins.errors import InputError
+from plugins.narmax.compare import Candidate, Scores, compare
 from plugins.narmax.criteria import CRITERIA
 from plugins.narmax.export import FORMATS, export
 from plugins.narmax.frols import ALIAS_TOL
@@ -326,3 +327,35 @@ def export_model_table(table: Table, format: str) -> str | None:
         return export(models_from_table(table.with_df(df)), format, shared)
     except (InputError, ValueError) as exc:
         raise DataError(f"cannot export the model as {format}: {exc}", source=table.source or "model table") from None
+
+
+class CompareParams(Params):
+    """Parameters of ``narmax.compare``."""
+
+    sort_by: list[str] = Field(
+        default_factory=list,
+        description="Columns to sort the rows by, e.g. [output, free_run.rmse] (empty: input order).",
+    )
+    descending: bool = Field(False, description="Sort in descending order (e.g. for r2).")
+
+
+def run_compare(inputs: dict[str, Any], params: CompareParams, ctx: StageContext) -> Table:
+    """Compare model tables (typically the variants of a sweep) and their validation metrics."""
+    candidates = []
+    for i, table in enumerate(inputs["models"]):
+        label = table.source or f"models[{i}]"
+        if table.meta.get("kind") != MODEL_KIND:
+            raise DataError(f"not a model table (kind {table.meta.get('kind')!r})", source=label)
+        df = table.df.filter(pl.col("kind") != "noise") if "kind" in table.df.columns else table.df
+        candidates.append(Candidate(label, models_from_table(table.with_df(df)), dict(table.variant),
+                                    table.meta.get("criterion")))
+    scores = [Scores(t.source or f"metrics[{i}]", t.df, dict(t.variant))
+              for i, t in enumerate(inputs.get("metrics") or [])]
+    df = compare(candidates, scores)
+    unknown = [c for c in params.sort_by if c not in df.columns]
+    if unknown:
+        raise DataError(f"cannot sort by {', '.join(unknown)}; columns: {', '.join(df.columns)}", source="sort_by")
+    if params.sort_by:
+        df = df.sort(params.sort_by, descending=params.descending, nulls_last=True)
+    ctx.metric("models", len(candidates))
+    return Table(df, {"kind": "narmax.comparison"})

@@ -86,7 +86,7 @@ name: dag
 stages:
   - {id: nums, uses: toy.numbers}
   - {id: scaled, uses: toy.scale, inputs: [nums], matrix: {factor: [1, 2]}}
-  - {id: sum, uses: toy.total, inputs: [scaled, nums]}
+  - {id: sum, uses: toy.total, inputs: ["scaled[*]", nums]}
 """
 
 

@@ -25,7 +25,7 @@ stages:
     inputs: [scaled]
   - id: sum
     uses: toy.total
-    inputs: [again]
+    inputs: ["again[*]"]
 """
 
 
@@ -39,8 +39,16 @@ def test_expansion_ids_bindings_and_params(pm, write_config):
     assert again.variant == {"n": 3, "factor": 10} and again.base == "again"
     assert p.stages["scaled[n=3,factor=10]"].params.factor == 10.0
     assert p.stages["nums[n=3]"].params.n == 3
-    total = p.stages["sum"]  # a many input is not expanded: it takes all four
+    total = p.stages["sum"]  # a many input bound to again[*] is not expanded: it takes all four
     assert [r.stage for r in total.inputs["parts"]] == p.variants["again"]
+
+
+def test_a_many_input_expands_unless_it_gathers(pm, write_config):
+    p = load_pipeline(write_config(SWEEP.replace('["again[*]"]', "[again, nums]")), pm)
+    assert p.variants["sum"] == ["sum[n=2,factor=1]", "sum[n=2,factor=10]", "sum[n=3,factor=1]", "sum[n=3,factor=10]"]
+    assert [r.stage for r in p.stages["sum[n=3,factor=1]"].inputs["parts"]] == ["again[n=3,factor=1]", "nums[n=3]"]
+    with pytest.raises(ConfigError, match="input 'data' takes one stage: only a many input can gather"):
+        load_pipeline(write_config(SWEEP.replace("inputs: [scaled]", 'inputs: ["scaled[*]"]')), pm)
 
 
 def test_variants_run_cache_separately_and_carry_their_values(pm, write_config):
@@ -63,11 +71,12 @@ stages:
   - {id: a, uses: toy.scale, inputs: [nums]}
   - {id: b, uses: toy.scale, inputs: [nums], with: {factor: 3}}
   - {id: both, uses: toy.total, inputs: {parts: [a, b]}}
+  - {id: all, uses: toy.total, inputs: {parts: ["a[*]", "b[*]"]}}
   - {id: pair, uses: toy.fail, inputs: [a]}
 """
     p = load_pipeline(write_config(text), pm)
-    assert "both" in p.stages  # many input: one stage over the six tables
-    assert len(p.stages["both"].inputs["parts"]) == 6
+    assert [str(r) for r in p.stages["both[n=3]"].inputs["parts"]] == ["a[n=3].out", "b[n=3].out"]
+    assert len(p.stages["all"].inputs["parts"]) == 6  # gathered: one stage over the six tables
     assert p.variants["pair"] == ["pair[n=2]", "pair[n=3]", "pair[n=4]"]
 
 
@@ -77,7 +86,7 @@ def test_stages_seen_by_a_downstream_many_input_get_table_variant(pm, write_conf
     class Spy:
         @pipeline.hookimpl
         def pipe_register_stages(self, register):
-            register(pipeline.StageSpec("spy.variants", _spy, inputs=(pipeline.Input("parts", many=True),),
+            register(pipeline.StageSpec("spy.variants", _spy, inputs=(pipeline.Input("parts", many=True, gather=True),),
                                         doc="Records the variants it sees."))
 
     pm.register(Spy(), name="spy")
