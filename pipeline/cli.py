@@ -139,7 +139,7 @@ def stages(
     except PipeError as exc:
         _fail(exc)
         return
-    from pipeline.docs import describe_stage, stages_markdown
+    from pipeline.docs import describe_stage, flatten_params, stages_markdown
 
     selected = [registry[name]] if name in registry else sorted(registry.values(), key=lambda s: s.name)
     if name and name not in registry:
@@ -158,9 +158,11 @@ def stages(
         ins = ", ".join(i["name"] + ("?" if i["optional"] else "") + ("*" if i["many"] else "")
                         for i in d["inputs"]) or "-"
         out.print(f"  inputs: {ins}   outputs: {', '.join(d['outputs'])}", highlight=False)
-        for p in d["params"]:
+        for p in flatten_params(d["params"]):
             default = "required" if p["required"] else f"default {p['default']!r}"
-            out.print(f"    [cyan]{p['name']}[/]: {p['type']} ({default}) {p['description']}", highlight=False)
+            indent = "  " * p["name"].count(".")
+            out.print(f"    {indent}[cyan]{escape(p['name'])}[/]: {escape(p['type'])} ({escape(default)}) "
+                      f"{escape(p['description'])}", highlight=False)
         out.print()
 
 

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import typing
 from typing import Any
 
-from pydantic_core import PydanticUndefined
+from pydantic import BaseModel
+from pydantic_core import PydanticUndefined, to_jsonable_python
 
 from pipeline.stage import StageSpec
 
@@ -14,28 +16,62 @@ def _type_text(annotation: Any) -> str:
     return text or str(annotation).replace("typing.", "")
 
 
-def describe_stage(spec: StageSpec) -> dict[str, Any]:
+def _nested_model(annotation: Any) -> type[BaseModel] | None:
+    """The parameter model inside an annotation (``Limits``, ``Limits | None``, ``list[Section]``), if one."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    found = [m for m in (_nested_model(a) for a in typing.get_args(annotation)) if m is not None]
+    return found[0] if len(found) == 1 else None
+
+
+def _json_default(value: Any) -> Any:
+    try:
+        return to_jsonable_python(value)
+    except Exception:  # noqa: BLE001 - a default pydantic cannot serialise: show its repr
+        return repr(value)
+
+
+def describe_params(model: type[BaseModel], depth: int = 0) -> list[dict[str, Any]]:
+    """Each field: name, type, required, default (as a JSON value), description, nested ``fields``."""
     params = []
-    for name, field in spec.params.model_fields.items():
+    for name, field in model.model_fields.items():
         default = None if field.default is PydanticUndefined else field.default
         if field.default_factory is not None:
             default = field.default_factory()
-        params.append({
+        entry = {
             "name": name,
             "type": _type_text(field.annotation),
             "required": field.is_required(),
-            "default": default,
+            "default": _json_default(default),
             "description": field.description or "",
-        })
+        }
+        nested = _nested_model(field.annotation)
+        if nested is not None and depth < 4:
+            entry["fields"] = describe_params(nested, depth + 1)
+        params.append(entry)
+    return params
+
+
+def flatten_params(params: list[dict[str, Any]], prefix: str = "") -> list[dict[str, Any]]:
+    """Nested parameter models as dotted rows after their parent (``limits.v_max``), for tables."""
+    rows = []
+    for p in params:
+        rows.append({**p, "name": prefix + p["name"]})
+        rows += flatten_params(p.get("fields", []), prefix + p["name"] + ".")
+    return rows
+
+
+def describe_stage(spec: StageSpec) -> dict[str, Any]:
     return {
         "name": spec.name,
         "plugin": spec.plugin,
         "version": spec.version,
         "doc": spec.summary,
-        "inputs": [{"name": i.name, "optional": i.optional, "many": i.many, "doc": i.doc}
+        "inputs": [{"name": i.name, "optional": i.optional, "many": i.many, "gather": i.gather, "doc": i.doc}
                    for i in spec.input_specs],
         "outputs": list(spec.outputs),
-        "params": params,
+        "requires": list(spec.requires),
+        "params": describe_params(spec.params),
     }
 
 
@@ -54,13 +90,16 @@ def stages_markdown(specs: list[StageSpec]) -> str:
                   f"*Outputs:* {', '.join(f'`{o}`' for o in d['outputs'])} (the first is the default)."]
         if d["inputs"]:
             ins = ", ".join(f"`{i['name']}`" + (" (optional)" if i["optional"] else "")
-                            + (" (many)" if i["many"] else "") + (f": {i['doc']}" if i["doc"] else "")
+                            + (" (many)" if i["many"] else "") + (" (gathers variants)" if i["gather"] else "")
+                            + (f": {i['doc']}" if i["doc"] else "")
                             for i in d["inputs"])
             lines.append(f"*Inputs:* {ins}.")
+        if d["requires"]:
+            lines.append(f"*Requires:* {', '.join(f'`{r}`' for r in d['requires'])}.")
         lines.append("")
         if d["params"]:
             lines += ["| parameter | type | default | description |", "|---|---|---|---|"]
-            for p in d["params"]:
+            for p in flatten_params(d["params"]):
                 default = "*required*" if p["required"] else f"`{p['default']!r}`"
                 lines.append(f"| `{p['name']}` | {_md(p['type'])} | {_md(default)} | {_md(p['description'])} |")
             lines.append("")

@@ -180,7 +180,9 @@ class PluginManager:
             except PipeError:
                 raise
             except Exception as exc:
-                raise PluginLoadError(f"plugin {plugin_name} failed to register its stages: {exc}") from exc
+                raise PluginLoadError(f"plugin {plugin_name} failed to register its stages: "
+                                      f"{type(exc).__name__}: {exc}") from exc
+        _check_requirements(stages)
         return stages
 
     def executors(self) -> dict[str, Callable[[int], Any]]:
@@ -201,6 +203,20 @@ class PluginManager:
             hooks = sorted(h.name for h in self.pm.get_hookcallers(plugin) or [])
             out[name] = hooks
         return out
+
+
+def _check_requirements(stages: dict[str, StageSpec]) -> None:
+    """Every ``requires`` of a spec names a plugin whose stage types (``narmax.*``) are registered."""
+    namespaces = {name.split(".", 1)[0] for name in stages}
+    problems = []
+    for spec in stages.values():
+        missing = [r for r in spec.requires if r not in namespaces]
+        if missing:
+            problems.append(f"stage type {spec.name!r} (plugin {spec.plugin}) requires the plugin(s) "
+                            f"{', '.join(missing)} (stage types {', '.join(m + '.*' for m in missing)}), "
+                            "which are not registered")
+    if problems:
+        raise PluginLoadError("; ".join(problems))
 
 
 _default: PluginManager | None = None

@@ -14,6 +14,8 @@ warnings that end up in the run summary.
 
 from __future__ import annotations
 
+import inspect
+import re
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -68,6 +70,16 @@ class StageSpec:
     for the same inputs and parameters in a way the code hash would not catch
     (for example a change in a library the stage calls). The engine also
     hashes the source of the plugin package the function lives in.
+
+    A spec checks itself when it is built (kedro's ``Node`` does the same), so
+    a plugin author sees a mistake at import, not in the middle of a run: a
+    dotted lower-case name (``plugin.stage``), a module-level function (it
+    is pickled to worker processes and its module's source is hashed), a
+    ``Params`` subclass, unique input and output names that are identifiers,
+    and a docstring or ``doc`` for ``pipe stages``. ``requires`` names the
+    plugins whose stage types (``narmax.*``) this one needs, typically because
+    it reads their tables; a missing one is reported when stages are
+    registered. ``pipeline.testing.check_stage`` runs the full contract.
     """
 
     name: str
@@ -83,6 +95,15 @@ class StageSpec:
     #: string that changes when that data changes (e.g. paths, sizes and mtimes). Evaluated when
     #: the run is planned and made part of the cache key, so new or edited files rerun the stage.
     fingerprint: Callable[[Any], str] | None = None
+    requires: tuple[str, ...] = ()
+    #: For stages whose params name other stages' outputs (a report's tables): returns
+    #: ``(reference, path inside the params)`` pairs, checked against the stage's inputs at config load.
+    references: Callable[[Any], Iterable[tuple[str, tuple]]] | None = None
+
+    def __post_init__(self) -> None:
+        problems = spec_problems(self)
+        if problems:
+            raise TypeError(f"invalid StageSpec {self.name!r}: " + "; ".join(problems))
 
     @property
     def input_specs(self) -> tuple[Input, ...]:
@@ -92,6 +113,42 @@ class StageSpec:
     def summary(self) -> str:
         text = self.doc or (self.func.__doc__ or "")
         return text.strip().splitlines()[0] if text.strip() else ""
+
+
+NAME_RE = re.compile(r"^[a-z][a-z0-9_]*(\.[a-z][a-z0-9_]*)+$")
+
+
+def spec_problems(spec: StageSpec) -> list[str]:
+    """What is wrong with a spec's shape (empty when nothing): the checks ``StageSpec`` runs when built."""
+    problems = []
+    if not isinstance(spec.name, str) or not NAME_RE.match(spec.name):
+        problems.append(f"the name must be dotted lower case like 'myplugin.smooth', got {spec.name!r}")
+    func = spec.func
+    qualname = getattr(func, "__qualname__", "")
+    if not callable(func) or not inspect.isfunction(func):
+        problems.append(f"func must be a function, got {type(func).__name__}")
+    elif "<" in qualname or "." in qualname:  # <lambda>, <locals>, methods
+        problems.append(f"func must be a module-level function (it runs in worker processes), got {qualname!r}")
+    if not (isinstance(spec.params, type) and issubclass(spec.params, Params)):
+        problems.append(f"params must be a subclass of pipeline.Params, got {spec.params!r}")
+    names = [i.name if isinstance(i, Input) else i for i in spec.inputs]
+    for kind, values in (("input", names), ("output", list(spec.outputs))):
+        bad = [v for v in values if not isinstance(v, str) or not v.isidentifier()]
+        if bad:
+            problems.append(f"{kind} names must be identifiers, got {bad}")
+        dups = sorted({v for v in values if values.count(v) > 1}, key=str)
+        if dups:
+            problems.append(f"duplicate {kind} names: {dups}")
+    if not spec.outputs:
+        problems.append("a stage needs at least one output")
+    gathers = [i.name for i in spec.inputs if isinstance(i, Input) and i.gather and not i.many]
+    if gathers:
+        problems.append(f"only many inputs can gather variants: {gathers}")
+    if not (spec.doc or "").strip() and not (getattr(func, "__doc__", None) or "").strip():
+        problems.append("give it a docstring or doc= (the line 'pipe stages' prints)")
+    if isinstance(spec.requires, str) or not all(isinstance(r, str) and r for r in spec.requires):
+        problems.append(f"requires must be a tuple of plugin names such as ('narmax',), got {spec.requires!r}")
+    return problems
 
 
 class StageContext(Protocol):

@@ -13,4 +13,5 @@ def pipe_register_stages(register):
         inputs=(Input("tables", many=True, doc="every table the report cites or shows"),),
         outputs=("comparison", "files"),
         doc="A Markdown report: sections, tables, equations, figures and our figures beside the paper's.",
+        requires=("narmax",),
     ))

@@ -23,6 +23,7 @@ def pipe_register_stages(register):
             version="1",
             doc=simulate.__doc__,
             code_modules=("plugins.laser.door", "plugins.laser.coarse", "plugins.narmax.model"),
+            requires=("narmax",),
         )
     )
     register(

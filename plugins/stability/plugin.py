@@ -9,6 +9,7 @@ def pipe_register_stages(register):
     register(
         StageSpec(
             name="stability.lyapunov",
+            requires=("narmax",),
             func=run_lyapunov,
             params=LyapunovParams,
             inputs=(Input("models", optional=True, many=True, doc="model tables with outputs v and omega"),),

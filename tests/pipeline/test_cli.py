@@ -78,7 +78,8 @@ def test_stages_and_plugins_listing(invoke):
     docs = {d["name"]: d for d in json.loads(stages.stdout)}
     assert docs["toy.numbers"]["params"][0] == {"name": "n", "type": "int", "required": False, "default": 5,
                                                 "description": "How many rows."}
-    assert docs["toy.total"]["inputs"] == [{"name": "parts", "optional": False, "many": True, "doc": ""}]
+    assert docs["toy.total"]["inputs"] == [{"name": "parts", "optional": False, "many": True, "gather": False,
+                                           "doc": ""}]
     assert "toy.numbers" in invoke("stages").stdout
     plugins = json.loads(invoke("plugins", "--json").stdout)
     toy = next(v for k, v in plugins.items() if "toy_plugin" in k)

@@ -29,7 +29,7 @@ def spec_hash() -> str:
     codehash._package_roots.cache_clear()
     sys.modules.pop("hashpkg.plugin", None)
     module = importlib.import_module("hashpkg.plugin")
-    return codehash.code_hash(StageSpec("h.run", module.run))
+    return codehash.code_hash(StageSpec("h.run", module.run, doc="Hashed."))
 
 
 def test_code_hash_follows_lazy_imports_and_package_data(tmp_path, monkeypatch):
