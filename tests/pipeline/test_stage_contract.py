@@ -84,7 +84,7 @@ def test_a_missing_required_plugin_is_reported_at_registration():
     pm.register(NeedsNarmax(), name="needy")
     with pytest.raises(PluginLoadError, match="stage type 'needy.stage' \\(plugin needy\\) requires the "
                                               "plugin\\(s\\) narmax \\(stage types narmax.\\*\\)"):
-        pm.stages
+        _ = pm.stages
     pm.register_module("plugins.narmax.plugin")
     assert "needy.stage" in pm.stages
 
