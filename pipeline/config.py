@@ -469,6 +469,10 @@ def _build_pipeline(doc: Any, c: _Collector, path: Path, base_dir: Path, pm: Plu
         raw, ipath = raw_inputs[sid]
         _bind_inputs(node, raw, ipath, nodes, known_ids, c)
 
+    for sid, node in nodes.items():
+        if node.spec.references is not None:
+            _check_references(node, raw_inputs[sid][1][:-1] + ("with",), c)
+
     # pass 3: the graph must be acyclic
     order: list[str] = []
     graph = {sid: [u for u in n.upstream if u in nodes] for sid, n in nodes.items()}
@@ -497,6 +501,27 @@ def _build_pipeline(doc: Any, c: _Collector, path: Path, base_dir: Path, pm: Plu
     output = output if output.is_absolute() else root / output
     return Pipeline(name, path, cache, output, nodes, order, loaded, str(doc.get("description") or ""),
                     variants, [o.text for o in parsed])
+
+
+def _check_references(node: StageNode, wpath: tuple, c: _Collector) -> None:
+    """Tables a stage's parameters name (a report's) must be among its inputs: 'stage.output' or a 'stage'
+    bound with one output."""
+    bound = [r for b in node.inputs.values() for r in (b if isinstance(b, list) else [b])]
+    names = [str(r) for r in bound]
+    try:
+        refs = list(node.spec.references(node.params))  # type: ignore[misc]
+    except Exception as exc:  # noqa: BLE001 - a third-party plugin's helper misbehaving
+        c.add(f"the parameters' table references could not be listed: {type(exc).__name__}: {exc}", wpath,
+              node.id)
+        return
+    for ref, loc in refs:
+        if ref in names or [r.stage for r in bound].count(ref) == 1:
+            continue
+        several = [r.stage for r in bound].count(ref) > 1
+        why = "several of its outputs are inputs; name one as 'stage.output'" if several else \
+            f"not among the stage's inputs{_hint(ref, names)}"
+        c.add(f"parameter {'.'.join(map(str, loc))!r} refers to table {ref!r}: {why}; inputs: "
+              f"{', '.join(names) or 'none'}", wpath + tuple(loc), node.id)
 
 
 def _bind_inputs(node: StageNode, raw: Any, ipath: tuple, nodes: dict[str, StageNode], known_ids: list[str],

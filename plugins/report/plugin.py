@@ -1,7 +1,7 @@
 """Built-in plugin: registers the report.markdown stage."""
 
 from pipeline import Input, StageSpec, hookimpl
-from plugins.report.stages import ReportParams, report
+from plugins.report.stages import ReportParams, report, table_references
 
 
 @hookimpl
@@ -14,4 +14,5 @@ def pipe_register_stages(register):
         outputs=("comparison", "files"),
         doc="A Markdown report: sections, tables, equations, figures and our figures beside the paper's.",
         requires=("narmax",),
+        references=table_references,
     ))

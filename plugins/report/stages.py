@@ -54,6 +54,17 @@ class ReportParams(Params):
     max_rows: int = Field(30, ge=1, description="Rows printed per table.")
 
 
+def table_references(params: ReportParams) -> list[tuple[str, tuple]]:
+    """Every input table the parameters name, with its place in them: checked when the config loads."""
+    refs: list[tuple[str, tuple]] = []
+    for i, section in enumerate(params.sections):
+        for key in ("tables", "equations", "figures"):
+            refs += [(ref, ("sections", i, key, j)) for j, ref in enumerate(getattr(section, key))]
+        refs += [(ref, ("sections", i, "columns", ref)) for ref in section.columns]
+    refs += [(row.value.table, ("compare", i, "value", "table")) for i, row in enumerate(params.compare)]
+    return refs
+
+
 def _resolve(tables: dict[str, Table], ref: str) -> Table:
     if ref in tables:
         return tables[ref]
