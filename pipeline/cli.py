@@ -27,7 +27,7 @@ from pipeline.executors import default_jobs
 from pipeline.plugins import get_plugin_manager
 from pipeline.runner import Runner
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+app = typer.Typer(add_completion=True, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="narmax-pipe: transparent NARMAX controller models from robot logs.")
 cache_app = typer.Typer(no_args_is_help=True, help="Inspect and clean the cache.")
 app.add_typer(cache_app, name="cache")
@@ -52,6 +52,20 @@ def _load(config: Path, cache: Path | None = None, overrides: list[str] | None =
     return pm, load_pipeline(config, pm, cache_dir=cache, overrides=overrides)
 
 
+def complete_stage(ctx: typer.Context, incomplete: str) -> list[str]:
+    """Shell completion of STAGE arguments: the ids (and STAGE.OUTPUT names) of the config on the line."""
+    try:
+        config = ctx.params.get("config")
+        pipeline = load_pipeline(Path(config), get_plugin_manager())
+    except Exception:  # noqa: BLE001 - completion must never fail loudly
+        return []
+    names = list(pipeline.variants) + [
+        name for sid in pipeline.order
+        for name in (sid, *(f"{sid}.{o}" for o in pipeline.stages[sid].spec.outputs[1:]))
+    ]
+    return [n for n in names if n.startswith(incomplete)]
+
+
 SET_HELP = ("Override a parameter: STAGE.PARAM=VALUE (VALUE read as YAML; nested STAGE.A.B=...; "
             "vars.NAME=...; sweep with STAGE.matrix.PARAM=[...]). Repeatable.")
 
@@ -66,7 +80,8 @@ def run(
     config: Annotated[Path, typer.Argument(help="Pipeline YAML file.")],
     force: Annotated[list[str] | None, typer.Option("--force", help="Rerun STAGE (and what depends on it) "
                                                     "even if cached; '--force' alone reruns every stage.")] = None,
-    until: Annotated[str | None, typer.Option("--until", help="Run only STAGE and what it depends on.")] = None,
+    until: Annotated[str | None, typer.Option("--until", help="Run only STAGE and what it depends on.",
+                                              autocompletion=complete_stage)] = None,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Print the plan: what runs, what hits the cache.")] = False,
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="Worker processes (0: one per core).")] = 1,
     executor: Annotated[str, typer.Option(help="Executor for per-item work.")] = "process",
@@ -169,7 +184,7 @@ def stages(
 @app.command()
 def show(
     config: Annotated[Path, typer.Argument(help="Pipeline YAML file.")],
-    stage: Annotated[str, typer.Argument(help="STAGE or STAGE.OUTPUT")],
+    stage: Annotated[str, typer.Argument(help="STAGE or STAGE.OUTPUT", autocompletion=complete_stage)],
     rows: Annotated[int, typer.Option("--rows", "-n", help="Rows to print.")] = 10,
     output: Annotated[Path | None, typer.Option("--output", "-o", help="Write the whole table (.parquet or .csv).")] = None,
     cache: Annotated[Path | None, typer.Option(help="Cache folder (overrides the config).")] = None,
@@ -324,7 +339,8 @@ def cache_clear(
 @app.command("export")
 def export_cmd(
     config: Annotated[Path, typer.Argument(help="Pipeline YAML file.")],
-    stage: Annotated[str, typer.Argument(help="STAGE or STAGE.OUTPUT (a model table).")],
+    stage: Annotated[str, typer.Argument(help="STAGE or STAGE.OUTPUT (a model table).",
+                                         autocompletion=complete_stage)],
     format: Annotated[str, typer.Option("--format", "-f", help="python | json | latex | c (or a plugin's).")],
     output: Annotated[Path | None, typer.Option("--output", "-o", help="File to write (default: stdout).")] = None,
     cache: Annotated[Path | None, typer.Option(help="Cache folder (overrides the config).")] = None,

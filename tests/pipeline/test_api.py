@@ -119,3 +119,15 @@ def test_show_json(pm, write_config, monkeypatch):
     assert shown["rows"] == 5 and shown["meta"] == {"factor": 2.0}
     assert shown["head"] == [{"i": 0, "x": 0.0}, {"i": 1, "x": 2.0}]
     assert shown["schema"] == {"i": "Int64", "x": "Float64"}
+
+
+def test_shell_completion_is_on_and_completes_stage_ids(pm, write_config, monkeypatch):
+    import typer
+
+    monkeypatch.setattr(cli, "get_plugin_manager", lambda: pm)
+    assert "--install-completion" in CliRunner().invoke(cli.app, ["--help"]).stdout
+    ctx = typer.Context(typer.main.get_command(cli.app), info_name="pipe")
+    ctx.params["config"] = str(write_config(DAG))
+    assert cli.complete_stage(ctx, "sc") == ["scaled", "scaled[factor=1]", "scaled[factor=2]"]
+    ctx.params["config"] = "missing.yaml"
+    assert cli.complete_stage(ctx, "") == []
