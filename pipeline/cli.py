@@ -124,9 +124,9 @@ def run(
 def _print_expansion(pipeline) -> None:
     """One line per swept stage (and the stages that expanded with it) and the overrides applied."""
     for base, ids in pipeline.variants.items():
-        out.print(f"matrix: {base} -> {len(ids)} stages", highlight=False)
+        out.print(f"matrix: {base} -> {len(ids)} stages", highlight=False, markup=False)
     for text in pipeline.overrides:
-        out.print(f"override: {text}", highlight=False)
+        out.print(f"override: {text}", highlight=False, markup=False)
 
 
 def _print_summary(summary: dict[str, Any]) -> None:

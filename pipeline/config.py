@@ -470,7 +470,7 @@ def _build_pipeline(doc: Any, c: _Collector, path: Path, base_dir: Path, pm: Plu
         _bind_inputs(node, raw, ipath, nodes, known_ids, c)
 
     for sid, node in nodes.items():
-        if node.spec.references is not None:
+        if node.spec.references is not None and not c.problems:  # not on top of a broken input
             _check_references(node, raw_inputs[sid][1][:-1] + ("with",), c)
 
     # pass 3: the graph must be acyclic
@@ -520,8 +520,9 @@ def _check_references(node: StageNode, wpath: tuple, c: _Collector) -> None:
         several = [r.stage for r in bound].count(ref) > 1
         why = "several of its outputs are inputs; name one as 'stage.output'" if several else \
             f"not among the stage's inputs{_hint(ref, names)}"
+        shown = ", ".join(names[:8]) + (f", ... ({len(names)} in all)" if len(names) > 8 else "")
         c.add(f"parameter {'.'.join(map(str, loc))!r} refers to table {ref!r}: {why}; inputs: "
-              f"{', '.join(names) or 'none'}", wpath + tuple(loc), node.id)
+              f"{shown or 'none'}", wpath + tuple(loc), node.id)
 
 
 def _bind_inputs(node: StageNode, raw: Any, ipath: tuple, nodes: dict[str, StageNode], known_ids: list[str],

@@ -75,6 +75,15 @@ def parse_overrides(items: Mapping[str, Any] | Iterable[str] | None) -> tuple[li
     return found, problems
 
 
+def _drop(mapping: Any, keys: tuple[str, ...]) -> None:
+    for key in keys[:-1]:
+        if not isinstance(mapping, dict):
+            return
+        mapping = mapping.get(key)
+    if isinstance(mapping, dict):
+        mapping.pop(keys[-1], None)
+
+
 def apply_overrides(doc: dict, overrides: list[Override]) -> tuple[dict[tuple, str], list[Problem]]:
     """Write the overrides into ``doc`` (in place).
 
@@ -106,6 +115,7 @@ def apply_overrides(doc: dict, overrides: list[Override]) -> tuple[dict[tuple, s
         stage = stages[index]
         if rest[0] == "matrix" and len(rest) > 1:
             target, keys, base = "matrix", (".".join(rest[1:]),), ("stages", index, "matrix")
+            _drop(stage.get("with"), rest[1:])  # a sweep from the command line replaces the file's value
         else:
             target, keys, base = "with", rest, ("stages", index, "with")
         if stage.get(target) is None:

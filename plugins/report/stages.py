@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 from typing import Any, Literal
@@ -54,6 +55,9 @@ class ReportParams(Params):
     max_rows: int = Field(30, ge=1, description="Rows printed per table.")
 
 
+_VARIANT = re.compile(r"\[[^\]]*\]")
+
+
 def table_references(params: ReportParams) -> list[tuple[str, tuple]]:
     """Every input table the parameters name, with its place in them: checked when the config loads."""
     refs: list[tuple[str, tuple]] = []
@@ -84,6 +88,11 @@ def _equations(table: Table) -> list[str]:
 
 def report(inputs: dict[str, Any], params: ReportParams, ctx) -> dict[str, Table]:
     tables = {t.source: t for t in inputs["tables"]}
+    # downstream of a sweep (matrix:) the report runs once per variant and its inputs come from
+    # variant stages, 'controller[criterion=aic].model': the config's names are the stage ids in the file
+    bases = [_VARIANT.sub("", name, count=1) for name in tables]
+    tables.update({b: t for b, t in zip(bases, list(tables.values()), strict=True)
+                   if b not in tables and bases.count(b) == 1})
     out_dir = Path(ctx.files_dir)
     files: list[str] = []
     lines = [f"# {params.title}", ""]

@@ -92,3 +92,15 @@ def test_matrix_from_the_command_line(invoke, write_config):
     assert result.exit_code == 0, result.output
     assert "scaled[factor=2]" in result.output and "matrix: scaled -> 3 stages" in result.output
     assert "override: scaled.matrix.factor=[1, 2, 3]" in result.output
+
+
+def test_a_command_line_sweep_replaces_the_files_value_and_keeps_its_cache_key(pm, write_config):
+    from pipeline.runner import Runner
+
+    path = write_config(CHAIN)
+    plain = {p.stage_id: p.key for p in Runner(load_pipeline(path, pm), pm).plan()}
+    swept = load_pipeline(path, pm, overrides=["vars.count=5", "nums.matrix.n=[4, 5]"])
+    keys = {p.stage_id: p.key for p in Runner(swept, pm).plan()}
+    assert swept.variants["nums"] == ["nums[n=4]", "nums[n=5]"]
+    assert keys["nums[n=4]"] == plain["nums"]  # a variant's key depends on its params, not its id
+    assert keys["scaled[n=4]"] == plain["scaled"]
