@@ -130,6 +130,18 @@ class Run:
         """The polars DataFrame of ``stage`` (its first output) or ``stage.output``."""
         return self.output(ref).df
 
+    def tables(self, ref: str) -> dict[str, pl.DataFrame]:
+        """Every variant's DataFrame of a swept stage (``model`` or ``model.path``), by variant id.
+
+        For a stage that is not swept, the one table under its own id.
+        """
+        sid, output = split_ref(ref)
+        ids = self.pipeline.resolve(sid)
+        if not ids:
+            resolve_output(self.pipeline, ref)  # raises the "no stage" error with its hint
+        suffix = f".{output}" if output else ""
+        return {vid: self.table(vid + suffix) for vid in ids}
+
     def meta(self, ref: str) -> dict[str, Any]:
         """The metadata of an output (a model's output name, lags, stopping rule, ...)."""
         return dict(self.output(ref).meta)

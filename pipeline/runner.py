@@ -292,6 +292,7 @@ class Runner:
             "id": p.stage_id,
             "type": p.stage_type,
             "status": "hit" if cached else "run",
+            **({"variant": dict(node.variant)} if node.variant else {}),
             "seconds": round(time.perf_counter() - t0, 3),
             "key": p.key,
             "outputs": {

@@ -61,6 +61,9 @@ def test_variants_run_cache_separately_and_carry_their_values(pm, write_config):
     assert status["scaled[n=2,factor=20]"] == "run" and status["sum"] == "run"
     with pytest.raises(ConfigError, match="swept by a matrix; name one variant: nums"):
         run.table("nums")
+    assert {k: v.height for k, v in run.tables("nums").items()} == {"nums[n=2]": 2, "nums[n=3]": 3}
+    assert list(run.tables("sum.out")) == ["sum"]
+    assert run.summary["stages"][2]["variant"] == {"n": 2, "factor": 1}
 
 
 def test_a_stage_reached_twice_from_one_sweep_is_matched_not_crossed(pm, write_config):
