@@ -100,7 +100,7 @@ class Pipeline:
     plugins: list[str] = field(default_factory=list)
     description: str = ""
     variants: dict[str, list[str]] = field(default_factory=dict)  # swept stage id -> its variants' ids
-    overrides: list[str] = field(default_factory=list)  # the ``--set`` overrides applied, as given
+    overrides: dict[str, Any] = field(default_factory=dict)  # the ``--set`` overrides applied: key -> value
 
     def resolve(self, stage_id: str) -> list[str]:
         """The stage ids a name stands for: itself, or every variant of a swept stage; [] if unknown."""
@@ -500,7 +500,7 @@ def _build_pipeline(doc: Any, c: _Collector, path: Path, base_dir: Path, pm: Plu
     output = Path(doc["output"]) if isinstance(doc.get("output"), str) else Path("datasets/runs") / name
     output = output if output.is_absolute() else root / output
     return Pipeline(name, path, cache, output, nodes, order, loaded, str(doc.get("description") or ""),
-                    variants, [o.text for o in parsed])
+                    variants, {".".join(o.keys): o.value for o in parsed})
 
 
 def _check_references(node: StageNode, wpath: tuple, c: _Collector) -> None:

@@ -22,11 +22,11 @@ def test_readme_notebook_example_runs(tmp_path, monkeypatch, capsys):
     scope: dict = {}
     exec(compile(block.group(1), "README.md", "exec"), scope)
     run = scope["run"]
-    assert run.ok and run.summary["overrides"] == ["smooth_d.window=8"]
+    assert run.ok and run.summary["overrides"] == {"smooth_d.window": 8}
     assert run.pipeline.stages["smooth_d"].params.window == 8
     assert scope["logs"] and all(p.suffix == ".mcap" and p.is_file() for p in scope["logs"])
     assert "d_smooth" in scope["smoothed"].columns
-    assert "smooth_d.window=8" in capsys.readouterr().out
+    assert "{'smooth_d.window': 8}" in capsys.readouterr().out
 
 
 def test_design_md_lists_the_public_api():

@@ -41,7 +41,7 @@ def test_run_a_dict_and_read_tables_meta_files(pm, tmp_path):
 def test_overrides_until_force(pm, tmp_path):
     run = pipeline.run(DOC, pm=pm, cache=tmp_path / "cache", set=["scaled.factor=2"], until="scaled")
     assert run.stages == ["nums", "scaled"]
-    assert run.summary["overrides"] == ["scaled.factor=2"]
+    assert run.summary["overrides"] == {"scaled.factor": 2}
     with pytest.raises(pipeline.PipeError, match="stage 'sum' was not part of this run"):
         run.table("sum")
     again = pipeline.run(DOC, pm=pm, cache=tmp_path / "cache", set={"scaled.factor": 2}, until="scaled",

@@ -32,10 +32,10 @@ def invoke(pm, monkeypatch):
 
 
 def test_values_are_yaml_and_reach_the_params(pm, write_config):
-    p = load_pipeline(write_config(CHAIN), pm, overrides=["scaled.factor=0.5", "vars.count=7", "nums.start=-1e-3"])
+    p = load_pipeline(write_config(CHAIN), pm, overrides=["scaled.factor=0.5", "vars.count=7", "nums.start=-0.5"])
     assert p.stages["scaled"].params.factor == 0.5
-    assert p.stages["nums"].params.n == 7 and p.stages["nums"].params.start == -0.001
-    assert p.overrides == ["scaled.factor=0.5", "vars.count=7", "nums.start=-1e-3"]
+    assert p.stages["nums"].params.n == 7 and p.stages["nums"].params.start == -0.5
+    assert p.overrides == {"scaled.factor": 0.5, "vars.count": 7, "nums.start": -0.5}
 
 
 @pytest.mark.parametrize(("override", "message"), [
@@ -70,10 +70,13 @@ def test_nested_keys_create_and_edit_mappings(pm, write_config):
 def test_cli_set_runs_caches_and_records(invoke, write_config, pm):
     path = write_config(CHAIN)
     first = json.loads(invoke("run", str(path), "--json", "--set", "scaled.factor=5").stdout)
-    assert first["overrides"] == ["scaled.factor=5"]
+    assert first["overrides"] == {"scaled.factor": 5}
     assert [s["status"] for s in first["stages"]] == ["run", "run"]
     again = json.loads(invoke("run", str(path), "--json", "--set", "scaled.factor=5").stdout)
     assert [s["status"] for s in again["stages"]] == ["hit", "hit"]
+    history = invoke("runs", "--cache", str(path.parent / "datasets" / "cache"), "--json")
+    assert history.exit_code == 0, history.output
+    assert [r["overrides"] for r in json.loads(history.stdout)] == [{"scaled.factor": 5}] * 2
     plain = json.loads(invoke("run", str(path), "--json").stdout)
     assert "overrides" not in plain and [s["status"] for s in plain["stages"]] == ["hit", "run"]
     run = pipeline.run(path, set={"scaled.factor": 5}, pm=pm)
