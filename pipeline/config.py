@@ -361,6 +361,76 @@ def pipeline_from_dict(doc: Mapping[str, Any], pm: PluginManager, *, base_dir: s
     return _build_pipeline(doc, _Collector("<dict>", {}, {}), Path("<dict>"), base, pm, cache_dir, overrides)
 
 
+def _read_stages(raw_stages: list, registry: Mapping[str, StageSpec], variables: Mapping[str, Any],
+                 c: _Collector) -> tuple[dict[str, StageNode], dict[str, list[tuple[dict, Params]]],
+                                         dict[str, tuple[Any, tuple]]]:
+    """Pass 1: ids, types and params of every stage; (nodes, matrix sweeps, raw inputs by stage id)."""
+    nodes: dict[str, StageNode] = {}
+    sweeps: dict[str, list[tuple[dict, Params]]] = {}
+    raw_inputs: dict[str, tuple[Any, tuple]] = {}
+    for i, raw in enumerate(raw_stages):
+        spath = ("stages", i)
+        if not isinstance(raw, dict):
+            c.add(f"a stage must be a mapping with 'id' and 'uses', got {_type_name(raw)}", spath)
+            continue
+        sid = raw.get("id")
+        label = sid if isinstance(sid, str) else f"#{i + 1}"
+        for key in raw:
+            if key not in STAGE_KEYS:
+                c.add(f"unknown stage key {key!r}{_hint(key, STAGE_KEYS)}; allowed: {', '.join(STAGE_KEYS)}",
+                      spath + (key,), label, key=True)
+        if not isinstance(sid, str) or not ID_RE.match(sid):
+            c.add(f"stage 'id' is required and must be a name like 'v_model' (letters, digits, _ and -), "
+                  f"got {sid!r}", spath + ("id",) if "id" in raw else spath, label)
+            continue
+        if sid in nodes or sid in raw_inputs:
+            c.add(f"duplicate stage id {sid!r}", spath + ("id",), sid)
+            continue
+        uses = raw.get("uses")
+        spec = registry.get(uses) if isinstance(uses, str) else None
+        if spec is None:
+            if not isinstance(uses, str):
+                c.add("stage 'uses' is required: a registered stage type such as 'ingest.mcap'",
+                      spath + ("uses",) if "uses" in raw else spath, sid)
+            else:
+                c.add(f"unknown stage type {uses!r}{_hint(uses, sorted(registry))}; "
+                      f"'pipe stages' lists the registered types", spath + ("uses",), sid)
+            raw_inputs[sid] = (raw.get("inputs"), spath + ("inputs",))
+            continue
+        with_ = raw.get("with") or {}
+        if not isinstance(with_, dict):
+            c.add(f"'with' must be a mapping of parameters, got {_type_name(with_)}", spath + ("with",), sid)
+            with_ = {}
+        params, sweep = _stage_params(spec, raw, with_, variables, spath, sid, c)
+        if sweep:
+            sweeps[sid] = sweep
+        line, column = c.marks.get(spath, (None, None))
+        description = raw.get("description") or ""
+        if params is not None:
+            nodes[sid] = StageNode(sid, uses, spec, params, {}, line, column, str(description))
+        raw_inputs[sid] = (raw.get("inputs"), spath + ("inputs",))
+    return nodes, sweeps, raw_inputs
+
+
+def _order(nodes: dict[str, StageNode], known_ids: list[str], c: _Collector) -> list[str]:
+    """Pass 3: a topological order (file order among ready stages); a cycle is a problem."""
+    order: list[str] = []
+    graph = {sid: [u for u in n.upstream if u in nodes] for sid, n in nodes.items()}
+    try:
+        ts = graphlib.TopologicalSorter(graph)
+        ts.prepare()
+        position = {sid: i for i, sid in enumerate(nodes)}
+        while ts.is_active():
+            ready = sorted(ts.get_ready(), key=position.__getitem__)
+            order.extend(ready)
+            ts.done(*ready)
+    except graphlib.CycleError as exc:
+        cycle = exc.args[1]
+        first = cycle[0]
+        c.add("inputs form a cycle: " + " -> ".join(cycle), ("stages", known_ids.index(first), "inputs"), first)
+    return order
+
+
 def _build_pipeline(doc: Any, c: _Collector, path: Path, base_dir: Path, pm: PluginManager,
                     cache_dir: str | Path | None, overrides: Mapping[str, Any] | list[str] | None) -> Pipeline:
     if not isinstance(doc, dict):
@@ -417,51 +487,7 @@ def _build_pipeline(doc: Any, c: _Collector, path: Path, base_dir: Path, pm: Plu
     elif not raw_stages:
         c.add("'stages' is empty: a pipeline needs at least one stage", ("stages",))
 
-    # pass 1: ids, types, params
-    nodes: dict[str, StageNode] = {}
-    sweeps: dict[str, list[tuple[dict, Params]]] = {}
-    raw_inputs: dict[str, tuple[Any, tuple]] = {}
-    for i, raw in enumerate(raw_stages):
-        spath = ("stages", i)
-        if not isinstance(raw, dict):
-            c.add(f"a stage must be a mapping with 'id' and 'uses', got {_type_name(raw)}", spath)
-            continue
-        sid = raw.get("id")
-        label = sid if isinstance(sid, str) else f"#{i + 1}"
-        for key in raw:
-            if key not in STAGE_KEYS:
-                c.add(f"unknown stage key {key!r}{_hint(key, STAGE_KEYS)}; allowed: {', '.join(STAGE_KEYS)}",
-                      spath + (key,), label, key=True)
-        if not isinstance(sid, str) or not ID_RE.match(sid):
-            c.add(f"stage 'id' is required and must be a name like 'v_model' (letters, digits, _ and -), "
-                  f"got {sid!r}", spath + ("id",) if "id" in raw else spath, label)
-            continue
-        if sid in nodes or sid in raw_inputs:
-            c.add(f"duplicate stage id {sid!r}", spath + ("id",), sid)
-            continue
-        uses = raw.get("uses")
-        spec = registry.get(uses) if isinstance(uses, str) else None
-        if spec is None:
-            if not isinstance(uses, str):
-                c.add("stage 'uses' is required: a registered stage type such as 'ingest.mcap'",
-                      spath + ("uses",) if "uses" in raw else spath, sid)
-            else:
-                c.add(f"unknown stage type {uses!r}{_hint(uses, sorted(registry))}; "
-                      f"'pipe stages' lists the registered types", spath + ("uses",), sid)
-            raw_inputs[sid] = (raw.get("inputs"), spath + ("inputs",))
-            continue
-        with_ = raw.get("with") or {}
-        if not isinstance(with_, dict):
-            c.add(f"'with' must be a mapping of parameters, got {_type_name(with_)}", spath + ("with",), sid)
-            with_ = {}
-        params, sweep = _stage_params(spec, raw, with_, variables, spath, sid, c)
-        if sweep:
-            sweeps[sid] = sweep
-        line, column = c.marks.get(spath, (None, None))
-        description = raw.get("description") or ""
-        if params is not None:
-            nodes[sid] = StageNode(sid, uses, spec, params, {}, line, column, str(description))
-        raw_inputs[sid] = (raw.get("inputs"), spath + ("inputs",))
+    nodes, sweeps, raw_inputs = _read_stages(raw_stages, registry, variables, c)  # pass 1
 
     # pass 2: bind inputs to declared input names
     known_ids = list(raw_inputs)
@@ -473,21 +499,7 @@ def _build_pipeline(doc: Any, c: _Collector, path: Path, base_dir: Path, pm: Plu
         if node.spec.references is not None and not c.problems:  # not on top of a broken input
             _check_references(node, raw_inputs[sid][1][:-1] + ("with",), c)
 
-    # pass 3: the graph must be acyclic
-    order: list[str] = []
-    graph = {sid: [u for u in n.upstream if u in nodes] for sid, n in nodes.items()}
-    try:
-        ts = graphlib.TopologicalSorter(graph)
-        ts.prepare()
-        position = {sid: i for i, sid in enumerate(nodes)}
-        while ts.is_active():
-            ready = sorted(ts.get_ready(), key=position.__getitem__)
-            order.extend(ready)
-            ts.done(*ready)
-    except graphlib.CycleError as exc:
-        cycle = exc.args[1]
-        first = cycle[0]
-        c.add("inputs form a cycle: " + " -> ".join(cycle), ("stages", known_ids.index(first), "inputs"), first)
+    order = _order(nodes, known_ids, c)  # pass 3
 
     if c.problems:
         raise ConfigError(c.problems)
