@@ -1,4 +1,4 @@
-"""Stages of the narmax plugin: ``narmax.regressors``, ``narmax.ope``, ``narmax.validate``.
+"""Stages of the narmax plugin: ``narmax.regressors``, ``narmax.ope``, ``narmax.validate``, ``narmax.compare``.
 
 Thin adapters: typed parameters, the library's results as ``pipeline.Table``
 values, and library ``InputError`` s reported as ``DataError`` s. The method
@@ -16,9 +16,11 @@ from pydantic import Field, model_validator
 
 from pipeline import DataError, Params, StageContext, Table, data_errors
 from plugins.errors import InputError
+from plugins.narmax.compare import Candidate, Scores, compare
 from plugins.narmax.criteria import CRITERIA
+from plugins.narmax.export import FORMATS, export
 from plugins.narmax.frols import ALIAS_TOL
-from plugins.narmax.model import Model, models_from_table, models_to_frame
+from plugins.narmax.model import MODEL_KIND, Model, models_from_table, models_to_frame
 from plugins.narmax.ope import ALIAS_SCHEMA, PATH_SCHEMA, identify
 from plugins.narmax.regressors import MAX_CANDIDATES, CandidateSpec, build_regressors
 from plugins.narmax.validation import MODES, select_validation, validate
@@ -307,3 +309,53 @@ def _model_set(tables: list[Table] | Table) -> dict[str, Model]:
     if not models:
         raise DataError("no models to validate", source="models")
     return models
+
+
+def export_model_table(table: Table, format: str) -> str | None:
+    """A model table in an export format (``pipe export``); None for other tables and formats.
+
+    Only the process model is exported: rows with ``kind == "noise"`` (NARMAX
+    noise terms, which need the unobservable residuals) are left out.
+    """
+    if table.meta.get("kind") != MODEL_KIND or format not in FORMATS:
+        return None
+    df = table.df
+    if "kind" in df.columns:
+        df = df.filter(pl.col("kind") != "noise")
+    shared = {k: v for k, v in table.meta.items() if k not in ("kind", "outputs", "per_output")}
+    try:
+        return export(models_from_table(table.with_df(df)), format, shared)
+    except (InputError, ValueError) as exc:
+        raise DataError(f"cannot export the model as {format}: {exc}", source=table.source or "model table") from None
+
+
+class CompareParams(Params):
+    """Parameters of ``narmax.compare``."""
+
+    sort_by: list[str] = Field(
+        default_factory=list,
+        description="Columns to sort the rows by, e.g. [output, free_run.rmse] (empty: input order).",
+    )
+    descending: bool = Field(False, description="Sort in descending order (e.g. for r2).")
+
+
+def run_compare(inputs: dict[str, Any], params: CompareParams, ctx: StageContext) -> Table:
+    """Compare model tables (typically the variants of a sweep) and their validation metrics."""
+    candidates = []
+    for i, table in enumerate(inputs["models"]):
+        label = table.source or f"models[{i}]"
+        if table.meta.get("kind") != MODEL_KIND:
+            raise DataError(f"not a model table (kind {table.meta.get('kind')!r})", source=label)
+        df = table.df.filter(pl.col("kind") != "noise") if "kind" in table.df.columns else table.df
+        candidates.append(Candidate(label, models_from_table(table.with_df(df)), dict(table.variant),
+                                    table.meta.get("criterion")))
+    scores = [Scores(t.source or f"metrics[{i}]", t.df, dict(t.variant))
+              for i, t in enumerate(inputs.get("metrics") or [])]
+    df = compare(candidates, scores)
+    unknown = [c for c in params.sort_by if c not in df.columns]
+    if unknown:
+        raise DataError(f"cannot sort by {', '.join(unknown)}; columns: {', '.join(df.columns)}", source="sort_by")
+    if params.sort_by:
+        df = df.sort(params.sort_by, descending=params.descending, nulls_last=True)
+    ctx.metric("models", len(candidates))
+    return Table(df, {"kind": "narmax.comparison"})
