@@ -14,6 +14,7 @@ import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote
 
 from jinja2 import Environment, PackageLoader, select_autoescape
 from starlette.applications import Starlette
@@ -66,7 +67,7 @@ def create_app(configs: Sequence[Path], allowed_hosts: Sequence[str] | None = No
     def index(request: Request) -> Response:
         pipes = ws.pipelines()
         if len(pipes) == 1 and not pipes[0]["error"]:
-            return RedirectResponse(f"/p/{pipes[0]['name']}", status_code=302)
+            return RedirectResponse(f"/p/{quote(pipes[0]['name'], safe='')}", status_code=302)
         return _page("index.html", title="pipelines", pipelines=pipes)
 
     def pipeline_page(request: Request) -> Response:

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+from urllib.parse import quote
 
 import polars as pl
 
@@ -85,7 +86,7 @@ def pipeline_view(ws: Workspace, name: str) -> dict[str, Any]:
     status = plan_status(ws, p)
     upstream = {sid: p.stages[sid].upstream for sid in p.order}
     svg = dag_svg(p.order, upstream, {s: p.stages[s].type for s in p.order},
-                  {s: v["status"] for s, v in status.items()}, {s: f"/p/{name}/stage/{s}" for s in p.order})
+                  {s: v["status"] for s, v in status.items()}, {s: f"/p/{quote(name, safe='')}/stage/{quote(s, safe='')}" for s in p.order})
     report = _report_stage(p, status)
     return {"pipeline": p, "status": status, "dag": svg, "runs": History(p.cache_dir).runs(p.name, limit=10),
             "report": report is not None}
@@ -101,7 +102,7 @@ def stage_view(ws: Workspace, name: str, sid: str) -> dict[str, Any]:
     view: dict[str, Any] = {
         "pipeline": p, "node": node, "key": st["key"], "status": st["status"],
         "params": node.params.model_dump(mode="json"),
-        "inputs": {n: [str(r) for r in b] if isinstance(b, list) else [str(b)] for n, b in node.inputs.items()},
+        "inputs": {n: [(r.stage, str(r)) for r in (b if isinstance(b, list) else [b])] for n, b in node.inputs.items()},
         "outputs": [], "manifest": None, "figures": [], "equations": [],
     }
     if not cache.has(st["key"]):

@@ -61,7 +61,7 @@ def test_dag_shows_every_stage_and_a_click_opens_its_page(server, browser, tmp_p
 def test_figures_load_and_runs_compare(server, browser):
     browser.get(server + "/p/uitest/stage/runs")
     img = browser.find_element(By.CSS_SELECTOR, "img.figure")
-    assert browser.execute_script("return arguments[0].complete && arguments[0].naturalWidth", img) > 100
+    assert _loaded_width(browser, img) > 100
     browser.get(server + "/p/uitest/runs")
     for box in browser.find_elements(By.CSS_SELECTOR, "input[name=run]"):
         box.click()
@@ -71,4 +71,12 @@ def test_figures_load_and_runs_compare(server, browser):
     browser.get(server + "/p/uitest/report")
     assert browser.find_element(By.TAG_NAME, "h1").text == "UI test report"
     report_img = browser.find_element(By.CSS_SELECTOR, ".report img")
-    assert browser.execute_script("return arguments[0].naturalWidth", report_img) > 100
+    assert _loaded_width(browser, report_img) > 100
+
+
+def _loaded_width(browser, img) -> int:
+    """The image's natural width once it has loaded (waits: a loaded machine serves slowly)."""
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    WebDriverWait(browser, 30).until(lambda b: b.execute_script("return arguments[0].complete", img))
+    return browser.execute_script("return arguments[0].naturalWidth", img)
