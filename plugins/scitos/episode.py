@@ -8,6 +8,16 @@ episode ends with success once the robot centre is ``pass_distance`` past the
 last door line, with a collision when the base touches a wall, with a timeout
 after ``max_time``, or as a miss when the robot crosses a door line outside
 the opening.
+
+A laser with its own rate (``LaserSpec.rate_hz``) publishes scans at
+``j / rate_hz`` from the start, each cast from the pose at its stamp (within
+a tick, :func:`plugins.scitos.robot.pose_within_tick`), while the controller
+keeps its period ``dt`` and reads the latest scan published at or before its
+tick (a stamp on the tick counts): a 40 Hz laser under a 4 Hz controller
+gives ten scans per command, a 2 Hz laser one fresh scan every other tick.
+All published scans go to the log (:class:`ScanStream`); the ticks stay one
+row per control tick. Without ``rate_hz`` the scan is taken at each tick,
+bit for bit as before.
 """
 
 from __future__ import annotations
@@ -19,7 +29,7 @@ import numpy as np
 from plugins.laser.door import ground_truth_features
 from plugins.scitos.controllers import ModelController
 from plugins.scitos.laser import LaserSpec, scan
-from plugins.scitos.robot import RobotSpec, clearance, limit_command, step
+from plugins.scitos.robot import RobotSpec, clearance, limit_command, pose_within_tick, step
 from plugins.scitos.world import World
 
 
@@ -34,6 +44,39 @@ class EpisodeSettings:
     # Gaussian sigma added to (v, omega) before the limits: a demonstrator's variability, the
     # excitation that makes the effect of actions identifiable from closed-loop data
     command_noise: tuple[float, float] = (0.0, 0.0)
+
+
+@dataclass
+class ScanStream:
+    """The scans of a laser publishing at its own rate: one entry per published scan."""
+
+    rate_hz: float
+    t_ns: list[int] = field(default_factory=list)  # stamp from the episode start (ns)
+    pose: list[tuple[float, float, float]] = field(default_factory=list)
+    ranges: list[np.ndarray] = field(default_factory=list)
+
+    def stamp_ns(self, j: int) -> int:
+        return round(j * 1e9 / self.rate_hz)
+
+    def publish(self, segments: np.ndarray, pose, laser: LaserSpec, rng, t_ns: int) -> None:
+        self.t_ns.append(t_ns)
+        self.pose.append(tuple(float(v) for v in pose))
+        self.ranges.append(scan(segments, pose, laser, rng))
+
+    def publish_tick(
+        self, segments, poses, vel, cmd, k: int, dt: float, laser, robot, rng
+    ) -> None:
+        """Publish the scans stamped in tick ``k``'s ``(k dt, (k + 1) dt]``, cast along its path."""
+        start_ns, end_ns = round(k * dt * 1e9), round((k + 1) * dt * 1e9)
+        j = len(self.t_ns)
+        while (ns := self.stamp_ns(j)) <= end_ns:
+            tau = min((ns - start_ns) / 1e9, dt)
+            self.publish(segments, pose_within_tick(poses, vel, cmd, dt, robot, tau), laser, rng, ns)
+            j += 1
+
+    @property
+    def t(self) -> np.ndarray:
+        return np.asarray(self.t_ns, dtype=np.int64) / 1e9
 
 
 @dataclass
@@ -57,6 +100,7 @@ class EpisodeLog:
         default_factory=list
     )  # lateral offset, + towards the right jamb (m)
     path: np.ndarray | None = None  # (n_sub, 3) pose at every sub-step, for plots
+    scans: ScanStream | None = None  # the published scans of a laser with its own rate
 
 
 def run_episode(
@@ -86,9 +130,13 @@ def run_episode(
     deviations: list[float] = []
     signed: list[float] = []
     outcome = "timeout"
+    stream = None if laser.rate_hz is None else ScanStream(laser.rate_hz)
+    if stream is not None:
+        stream.publish(world.segments, pose, laser, rng, 0)
     for k in range(n_max):
         t = k * settings.dt
-        ranges = scan(world.segments, pose, laser, rng)
+        # without a rate of its own the laser scans at the tick; else the latest scan counts
+        ranges = scan(world.segments, pose, laser, rng) if stream is None else stream.ranges[-1]
         c = controller.command(ranges, k)
         v, w = c.v, c.omega
         if settings.command_noise != (0.0, 0.0):
@@ -107,12 +155,18 @@ def run_episode(
         rows_ranges.append(ranges)
         if k == n_max - 1:
             break
+        vel_start = vel
         sub, vel = step(pose, vel, (v, w), settings.dt, robot, settings.substeps)
         path.extend(sub[1:])
         if clearance(world.segments, sub[1:, 0], sub[1:, 1]).min() < robot.radius:
             outcome = "collision"
             break
         pose = tuple(float(x) for x in sub[-1])
+        if stream is not None:
+            stream.publish_tick(
+                world.segments, sub, vel_start, (v, w), k, settings.dt,
+                laser, robot, rng,
+            )  # fmt: skip
         # door lines crossed during this tick, in order (lateral offset interpolated at the crossing)
         while next_door < len(doors):
             dd = doors[next_door]
@@ -155,4 +209,5 @@ def run_episode(
         deviations=deviations,
         signed=signed,
         path=np.asarray(path),
+        scans=stream,
     )

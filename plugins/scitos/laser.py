@@ -6,6 +6,11 @@ Geometry follows docs/conventions.md (REP 117): 682 beams, ``angle_increment
 without a return within ``range_max`` reads ``+inf``. The laser sits at the
 robot centre (``base_link -> laser`` is a pure height offset), so its bearings
 are the robot's.
+
+Any other scanner is a :class:`LaserSpec` too: :meth:`LaserSpec.from_fov`
+builds one from a beam count and field of view (1,081 beams over 270 degrees,
+720 over 360 degrees, ...), and ``rate_hz`` says how often it publishes
+(see ``plugins/scitos/episode.py`` for how the controller reads it).
 """
 
 from __future__ import annotations
@@ -27,6 +32,24 @@ class LaserSpec:
     range_min: float = 0.02
     range_max: float = 4.0
     noise: float = 0.01  # Gaussian range noise sigma (m)
+    # scans per second; None: one scan per control tick, taken at the tick (the paper's logs)
+    rate_hz: float | None = None
+
+    @classmethod
+    def from_fov(cls, beams: int, fov_deg: float, **kwargs: float | None) -> LaserSpec:
+        """A scanner of ``beams`` beams spread evenly over ``fov_deg`` degrees, centred ahead.
+
+        Below 360 degrees the first and last beams are ``fov_deg`` apart
+        (``increment = fov / (beams - 1)``, REP 117's ``angle_max - angle_min``);
+        a full circle has no repeated beam (``increment = 360 / beams``: beam 0
+        and the last beam half an increment either side of straight behind). The increment is rounded to float32 as a LaserScan
+        carries it. The Hokuyo default is ``from_fov(682, 681 * 360 / 1024)``.
+        """
+        if beams < 2 or not 0 < fov_deg <= 360:
+            raise ValueError(f"need beams >= 2 and 0 < fov_deg <= 360. Got {beams}, {fov_deg}")
+        gaps = beams if fov_deg == 360 else beams - 1
+        increment = float(np.float32(np.radians(fov_deg) / gaps))
+        return cls(n_beams=beams, angle_increment=increment, **kwargs)
 
     @property
     def angle_min(self) -> float:

@@ -1,9 +1,12 @@
 """Write an episode as a ROS 2 MCAP file (topics of docs/conventions.md).
 
-Per scan: ``/scan`` (LaserScan, frame ``laser``), ``/cmd_vel`` (the command
-in force from that scan on), ``/ground_truth/pose`` (PoseStamped in
-``map``) and ``/tf`` (``map -> base_link``); once at the start ``/tf_static``
-(``base_link -> laser``). Time stamps are simulated time from a fixed
+Per scan: ``/scan`` (LaserScan, frame ``laser``), ``/ground_truth/pose``
+(PoseStamped in ``map``) and ``/tf`` (``map -> base_link``); per control
+tick ``/cmd_vel`` (the command in force from that tick on); once at the
+start ``/tf_static`` (``base_link -> laser``). Without a laser rate of its
+own there is one scan per tick, stamped like its command; a laser with
+``rate_hz`` logs every scan it published (``log.scans``), ``scan_time``
+``1 / rate_hz``. Time stamps are simulated time from a fixed
 epoch, and the writer is chunked and indexed with a summary section, so the
 same episode always gives the same bytes and the file opens in Foxglove.
 
@@ -21,6 +24,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
 from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType
 from mcap.writer import Writer as McapWriter
@@ -55,6 +59,15 @@ def _tick_ns(log: EpisodeLog) -> list[int]:
     return [EPOCH_NS + round(t * 1e9) for t in log.t.tolist()]
 
 
+def _scan_timeline(log: EpisodeLog) -> tuple[list[int], list[list[float]], np.ndarray]:
+    """Stamps (ns), poses and float32 ranges of every scan the laser published."""
+    if log.scans is None:  # one scan per tick, the one the controller read
+        return _tick_ns(log), log.pose.tolist(), log.ranges.astype("<f4")
+    stream = log.scans
+    ranges = np.stack(stream.ranges).astype("<f4")  # (m, n_beams)
+    return [EPOCH_NS + ns for ns in stream.t_ns], [list(p) for p in stream.pose], ranges
+
+
 def _metadata(log: EpisodeLog, episode: int) -> dict[str, str]:
     return {"episode": str(episode), "outcome": log.outcome, "simulator": "narmax-pipe scitos"}
 
@@ -83,11 +96,17 @@ def write_episode_mcap(
         laser.angle_max,
         laser.angle_increment,
         0.0,  # time_increment
-        dt,  # scan_time
+        dt if log.scans is None else 1.0 / log.scans.rate_hz,  # scan_time
         laser.range_min,
         laser.range_max,
     )
-    ranges32 = log.ranges.astype("<f4")  # (n, n_beams): exactly the float32 values driven on
+    scan_ns, scan_pose, ranges32 = _scan_timeline(log)
+    events = sorted(  # (ns, order at equal stamps, topic, row): tf, pose, scan, then the command
+        [(ns, order, topic, j) for j, ns in enumerate(scan_ns)
+         for order, topic in enumerate(("/tf", "/ground_truth/pose", "/scan"))]
+        + [(ns, 3, "/cmd_vel", k) for k, ns in enumerate(_tick_ns(log))]
+    )  # fmt: skip
+    cmds = log.cmd.tolist()
     with path.open("wb") as fh:
         writer = McapWriter(fh, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
         writer.start(profile=Profile.ROS2, library=LIBRARY)
@@ -113,22 +132,22 @@ def write_episode_mcap(
             ]
         )
         add(channel["/tf_static"], log_time=t0, publish_time=t0, sequence=0, data=static)
-        ch_tf, ch_pose = channel["/tf"], channel["/ground_truth/pose"]
-        ch_scan, ch_cmd = channel["/scan"], channel["/cmd_vel"]
-        for k, (ns, (x, y, theta), (v, w)) in enumerate(
-            zip(_tick_ns(log), log.pose.tolist(), log.cmd.tolist(), strict=True)
-        ):
+        for ns, _, topic, k in events:
             sec, nanosec = divmod(ns, 1_000_000_000)
-            q = _yaw_quaternion(theta)
-            position = (x, y, 0.0)
-            tf = cdr.tf_message([(sec, nanosec, "map", "base_link", position, q)])
-            add(ch_tf, log_time=ns, publish_time=ns, sequence=k, data=tf)
-            pose = cdr.pose_stamped(sec, nanosec, "map", position, q)
-            add(ch_pose, log_time=ns, publish_time=ns, sequence=k, data=pose)
-            scan = cdr.laser_scan(sec, nanosec, "laser", geometry, ranges32[k].tobytes())
-            add(ch_scan, log_time=ns, publish_time=ns, sequence=k, data=scan)
-            cmd = cdr.twist((v, 0.0, 0.0), (0.0, 0.0, w))
-            add(ch_cmd, log_time=ns, publish_time=ns, sequence=k, data=cmd)
+            if topic == "/cmd_vel":
+                v, w = cmds[k]
+                data = cdr.twist((v, 0.0, 0.0), (0.0, 0.0, w))
+            elif topic == "/scan":
+                data = cdr.laser_scan(sec, nanosec, "laser", geometry, ranges32[k].tobytes())
+            else:
+                x, y, theta = scan_pose[k]
+                q, position = _yaw_quaternion(theta), (x, y, 0.0)
+                data = (
+                    cdr.tf_message([(sec, nanosec, "map", "base_link", position, q)])
+                    if topic == "/tf"
+                    else cdr.pose_stamped(sec, nanosec, "map", position, q)
+                )
+            add(channel[topic], log_time=ns, publish_time=ns, sequence=k, data=data)
         writer.add_metadata("episode", _metadata(log, episode))
         writer.finish()
     return path

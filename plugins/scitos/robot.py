@@ -105,6 +105,37 @@ def step(
     return np.array(out), (v, w)
 
 
+def pose_within_tick(
+    poses: np.ndarray,
+    vel: tuple[float, float],
+    cmd: tuple[float, float],
+    dt: float,
+    spec: RobotSpec,
+    tau: float,
+) -> tuple[float, float, float]:
+    """The pose ``tau`` seconds (``0 <= tau <= dt``) into a tick that :func:`step` simulated.
+
+    ``poses`` is what :func:`step` returned for the tick (its sub-step
+    poses), ``vel`` the velocities at the tick's start and ``cmd`` its
+    command: the velocity ramp is replayed to the sub-step holding ``tau``,
+    and the pose follows that sub-step's exact arc for the remaining time.
+    A laser publishing between control ticks is cast from these poses.
+    """
+    substeps = poses.shape[0] - 1
+    h = dt / substeps
+    i = min(int(tau // h), substeps)
+    if i == substeps:
+        x, y, th = poses[-1]
+        return float(x), float(y), float(th)
+    dv_max, dw_max = spec.accel_max * h, spec.alpha_max * h
+    v, w = vel
+    for _ in range(i + 1):  # the velocities of sub-step i, as step() computed them
+        v += min(max(cmd[0] - v, -dv_max), dv_max)
+        w += min(max(cmd[1] - w, -dw_max), dw_max)
+    x, y, th = arc(*poses[i], v, w, tau - i * h)
+    return float(x), float(y), float(th)
+
+
 def clearance(segments: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Distance from points to the nearest wall segment.
 

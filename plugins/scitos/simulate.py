@@ -160,6 +160,7 @@ def simulate_episode(job: EpisodeJob) -> EpisodeResult:
     if job.mcap_path is not None:
         write_episode_mcap(Path(job.mcap_path), log, job.laser, job.settings.dt, job.episode)
     log.ranges = np.empty((0, 0))  # the scans live in the MCAP file; do not ship them back
+    log.scans = None
     return EpisodeResult(job.episode, log, job.mcap_path)
 
 

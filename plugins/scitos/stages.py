@@ -24,6 +24,67 @@ from plugins.scitos.simulate import (
 )
 from plugins.scitos.world import ScenarioError, load_world, scenario_path
 
+HOKUYO_FOV_DEG = 681 * 360 / 1024  # the URG-04LX: 682 beams 360/1024 degrees apart
+
+
+class LaserParams(Params):
+    """The simulated scanner (defaults: the paper's Hokuyo URG-04LX)."""
+
+    beams: int = Field(682, ge=2, le=100_000, description="Number of beams.")
+    fov_deg: float = Field(
+        HOKUYO_FOV_DEG,
+        gt=0,
+        le=360,
+        description="Field of view (degrees), centred ahead: first to last beam below 360 "
+        "(increment fov / (beams - 1)); 360 is a full circle without a repeated beam "
+        "(increment 360 / beams). Default: the Hokuyo's 681 x 360/1024.",
+    )
+    range_min: float = Field(0.02, ge=0, description="Minimum range (m).")
+    range_max: float = Field(4.0, gt=0, description="Maximum range (m); farther reads +inf.")
+    noise: float = Field(0.01, ge=0, description="Gaussian range noise sigma (m).")
+    rate_hz: float | None = Field(
+        None,
+        gt=0,
+        le=1000,
+        description="Scans per second, from t = 0; the controller keeps its period dt and reads "
+        "the latest scan at or before each tick, and the log holds every scan. None: one scan "
+        "per control tick (the paper's 4 Hz logs).",
+    )
+
+    @model_validator(mode="after")
+    def _ranges_ordered(self) -> LaserParams:
+        if self.range_min >= self.range_max:
+            raise ValueError(
+                f"range_min must be < range_max. Got {self.range_min} >= {self.range_max}"
+            )
+        return self
+
+    def spec(self) -> LaserSpec:
+        return LaserSpec.from_fov(
+            self.beams,
+            self.fov_deg,
+            range_min=self.range_min,
+            range_max=self.range_max,
+            noise=self.noise,
+            rate_hz=self.rate_hz,
+        )
+
+
+class RobotParams(Params):
+    """The simulated base (defaults: the Scitos G5); a disc with unicycle kinematics."""
+
+    radius: float = Field(0.30, gt=0, description="Radius of the base (m), for collisions.")
+    v_max: float = Field(0.6, gt=0, description="Linear velocity limit (m/s).")
+    v_min: float = Field(
+        0.0, le=0, description="Lowest linear velocity (m/s); 0: the robot never reverses."
+    )
+    omega_max: float = Field(1.5, gt=0, description="Angular velocity limit (rad/s).")
+    accel_max: float = Field(1.0, gt=0, description="Linear acceleration limit (m/s^2).")
+    alpha_max: float = Field(3.0, gt=0, description="Angular acceleration limit (rad/s^2).")
+
+    def spec(self) -> RobotSpec:
+        return RobotSpec(**self.model_dump())
+
 
 class SimulateParams(Params):
     scenario: str = Field(
@@ -47,7 +108,14 @@ class SimulateParams(Params):
         description="Raise v to this value (m/s) when the model's v falls below it, "
         "so a controller with v = 0 at the door centre passes the door (the paper uses 0.1).",
     )
-    noise: float = Field(0.01, ge=0, description="Gaussian range noise sigma (m).")
+    laser: LaserParams = Field(
+        default_factory=LaserParams,
+        description="The scanner: beams, fov_deg, range_min, range_max, noise, rate_hz.",
+    )
+    robot: RobotParams = Field(
+        default_factory=RobotParams,
+        description="The base: radius, v_max, v_min, omega_max, accel_max, alpha_max.",
+    )
     command_noise: tuple[Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]] = Field(
         (0.0, 0.0),
         description="Gaussian sigma added to the commanded (v m/s, omega rad/s) before the limits: a "
@@ -59,10 +127,6 @@ class SimulateParams(Params):
     pass_distance: float = Field(
         0.5, gt=0, description="Distance past the last door line that ends an episode (m)."
     )
-    v_max: float = Field(0.6, gt=0, description="Linear velocity limit (m/s).")
-    omega_max: float = Field(1.5, gt=0, description="Angular velocity limit (rad/s).")
-    accel_max: float = Field(1.0, gt=0, description="Linear acceleration limit (m/s^2).")
-    alpha_max: float = Field(3.0, gt=0, description="Angular acceleration limit (rad/s^2).")
     log: bool = Field(True, description="Write one MCAP file per episode.")
     plot: bool = Field(True, description="Draw the trajectory plot.")
 
@@ -107,13 +171,7 @@ def simulate(inputs: dict, params: SimulateParams, ctx) -> dict:
     if params.controller == "hardwired" and models:
         ctx.warn("controller is 'hardwired': the model tables on the `models` input are not used")
     world = load_world(params.scenario, params.door_width)
-    laser = LaserSpec(noise=params.noise)
-    robot = RobotSpec(
-        v_max=params.v_max,
-        omega_max=params.omega_max,
-        accel_max=params.accel_max,
-        alpha_max=params.alpha_max,
-    )
+    laser, robot = params.laser.spec(), params.robot.spec()
     settings = EpisodeSettings(
         dt=params.dt, max_time=params.max_time, pass_distance=params.pass_distance,
         command_noise=tuple(params.command_noise),
