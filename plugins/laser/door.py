@@ -200,13 +200,22 @@ def detect_doors(
     the next (missing) beam crosses the wall line. The wall line also gives
     the door normal, far more accurately than the two jamb points alone.
 
+    Everything works from the beam angles ``angle_min + i * angle_increment``,
+    so any beam count and field of view work (the thresholds are in metres,
+    ``fit_beams`` in beams). A clockwise scanner (``angle_increment < 0``,
+    e.g. a laser mounted upside down) is read in reverse, and the indexes
+    reported are its own. A full-circle scan (``beams * increment = 2 pi``)
+    has no border behind the robot: a door straddling the seam between its
+    last beam and beam 0 is found too, and then has ``id1 < id2``.
+
     Parameters
     ----------
     ranges : np.ndarray, shape (n_scans, n_beams) or (n_beams,)
         Ranges in metres, beam 0 the rightmost; ``inf``/NaN or values outside
         ``[range_min, range_max]`` are no-returns (REP 117).
     angle_min, angle_increment : float
-        Bearing of beam 0 and the spacing between beams (rad, ccw positive).
+        Bearing of beam 0 and the signed spacing between beams (rad, ccw
+        positive), as in the LaserScan.
     range_max : float
         Maximum range (m).
     jump : float
@@ -232,13 +241,73 @@ def detect_doors(
     r, single = as_scan_batch(ranges)
     if not (0 < min_width <= max_width):
         raise ValueError(f"need 0 < min_width <= max_width. Got {min_width}, {max_width}")
-    n, n_beams = r.shape
-    cos_a, sin_a = _beam_directions(float(angle_min), float(angle_increment), n_beams)
-    if single:
-        # the closed loop's path (one scan per tick): the same arithmetic with scalars
-        return _detect_one(
-            r[0], range_max, range_min, cos_a, sin_a, jump, min_width, max_width, fit_beams, beyond
-        )
+    n_beams = r.shape[1]
+    angle_min, angle_increment = float(angle_min), float(angle_increment)
+    flip = angle_increment < 0  # a clockwise scanner: beam 0 the leftmost
+    if flip:
+        r = r[:, ::-1]
+        angle_min, angle_increment = angle_min + (n_beams - 1) * angle_increment, -angle_increment
+    cos_a, sin_a = _beam_directions(angle_min, angle_increment, n_beams)
+    # the closed loop's path (one scan per tick) does the same arithmetic with scalars
+    detect = _detect_one if single else _detect_batch
+    args = (range_max, range_min, jump, min_width, max_width, fit_beams, beyond)
+    out = detect(r[0] if single else r, cos_a, sin_a, *args)
+    if _full_circle(angle_increment, n_beams):
+        out = _across_the_seam(out, r[0] if single else r, cos_a, sin_a, detect, args)
+    if flip:
+        for key in ("id1", "id2"):
+            out[key] = np.where(out[key] >= 0, n_beams - 1 - out[key], -1)[()]
+    return out
+
+
+def _full_circle(angle_increment: float, n_beams: int) -> bool:
+    """Whether the beams go all the way round, so the last beam neighbours beam 0."""
+    return abs(n_beams * angle_increment - 2.0 * np.pi) < 0.5 * angle_increment
+
+
+def _across_the_seam(
+    out: dict[str, np.ndarray],
+    r: np.ndarray,
+    cos_a: np.ndarray,
+    sin_a: np.ndarray,
+    detect,
+    args: tuple,
+) -> dict[str, np.ndarray]:
+    """A full-circle scan's doors that straddle the seam between its last beam and beam 0.
+
+    The scan is detected again with its beams rolled by half a turn (the
+    same beam directions, rolled, so a beam's point is the same bits); a
+    door found there whose jambs lie either side of the seam (in the
+    original indexes the left jamb ``id1`` is then below the right jamb
+    ``id2``) replaces the first result when that found nothing or a
+    farther door. Any other door is found by the first pass already.
+    """
+    n_beams = r.shape[-1]
+    shift = n_beams // 2
+    rolled = detect(
+        np.roll(r, -shift, axis=-1), np.roll(cos_a, -shift), np.roll(sin_a, -shift), *args
+    )
+    for key in ("id1", "id2"):
+        rolled[key] = np.where(rolled[key] >= 0, (rolled[key] + shift) % n_beams, -1)
+    wraps = rolled["detected"] & (rolled["id1"] < rolled["id2"])
+    take = wraps & (~out["detected"] | (rolled["d"] < out["d"]))
+    return {key: np.where(take, rolled[key], out[key])[()] for key in out}
+
+
+def _detect_batch(
+    r: np.ndarray,
+    cos_a: np.ndarray,
+    sin_a: np.ndarray,
+    range_max: float,
+    range_min: float,
+    jump: float,
+    min_width: float,
+    max_width: float,
+    fit_beams: int,
+    beyond: float,
+) -> dict[str, np.ndarray]:
+    """:func:`detect_doors` on a batch ``r`` (n, n_beams) of counter-clockwise scans."""
+    n = r.shape[0]
     valid = (r <= range_max) & (r >= range_min) & (r > 0)  # NaN and inf compare False
     rz = np.where(valid, r, 0.0)
     px, py = rz * cos_a, rz * sin_a  # (n, B)
@@ -373,10 +442,10 @@ def _refine_jambs(
 
 def _detect_one(
     r: np.ndarray,
-    range_max: float,
-    range_min: float,
     cos_a: np.ndarray,
     sin_a: np.ndarray,
+    range_max: float,
+    range_min: float,
     jump: float,
     min_width: float,
     max_width: float,
