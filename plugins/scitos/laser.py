@@ -34,6 +34,8 @@ class LaserSpec:
     noise: float = 0.01  # Gaussian range noise sigma (m)
     # scans per second; None: one scan per control tick, taken at the tick (the paper's logs)
     rate_hz: float | None = None
+    # range resolution of the driver's output (m, e.g. 0.001: millimetres); None: not rounded
+    resolution: float | None = None
 
     @classmethod
     def from_fov(cls, beams: int, fov_deg: float, **kwargs: float | None) -> LaserSpec:
@@ -118,7 +120,8 @@ def scan(
 
     Gaussian noise (sigma ``spec.noise``) is added to returns; a return whose
     true distance is beyond ``range_max`` is ``+inf``; noisy ranges are kept
-    within ``[range_min, range_max]`` as a real driver reports them.
+    within ``[range_min, range_max]`` as a real driver reports them, rounded
+    to ``spec.resolution`` when it has one.
     """
     true = cast_rays(segments, pose[0], pose[1], pose[2], spec.angles)
     returns = true <= spec.range_max  # inf (no hit) compares False
@@ -127,5 +130,7 @@ def scan(
         idx = np.flatnonzero(returns)
         noisy = true[idx] + rng.normal(0.0, spec.noise, size=idx.size)
         out[idx] = np.minimum(np.maximum(noisy, spec.range_min), spec.range_max)
+    if spec.resolution:  # a driver reporting whole millimetres, say (inf stays inf)
+        out = np.round(out / spec.resolution) * spec.resolution
     # rounded to float32 once, so what the controller sees is exactly what the log holds
     return out.astype(np.float32).astype(np.float64)

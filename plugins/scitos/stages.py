@@ -51,6 +51,13 @@ class LaserParams(Params):
         "per control tick (the paper's 4 Hz logs).",
     )
 
+    resolution: float | None = Field(
+        None,
+        gt=0,
+        description="Range resolution of the driver (m, e.g. 0.001 for whole millimetres); "
+        "None: ranges not rounded.",
+    )
+
     @model_validator(mode="after")
     def _ranges_ordered(self) -> LaserParams:
         if self.range_min >= self.range_max:
@@ -67,6 +74,7 @@ class LaserParams(Params):
             range_max=self.range_max,
             noise=self.noise,
             rate_hz=self.rate_hz,
+            resolution=self.resolution,
         )
 
 
@@ -110,7 +118,7 @@ class SimulateParams(Params):
     )
     laser: LaserParams = Field(
         default_factory=LaserParams,
-        description="The scanner: beams, fov_deg, range_min, range_max, noise, rate_hz.",
+        description="The scanner: beams, fov_deg, range_min, range_max, noise, rate_hz, resolution.",
     )
     robot: RobotParams = Field(
         default_factory=RobotParams,
