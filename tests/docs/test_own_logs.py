@@ -1,0 +1,92 @@
+"""docs/own-logs.md is true: its example config runs on the committed bags and finds the law
+the example robot was driven by (the simulator's hard-wired controller, v = d/40 + 1/10,
+omega = beta/2 - alpha/4), and the guide names the files it talks about."""
+
+from __future__ import annotations
+
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.config import load_pipeline
+from pipeline.plugins import PluginManager
+from pipeline.runner import Runner
+
+ROOT = Path(__file__).resolve().parents[2]
+CONFIG = ROOT / "configs" / "examples" / "own_robot.yaml"
+BAGS = ROOT / "tests" / "data" / "own_robot"
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    """The example pipeline run in a copy of the repository layout it expects."""
+    project = tmp_path_factory.mktemp("own_robot")
+    (project / "pyproject.toml").touch()
+    (project / "configs" / "examples").mkdir(parents=True)
+    shutil.copy(CONFIG, project / "configs" / "examples" / CONFIG.name)
+    shutil.copytree(BAGS, project / "tests" / "data" / "own_robot")
+    mp = pytest.MonkeyPatch()
+    mp.chdir(project)  # the config names the bags relative to the repository root
+    try:
+        pm = PluginManager(load_entry_points=False)
+        pipeline = load_pipeline(project / "configs" / "examples" / CONFIG.name, pm)
+        summary = Runner(pipeline, pm).run()
+        runner = Runner(pipeline, pm)
+        keys = {p.stage_id: p.key for p in runner.plan()}
+
+        def load(stage: str, output: str = "out"):
+            df = runner.cache.load(keys[stage], output).df
+            return df.collect() if hasattr(df, "collect") else df
+
+        yield summary, load
+    finally:
+        mp.undo()
+
+
+def test_every_stage_runs(run):
+    summary, _ = run
+    assert {s["status"] for s in summary["stages"]} == {"run"}
+
+
+def test_the_bags_read_as_the_robot_recorded_them(run):
+    _, load = run
+    scans = load("train_scans", "scans")
+    assert sorted(scans["episode"].unique()) == ["train#0", "train#1", "train#2"]
+    assert scans["ranges"].dtype.size == 1081  # a fixed-size array column
+    assert np.degrees(scans["angle_increment"][0]) == pytest.approx(0.25, rel=1e-6)
+    assert np.degrees(-2 * scans["angle_min"][0]) == pytest.approx(270.0, rel=1e-6)
+    assert scans["range_max"][0] == 8.0
+    first = scans.filter(scans["episode"] == "train#0")
+    assert np.diff(first["t"].to_numpy()) == pytest.approx(0.125, abs=1e-6)  # 8 Hz
+    assert first.select(["v", "omega", "x", "y", "theta"]).null_count().sum_horizontal()[0] == 0
+
+
+def test_the_identified_v_is_the_robots_law(run):
+    _, load = run
+    model = load("controller", "model")
+    v = {t: c for t, c in model.filter(model["output"] == "v").select(["term", "coefficient"]).iter_rows()}
+    assert {"1", "d(k)"} <= set(v)
+    assert v["1"] == pytest.approx(0.1, abs=0.002)
+    assert v["d(k)"] == pytest.approx(1 / 40, abs=0.001)
+    omega = set(model.filter(model["output"] == "omega")["term"])
+    assert {"beta(k)", "alpha(k)"} <= omega
+
+
+def test_validation_on_the_other_bag_reports_metrics(run):
+    _, load = run
+    metrics = load("validate", "metrics")
+    assert set(metrics["output"]) == {"v", "omega"}
+    row = {o: r for o, r in zip(metrics["output"], metrics["r2"], strict=True)}
+    assert row["v"] > 0.99 and row["omega"] > 0.9
+
+
+def test_the_guide_names_real_files_and_stages():
+    guide = (ROOT / "docs" / "own-logs.md").read_text()
+    for path in re.findall(r"`((?:configs|tests|docs|plugins)/[\w./-]+)`", guide):
+        assert (ROOT / path).exists(), f"docs/own-logs.md names {path}, which does not exist"
+    for stage in ("ingest.rosbag", "door.features", "narmax.regressors", "narmax.ope",
+                  "narmax.validate", "laser.coarse_code", "scitos.simulate"):
+        assert f"`{stage}`" in guide, stage
