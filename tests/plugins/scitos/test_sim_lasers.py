@@ -8,7 +8,9 @@ import pytest
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from pipeline import SimpleContext
+from pipeline import SimpleContext, Table
+from plugins.ingest.stages import IngestMcapParams, ingest_mcap
+from plugins.laser.stages import DoorFeaturesParams, door_features_stage
 from plugins.scitos.controllers import ModelController
 from plugins.scitos.episode import EpisodeSettings, run_episode
 from plugins.scitos.laser import LaserSpec
@@ -62,11 +64,11 @@ def test_the_controller_reads_the_latest_scan_of_a_laser_with_its_own_rate(rate_
     assert log.ranges.shape[1] == 1081
 
 
-def test_simulate_logs_every_scan_of_a_40_hz_laser_and_obeys_the_robot(tmp_path):
+def test_simulate_logs_every_scan_of_a_20_hz_laser_and_obeys_the_robot(tmp_path):
     params = SimulateParams(
         episodes=1,
         plot=False,
-        laser={"beams": 1081, "fov_deg": 270, "range_max": 10.0, "rate_hz": 40},
+        laser={"beams": 541, "fov_deg": 270, "range_max": 10.0, "rate_hz": 20},
         robot={"radius": 0.25, "v_max": 0.13},
     )
     out = simulate({}, params, SimpleContext(files_dir=tmp_path))
@@ -83,10 +85,36 @@ def test_simulate_logs_every_scan_of_a_40_hz_laser_and_obeys_the_robot(tmp_path)
             else:
                 cmds += 1
     n_ticks = ticks.filter(pl.col("episode") == 0).height
-    # ten scans per 250 ms tick and the one at t = 0 (the last tick ends the episode: success)
-    assert cmds == n_ticks and len(scans) == 10 * n_ticks + 1
-    assert set(np.diff([t for t, _ in scans]).tolist()) == {25_000_000}
+    # five scans per 250 ms tick and the one at t = 0 (the last tick ends the episode: success)
+    assert cmds == n_ticks and len(scans) == 5 * n_ticks + 1
+    assert set(np.diff([t for t, _ in scans]).tolist()) == {50_000_000}
     first = scans[0][1]
-    assert len(first.ranges) == 1081 and first.scan_time == pytest.approx(0.025)
-    assert first.angle_increment == pytest.approx(np.radians(0.25), rel=1e-6)
+    assert len(first.ranges) == 541 and first.scan_time == pytest.approx(0.05)
+    assert first.angle_increment == pytest.approx(np.radians(0.5), rel=1e-6)
     assert first.range_max == 10.0
+
+
+def test_ingested_40_hz_log_pairs_each_tick_scan_with_its_command(tmp_path):
+    """simulate -> MCAP -> ingest.mcap -> door.features with a laser of its own rate: on the
+    ticks, a scan and the command in force are exactly what the controller saw and did."""
+    params = SimulateParams(
+        episodes=1, seed=6, plot=False,
+        laser={"beams": 720, "fov_deg": 360, "range_max": 8.0, "rate_hz": 40},
+    )  # fmt: skip
+    sim = simulate({}, params, SimpleContext(files_dir=tmp_path / "sim"))
+    scans = ingest_mcap(
+        {"files": sim["logs"]}, IngestMcapParams(), SimpleContext(scratch_dir=tmp_path / "ing")
+    )
+    df = scans.df.collect() if hasattr(scans.df, "collect") else scans.df
+    feats = door_features_stage(
+        {"scans": Table(df, scans.meta)}, DoorFeaturesParams(drop_ranges=True), SimpleContext()
+    ).df
+    ticks = sim["ticks"].df
+    assert feats.height == 10 * ticks.height + 1
+    on_ticks = feats.gather_every(10)[: ticks.height]  # scans 0, 10, 20, ...: stamped on a tick
+    np.testing.assert_array_equal(on_ticks["v"], ticks["v"])
+    np.testing.assert_array_equal(on_ticks["omega"], ticks["omega"])
+    seen = ticks["detected"].to_numpy()
+    assert seen.mean() > 0.5
+    for f in ("d", "alpha", "beta"):  # the features the controller computed, bit for bit
+        np.testing.assert_array_equal(on_ticks[f].to_numpy()[seen], ticks[f].to_numpy()[seen])
