@@ -1,8 +1,9 @@
 # Your own robot's bags to an identified, validated controller model (docs/own-logs.md).
 #
 #   ROS 1 bags of a robot that is not the Scitos (1,081-beam 270-degree laser at 8 Hz, controller
-#   at 4 Hz) -> scans with the command in force and the pose from /tf -> door features from the
-#   beam angles -> candidate terms -> OPE for v and omega -> validation on two other runs
+#   at 4 Hz) -> scans with the command in force and the pose from /tf -> resampled to the
+#   controller's 4 Hz -> door features from the beam angles -> candidate terms -> OPE for v and
+#   omega -> validation on two other runs
 #
 # Run from the repository root: pipe run configs/examples/own_robot.yaml
 # The bags are tests/data/own_robot/*.bag (regenerate: python tests/data/own_robot/make_bag.py).
@@ -29,14 +30,25 @@ stages:
       episodes: gap
       gap: 1.0
 
+  # --- to the controller's step: the latest scan at or before each 250 ms tick -----------------
+  #     (what the controller read; a scan between ticks is paired with an older scan's command)
+  - id: train_steps
+    uses: table.resample
+    inputs: [train_scans]
+    with: {rate: 4.0, rule: latest}
+  - id: check_steps
+    uses: table.resample
+    inputs: [check_scans]
+    with: {rate: 4.0, rule: latest}
+
   # --- door features (d, alpha, beta) from each scan's own beam angles -------------------------
   - id: train_features
     uses: door.features
-    inputs: [train_scans]
+    inputs: [train_steps]
     with: {drop_ranges: true}
   - id: check_features
     uses: door.features
-    inputs: [check_scans]
+    inputs: [check_steps]
     with: {drop_ranges: true}
 
   # --- identification: v and omega from (d, alpha, beta), no lags, degree 2 --------------------

@@ -64,23 +64,41 @@ def test_the_bags_read_as_the_robot_recorded_them(run):
     assert first.select(["v", "omega", "x", "y", "theta"]).null_count().sum_horizontal()[0] == 0
 
 
-def test_the_identified_v_is_the_robots_law(run):
+def test_resampling_keeps_the_scan_on_each_controller_tick(run):
+    _, load = run
+    scans, steps = load("train_scans", "scans"), load("train_steps")
+    for ep in ("train#0", "train#1", "train#2"):
+        s8 = scans.filter(scans["episode"] == ep)
+        s4 = steps.filter(steps["episode"] == ep)
+        assert np.diff(s4["t"].to_numpy()) == pytest.approx(0.25, abs=1e-6)
+        # 8 Hz scans on a 4 Hz grid from the first stamp: every other scan, as the controller read them
+        every_other = s8.gather_every(2).head(s4.height)
+        assert s4["t"].to_numpy() == pytest.approx(every_other["t"].to_numpy(), abs=1e-6)
+        for column in ("v", "omega", "x", "theta"):
+            assert s4[column].to_list() == every_other[column].to_list()
+
+
+def test_ope_finds_the_law_the_robot_was_driven_by(run):
     _, load = run
     model = load("controller", "model")
-    v = {t: c for t, c in model.filter(model["output"] == "v").select(["term", "coefficient"]).iter_rows()}
-    assert {"1", "d(k)"} <= set(v)
-    assert v["1"] == pytest.approx(0.1, abs=0.002)
-    assert v["d(k)"] == pytest.approx(1 / 40, abs=0.001)
-    omega = set(model.filter(model["output"] == "omega")["term"])
-    assert {"beta(k)", "alpha(k)"} <= omega
+    found = {
+        out: dict(model.filter(model["output"] == out).select(["term", "coefficient"]).iter_rows())
+        for out in ("v", "omega")
+    }
+    assert set(found["v"]) == {"1", "d(k)"}
+    assert set(found["omega"]) == {"beta(k)", "alpha(k)"}
+    assert found["v"]["1"] == pytest.approx(0.1, abs=1e-9)
+    assert found["v"]["d(k)"] == pytest.approx(1 / 40, abs=1e-9)
+    assert found["omega"]["beta(k)"] == pytest.approx(0.5, abs=1e-9)
+    assert found["omega"]["alpha(k)"] == pytest.approx(-0.25, abs=1e-9)
 
 
 def test_validation_on_the_other_bag_reports_metrics(run):
     _, load = run
     metrics = load("validate", "metrics")
-    assert set(metrics["output"]) == {"v", "omega"}
-    row = {o: r for o, r in zip(metrics["output"], metrics["r2"], strict=True)}
-    assert row["v"] > 0.99 and row["omega"] > 0.9
+    assert sorted(metrics["output"]) == ["omega", "v"]
+    assert (metrics["n"] > 100).all()  # the two check runs' rows with a door in view
+    assert (metrics["r2"] > 0.999999).all() and (metrics["rmse"] < 1e-9).all()
 
 
 def test_the_guide_names_real_files_and_stages():
