@@ -101,12 +101,7 @@ def write_episode_mcap(
         laser.range_max,
     )
     scan_ns, scan_pose, ranges32 = _scan_timeline(log)
-    events = sorted(  # (ns, order at equal stamps, topic, row): tf, pose, scan, then the command
-        [(ns, order, topic, j) for j, ns in enumerate(scan_ns)
-         for order, topic in enumerate(("/tf", "/ground_truth/pose", "/scan"))]
-        + [(ns, 3, "/cmd_vel", k) for k, ns in enumerate(_tick_ns(log))]
-    )  # fmt: skip
-    cmds = log.cmd.tolist()
+    cmd_ns, cmds = _tick_ns(log), log.cmd.tolist()
     with path.open("wb") as fh:
         writer = McapWriter(fh, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
         writer.start(profile=Profile.ROS2, library=LIBRARY)
@@ -132,22 +127,31 @@ def write_episode_mcap(
             ]
         )
         add(channel["/tf_static"], log_time=t0, publish_time=t0, sequence=0, data=static)
-        for ns, _, topic, k in events:
-            sec, nanosec = divmod(ns, 1_000_000_000)
-            if topic == "/cmd_vel":
+        ch_tf, ch_pose = channel["/tf"], channel["/ground_truth/pose"]
+        ch_scan, ch_cmd = channel["/scan"], channel["/cmd_vel"]
+
+        def add_cmds_before(limit: int | None) -> None:
+            # the two timelines merged: commands go after the scan records of their own stamp
+            nonlocal k
+            while k < len(cmd_ns) and (limit is None or cmd_ns[k] < limit):
                 v, w = cmds[k]
                 data = cdr.twist((v, 0.0, 0.0), (0.0, 0.0, w))
-            elif topic == "/scan":
-                data = cdr.laser_scan(sec, nanosec, "laser", geometry, ranges32[k].tobytes())
-            else:
-                x, y, theta = scan_pose[k]
-                q, position = _yaw_quaternion(theta), (x, y, 0.0)
-                data = (
-                    cdr.tf_message([(sec, nanosec, "map", "base_link", position, q)])
-                    if topic == "/tf"
-                    else cdr.pose_stamped(sec, nanosec, "map", position, q)
-                )
-            add(channel[topic], log_time=ns, publish_time=ns, sequence=k, data=data)
+                add(ch_cmd, log_time=cmd_ns[k], publish_time=cmd_ns[k], sequence=k, data=data)
+                k += 1
+
+        k = 0
+        for j, (ns, (x, y, theta)) in enumerate(zip(scan_ns, scan_pose, strict=True)):
+            add_cmds_before(ns)
+            sec, nanosec = divmod(ns, 1_000_000_000)
+            q = _yaw_quaternion(theta)
+            position = (x, y, 0.0)
+            tf = cdr.tf_message([(sec, nanosec, "map", "base_link", position, q)])
+            add(ch_tf, log_time=ns, publish_time=ns, sequence=j, data=tf)
+            pose = cdr.pose_stamped(sec, nanosec, "map", position, q)
+            add(ch_pose, log_time=ns, publish_time=ns, sequence=j, data=pose)
+            scan = cdr.laser_scan(sec, nanosec, "laser", geometry, ranges32[j].tobytes())
+            add(ch_scan, log_time=ns, publish_time=ns, sequence=j, data=scan)
+        add_cmds_before(None)
         writer.add_metadata("episode", _metadata(log, episode))
         writer.finish()
     return path
