@@ -103,6 +103,35 @@ class EpisodeLog:
     scans: ScanStream | None = None  # the published scans of a laser with its own rate
 
 
+def _cross_doors(
+    doors, next_door: int, sub: np.ndarray, signed: list[float], deviations: list[float]
+) -> tuple[int, bool]:
+    """Door lines crossed along one tick's sub-step path ``sub``, in order.
+
+    Appends each crossing's lateral offset (interpolated at the crossing) to
+    ``signed`` and ``deviations``; returns the next door still ahead and
+    whether the robot crossed a door line outside its opening.
+    """
+    while next_door < len(doors):
+        dd = doors[next_door]
+        s = dd.signed_distance(sub[:, 0], sub[:, 1])
+        cross = np.nonzero((s[:-1] < 0) & (s[1:] >= 0))[0]
+        if not cross.size:
+            break
+        i = cross[0]
+        f = -s[i] / (s[i + 1] - s[i])
+        lat = dd.lateral(
+            sub[i, 0] + f * (sub[i + 1, 0] - sub[i, 0]),
+            sub[i, 1] + f * (sub[i + 1, 1] - sub[i, 1]),
+        )
+        signed.append(float(lat))
+        deviations.append(abs(float(lat)))
+        next_door += 1
+        if abs(lat) > dd.width / 2:
+            return next_door, True
+    return next_door, False
+
+
 def run_episode(
     world: World,
     start: np.ndarray,
@@ -167,26 +196,9 @@ def run_episode(
                 world.segments, sub, vel_start, (v, w), k, settings.dt,
                 laser, robot, rng,
             )  # fmt: skip
-        # door lines crossed during this tick, in order (lateral offset interpolated at the crossing)
-        while next_door < len(doors):
-            dd = doors[next_door]
-            s = dd.signed_distance(sub[:, 0], sub[:, 1])
-            cross = np.nonzero((s[:-1] < 0) & (s[1:] >= 0))[0]
-            if not cross.size:
-                break
-            i = cross[0]
-            f = -s[i] / (s[i + 1] - s[i])
-            lat = dd.lateral(
-                sub[i, 0] + f * (sub[i + 1, 0] - sub[i, 0]),
-                sub[i, 1] + f * (sub[i + 1, 1] - sub[i, 1]),
-            )
-            signed.append(float(lat))
-            deviations.append(abs(float(lat)))
-            next_door += 1
-            if abs(lat) > dd.width / 2:
-                outcome = "missed"
-                break
-        if outcome == "missed":
+        next_door, missed = _cross_doors(doors, next_door, sub, signed, deviations)
+        if missed:
+            outcome = "missed"
             break
         if (
             next_door == len(doors)
