@@ -51,10 +51,30 @@ def geometry_groups(df: pl.DataFrame) -> Iterator[tuple[tuple[float, ...], np.nd
 
     Logs from one sensor share one geometry, so this is usually a single
     group; a mixed archive gets one per sensor setting.
+
+    Raises
+    ------
+    KeyError
+        If a geometry column is missing.
+    ValueError
+        If a row's geometry is unusable (null or non-finite, a zero
+        ``angle_increment``, ``range_max <= 0``), naming the first such row.
     """
     missing = [c for c in GEOMETRY if c not in df.columns]
     if missing:
         raise KeyError(f"no {', '.join(missing)} column (columns: {', '.join(df.columns)})")
-    keys = df.select(GEOMETRY).with_row_index("_row")
+    keys = df.select(pl.col(c).cast(pl.Float64) for c in GEOMETRY).with_row_index("_row")
+    unusable = pl.any_horizontal(
+        [pl.col(c).is_null() | ~pl.col(c).is_finite() for c in GEOMETRY]
+        + [pl.col("angle_increment") == 0, pl.col("range_max") <= 0]
+    )
+    bad = keys.filter(unusable.fill_null(True))
+    if bad.height:
+        row = bad.row(0, named=True)
+        values = ", ".join(f"{c} = {row[c]}" for c in GEOMETRY)
+        raise ValueError(
+            f"row {row['_row']} has an unusable scan geometry ({values}); need finite values, "
+            f"a nonzero angle_increment and range_max > 0 ({bad.height} such rows)"
+        )
     for key, group in keys.group_by(GEOMETRY, maintain_order=True):
         yield tuple(float(k) for k in key), group["_row"].to_numpy()

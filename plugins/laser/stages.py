@@ -145,7 +145,7 @@ def door_features_stage(
     df, source = table.df, _source(table)
     try:
         groups = list(geometry_groups(df))
-    except KeyError as exc:
+    except (KeyError, ValueError) as exc:
         raise DataError(str(exc).strip("'\""), source=source) from None
     ranges = _ranges(df, params.column, source)  # (n, beams)
     kwargs = params.detector_kwargs()

@@ -115,6 +115,17 @@ def test_each_scan_geometry_is_used_for_its_own_rows(region_a):
 
 def test_bad_input(region_a):
     _, scans = region_a
+    head = scans.df.head(5)
+    for column, value, shown in (
+        ("angle_min", None, "angle_min = None"),
+        ("angle_increment", 0.0, "angle_increment = 0.0"),
+        ("range_max", float("nan"), "range_max = nan"),
+    ):
+        bad = head.with_columns(
+            pl.when(pl.int_range(pl.len()) == 3).then(value).otherwise(pl.col(column)).alias(column)
+        )
+        with pytest.raises(DataError, match=f"ingest.scans.*row 3 has an unusable scan geometry.*{shown}"):
+            _features(Table(bad, source="ingest.scans"))
     with pytest.raises(DataError, match="ingest.scans.*no angle_increment column"):
         _features(Table(scans.df.drop("angle_increment"), source="ingest.scans"))
     with pytest.raises(DataError, match="ragged"):
