@@ -253,7 +253,8 @@ def detect_doors(
     args = (range_max, range_min, jump, min_width, max_width, fit_beams, beyond)
     out = detect(r[0] if single else r, cos_a, sin_a, *args)
     if _full_circle(angle_increment, n_beams):
-        out = _across_the_seam(out, r[0] if single else r, cos_a, sin_a, detect, args)
+        rolled = _rolled_directions(angle_min, angle_increment, n_beams)
+        out = _across_the_seam(out, r[0] if single else r, *rolled, detect, args)
     if flip:
         for key in ("id1", "id2"):
             out[key] = np.where(out[key] >= 0, n_beams - 1 - out[key], -1)[()]
@@ -265,18 +266,32 @@ def _full_circle(angle_increment: float, n_beams: int) -> bool:
     return abs(n_beams * angle_increment - 2.0 * np.pi) < 0.5 * angle_increment
 
 
+@functools.lru_cache(maxsize=16)
+def _rolled_directions(
+    angle_min: float, angle_increment: float, n_beams: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_beam_directions` rolled by half a turn (``n_beams // 2`` beams), cached."""
+    shift = n_beams // 2
+    cos_a, sin_a = (
+        np.roll(a, -shift) for a in _beam_directions(angle_min, angle_increment, n_beams)
+    )
+    cos_a.flags.writeable = False
+    sin_a.flags.writeable = False
+    return cos_a, sin_a
+
+
 def _across_the_seam(
     out: dict[str, np.ndarray],
     r: np.ndarray,
-    cos_a: np.ndarray,
-    sin_a: np.ndarray,
+    cos_rolled: np.ndarray,
+    sin_rolled: np.ndarray,
     detect,
     args: tuple,
 ) -> dict[str, np.ndarray]:
     """A full-circle scan's doors that straddle the seam between its last beam and beam 0.
 
-    The scan is detected again with its beams rolled by half a turn (the
-    same beam directions, rolled, so a beam's point is the same bits); a
+    The scan is detected again with its beams rolled by half a turn (with
+    the same beam directions rolled, so a beam's point is the same bits); a
     door found there whose jambs lie either side of the seam (in the
     original indexes the left jamb ``id1`` is then below the right jamb
     ``id2``) replaces the first result when that found nothing or a
@@ -284,9 +299,7 @@ def _across_the_seam(
     """
     n_beams = r.shape[-1]
     shift = n_beams // 2
-    rolled = detect(
-        np.roll(r, -shift, axis=-1), np.roll(cos_a, -shift), np.roll(sin_a, -shift), *args
-    )
+    rolled = detect(np.roll(r, -shift, axis=-1), cos_rolled, sin_rolled, *args)
     for key in ("id1", "id2"):
         rolled[key] = np.where(rolled[key] >= 0, (rolled[key] + shift) % n_beams, -1)
     wraps = rolled["detected"] & (rolled["id1"] < rolled["id2"])
