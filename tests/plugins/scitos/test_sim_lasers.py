@@ -118,3 +118,8 @@ def test_ingested_40_hz_log_pairs_each_tick_scan_with_its_command(tmp_path):
     assert seen.mean() > 0.5
     for f in ("d", "alpha", "beta"):  # the features the controller computed, bit for bit
         np.testing.assert_array_equal(on_ticks[f].to_numpy()[seen], ticks[f].to_numpy()[seen])
+    # and within the targets of the ground truth (2 cm, 1 degree median) in closed loop
+    t = ticks.filter(pl.col("detected"))
+    assert (t["d"] - t["gt_d"]).abs().median() < 0.02
+    assert np.degrees((t["alpha"] - t["gt_alpha"]).abs().median()) < 1.0
+    assert np.degrees((t["beta"] - t["gt_beta"]).abs().median()) < 1.0
