@@ -74,10 +74,6 @@ class ScanStream:
             self.publish(segments, pose_within_tick(poses, vel, cmd, dt, robot, tau), laser, rng, ns)
             j += 1
 
-    @property
-    def t(self) -> np.ndarray:
-        return np.asarray(self.t_ns, dtype=np.int64) / 1e9
-
 
 @dataclass
 class EpisodeLog:
