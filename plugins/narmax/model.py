@@ -2,7 +2,12 @@
 
 The model table format is the contract of docs/conventions.md ("Model
 tables"): columns ``output``, ``term``, ``coefficient``, ``std_error``,
-``err``, ``order``, metadata ``kind: "narmax.model"``. Every plugin that reads
+``err``, ``order``, ``kind``, metadata ``kind: "narmax.model"``. The
+``kind`` column is ``process`` or ``noise`` per term (NARMAX noise terms
+read the one-step residual ``e``, see ``noise.py``); a table without it (written
+before noise models existed) reads as all-process. Free-run simulation and
+everything built on it use :meth:`Model.process`; one-step prediction may
+use the noise part too. Every plugin that reads
 or writes models goes through :class:`Model`, :func:`models_from_table` and
 :func:`models_to_frame` (``plugins.narmax.stages.models_to_table`` wraps the
 latter as a ``pipeline.Table``). The module imports nothing of the engine: a
@@ -26,7 +31,7 @@ import numpy as np
 import polars as pl
 
 from plugins.errors import InputError
-from plugins.narmax.terms import CONSTANT, Factor, Term, format_term, parse_term
+from plugins.narmax.terms import CONSTANT, NOISE, Factor, Term, format_term, is_noise, parse_term
 
 
 class TableLike(Protocol):
@@ -40,7 +45,8 @@ if TYPE_CHECKING:
     import sympy
 
 MODEL_KIND = "narmax.model"
-MODEL_COLUMNS = ("output", "term", "coefficient", "std_error", "err", "order")
+MODEL_COLUMNS = ("output", "term", "coefficient", "std_error", "err", "order", "kind")
+KINDS = ("process", "noise")
 _GREEK = {
     "alpha", "beta", "gamma", "delta", "epsilon", "zeta", "eta", "theta", "iota", "kappa",
     "lambda", "mu", "nu", "xi", "pi", "rho", "sigma", "tau", "upsilon", "phi", "chi", "psi",
@@ -70,6 +76,10 @@ class Model:
         identified model has both; a hand-written one has neither).
     meta:
         Per-model extras (criterion, samples, residual variance, ...).
+    kinds:
+        ``"process"`` or ``"noise"`` per term; by default a term is noise
+        exactly when it reads ``e`` (:func:`~plugins.narmax.terms.is_noise`).
+        A noise term must read ``e``.
 
     ``evaluate`` runs a function generated once from the term structure, so
     a call costs a few microseconds for scalars (closed-loop simulation) and
@@ -82,6 +92,7 @@ class Model:
     std_errors: np.ndarray | None = None
     errs: np.ndarray | None = None
     meta: Mapping[str, Any] = field(default_factory=dict)
+    kinds: tuple[str, ...] | None = None
     _factors: tuple[Term, ...] = field(init=False, repr=False)
     _eval: Callable[[Mapping], Any] | None = field(init=False, repr=False)
 
@@ -104,7 +115,51 @@ class Model:
                 set_(self, name, value)
         set_(self, "meta", dict(self.meta))
         set_(self, "_factors", tuple(parse_term(t) for t in terms))
+        set_(self, "kinds", self._check_kinds())
         set_(self, "_eval", None)  # compiled on first evaluate: most models are only stored and printed
+
+    def _check_kinds(self) -> tuple[str, ...]:
+        if self.kinds is None:
+            return tuple("noise" if is_noise(t) else "process" for t in self._factors)
+        kinds = tuple(self.kinds)
+        if len(kinds) != len(self.terms):
+            raise ValueError(f"model {self.output!r}: {len(kinds)} kinds for {len(self.terms)} terms")
+        for term, t, k in zip(self.terms, self._factors, kinds, strict=True):
+            if k not in KINDS:
+                raise ValueError(f"model {self.output!r}: term {term!r} has kind {k!r}; expected one of {KINDS}")
+            if k == "noise" and not is_noise(t):
+                raise ValueError(f"model {self.output!r}: noise term {term!r} does not read the residual {NOISE!r}")
+        return kinds
+
+    # ------------------------------------------------------------------ parts
+
+    @property
+    def has_noise(self) -> bool:
+        """Whether the model has a noise part (NARMAX) besides its process part."""
+        return "noise" in self.kinds
+
+    def process(self) -> Model:
+        """The process part only: what free runs, stability analysis, simulators and exports use.
+
+        The model itself when it has no noise terms (the common case costs nothing).
+        """
+        return self._subset([i for i, k in enumerate(self.kinds) if k == "process"]) if self.has_noise else self
+
+    def noise(self) -> Model:
+        """The noise part only (terms reading the one-step residual ``e``); possibly empty."""
+        return self._subset([i for i, k in enumerate(self.kinds) if k == "noise"])
+
+    def _subset(self, keep: Sequence[int]) -> Model:
+        keep = list(keep)
+        pick = lambda a: None if a is None else a[keep]  # noqa: E731
+        return dataclasses.replace(
+            self,
+            terms=tuple(self.terms[i] for i in keep),
+            coefficients=self.coefficients[keep],
+            std_errors=pick(self.std_errors),
+            errs=pick(self.errs),
+            kinds=tuple(self.kinds[i] for i in keep),
+        )
 
     # ------------------------------------------------------------------ structure
 
@@ -181,13 +236,9 @@ class Model:
         than ``10**-precision`` are shown with ``precision`` significant digits
         instead of rounding to zero.
         """
-        parts: list[str] = []
-        for term, c in zip(self._factors, self.coefficients, strict=True):
-            mag = _format_number(abs(c), precision)
-            body = mag if not term else f"{mag}*{format_term(term, index=index)}"
-            sign = "-" if c < 0 else "+"
-            parts.append(("-" if sign == "-" else "") + body if not parts else f" {sign} {body}")
-        rhs = "".join(parts) if parts else "0"
+        rhs = _rhs(self.process(), precision, index)
+        if self.has_noise:  # NARMAX: the noise part after the process part, as in Billings (2013)
+            rhs += f"; noise: {_rhs(self.noise(), precision, index)} + {NOISE}({index})"
         return f"{self.output}({index}) = {rhs}"
 
     def to_sympy(self, rational: bool = False) -> sympy.Expr:
@@ -257,20 +308,12 @@ class Model:
             coef = np.array([float(c) for c in coefficients.values()])
         else:
             terms, coef = self.terms, np.asarray(coefficients, dtype=np.float64)
-        return dataclasses.replace(self, terms=terms, coefficients=coef, std_errors=None, errs=None)
+        return dataclasses.replace(self, terms=terms, coefficients=coef, std_errors=None, errs=None, kinds=None)
 
     def without_terms(self, *terms: str) -> Model:
         """A copy without the given terms (e.g. ``without_terms("1")`` drops the constant)."""
         drop = {_canonical_key(parse_term(t)) for t in terms}
-        keep = [i for i, t in enumerate(self._factors) if _canonical_key(t) not in drop]
-        pick = lambda a: None if a is None else a[keep]  # noqa: E731
-        return dataclasses.replace(
-            self,
-            terms=tuple(self.terms[i] for i in keep),
-            coefficients=self.coefficients[keep],
-            std_errors=pick(self.std_errors),
-            errs=pick(self.errs),
-        )
+        return self._subset([i for i, t in enumerate(self._factors) if _canonical_key(t) not in drop])
 
     # ------------------------------------------------------------------ tables
 
@@ -304,6 +347,7 @@ class Model:
             and np.array_equal(self.coefficients, other.coefficients)
             and same(self.std_errors, other.std_errors)
             and same(self.errs, other.errs)
+            and self.kinds == other.kinds
         )
 
     __hash__ = None  # type: ignore[assignment]  # holds arrays
@@ -338,6 +382,7 @@ def models_from_table(table: TableLike) -> dict[str, Model]:
             std_errors=col("std_error"),
             errs=col("err"),
             meta={**shared, **per_output.get(out, {})},
+            kinds=_kinds(rows, out),
         )
     return models
 
@@ -365,6 +410,7 @@ def models_to_frame(
         rows["std_error"] += nan if m.std_errors is None else _nullable(m.std_errors)
         rows["err"] += nan if m.errs is None else _nullable(m.errs)
         rows["order"] += list(range(1, n + 1))
+        rows["kind"] += list(m.kinds)
         extras = {k: v for k, v in m.meta.items() if shared.get(k, object()) != v}
         if extras:
             per_output[m.output] = extras
@@ -377,6 +423,7 @@ def models_to_frame(
             "std_error": pl.Float64,
             "err": pl.Float64,
             "order": pl.Int64,
+            "kind": pl.String,
         },
     )
     out_meta = {**shared, "kind": MODEL_KIND, "outputs": [m.output for m in models]}
@@ -391,6 +438,27 @@ def format_models(table: TableLike, precision: int = 3) -> str:
 
 
 # ---------------------------------------------------------------------- helpers
+
+
+def _rhs(model: Model, precision: int, index: str) -> str:
+    """``-6.698 + 0.670*u1(n) ...``: the model's terms in selection order ("0" when it has none)."""
+    parts: list[str] = []
+    for term, c in zip(model.factors, model.coefficients, strict=True):
+        mag = _format_number(abs(c), precision)
+        body = mag if not term else f"{mag}*{format_term(term, index=index)}"
+        sign = "-" if c < 0 else "+"
+        parts.append(("-" if sign == "-" else "") + body if not parts else f" {sign} {body}")
+    return "".join(parts) if parts else "0"
+
+
+def _kinds(rows: pl.DataFrame, output: str) -> tuple[str, ...]:
+    """The ``kind`` column of one output's rows; all ``process`` for a table written without it."""
+    if "kind" not in rows.columns:
+        return ("process",) * rows.height
+    kinds = rows["kind"].to_list()
+    if None in kinds:
+        raise InputError(f"output {output!r}: the kind column has nulls", source="model table")
+    return tuple(kinds)
 
 
 def _nullable(a: np.ndarray) -> list[float | None]:
@@ -441,6 +509,7 @@ def _identifier(name: str) -> str:
 
 __all__ = [
     "CONSTANT",
+    "KINDS",
     "MODEL_COLUMNS",
     "MODEL_KIND",
     "Model",

@@ -26,7 +26,7 @@ import numpy as np
 import polars as pl
 
 from plugins.errors import InputError
-from plugins.narmax.terms import format_term
+from plugins.narmax.terms import NOISE, format_term
 
 
 def normalise_lags(lags: int | Sequence[int], *, first: int, what: str) -> tuple[int, ...]:
@@ -103,6 +103,11 @@ class CandidateSpec:
             output_lags=normalise_lags(output_lags, first=1, what="output_lags"),
             constant=constant,
         )
+        if NOISE in spec.outputs or NOISE in spec.inputs:
+            raise ValueError(
+                f"a column named {NOISE!r} cannot be an input or output: {NOISE!r} is the one-step residual "
+                "of NARMAX noise terms (e(k-1) in narmax.ope's noise_lags); rename the column"
+            )
         overlap = set(spec.outputs) & set(spec.inputs)
         if overlap:
             raise ValueError(

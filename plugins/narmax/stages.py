@@ -19,6 +19,7 @@ from plugins.errors import InputError
 from plugins.narmax.criteria import CRITERIA
 from plugins.narmax.frols import ALIAS_TOL
 from plugins.narmax.model import Model, models_from_table, models_to_frame
+from plugins.narmax.noise import NoiseSettings, identify_with_noise
 from plugins.narmax.ope import ALIAS_SCHEMA, PATH_SCHEMA, identify
 from plugins.narmax.regressors import MAX_CANDIDATES, CandidateSpec, build_regressors
 from plugins.narmax.validation import MODES, select_validation, validate
@@ -112,12 +113,30 @@ class OpeParams(Params):
         ALIAS_TOL, gt=0, lt=1e-3, description="Relative remainder below which a candidate is a dependent alias."
     )
     outputs: list[str] | None = Field(None, description="Outputs to identify (default: all of the regressor table's).")
+    noise_lags: int = Field(
+        0, ge=0, description="NARMAX noise model: residual lags e(k-1)..e(k-n) as candidates, by extended least "
+        "squares (0: a NARX model, no noise terms)."
+    )
+    noise_degree: int = Field(
+        1, ge=1, description="Largest degree of a noise term: 1 the linear moving average e(k-j); 2 adds e(k-i)*e(k-j) "
+        "and products with every lagged input and output, such as u(k-1)*e(k-2)."
+    )
+    noise_tol: float = Field(
+        1e-4, gt=0, description="Noise model converged when the coefficients change by less than this (relative)."
+    )
+    noise_max_iter: int = Field(20, ge=1, description="Cap on the noise model's selections plus re-estimations.")
 
     @model_validator(mode="after")
     def _check(self) -> OpeParams:
         if self.criterion == "n_terms" and self.n_terms is None:
             raise ValueError("criterion 'n_terms' needs n_terms (an int >= 1)")
         return self
+
+    def noise(self) -> NoiseSettings | None:
+        """The noise model asked for, or None for a NARX model."""
+        if not self.noise_lags:
+            return None
+        return NoiseSettings(self.noise_lags, self.noise_degree, self.noise_tol, self.noise_max_iter)
 
 
 @data_errors(InputError)
@@ -132,10 +151,7 @@ def run_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
     unknown = [o for o in outputs if o not in meta["outputs"]]
     if unknown:
         raise DataError(f"unknown output(s) {unknown}; the table has {meta['outputs']}", source=source)
-    selections = identify(
-        reg.df,
-        meta["candidates"],
-        outputs,
+    common = dict(
         chunk_rows=params.chunk_rows,
         algorithm=params.algorithm,
         map_fn=lambda fn, items: ctx.map(fn, items, desc="TSQR chunks"),
@@ -146,8 +162,20 @@ def run_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
         prune=params.prune,
         alias_tol=params.alias_tol,
     )
+    noise = params.noise()
+    if noise is None:
+        selections, fits = identify(reg.df, meta["candidates"], outputs, **common), {}
+    else:
+        common.pop("map_fn")  # the noise model runs in memory (see identify_with_noise)
+        found = identify_with_noise(reg.df, meta["candidates"], outputs, noise,
+                                    episode=meta.get("episode", "episode"), **common)
+        selections, fits = [s for s, _ in found], {s.output: f for s, f in found}
     models = []
     for s in selections:
+        fit = fits.get(s.output)
+        if fit is not None:
+            for name, value in fit.meta().items():
+                ctx.metric(f"{s.output}.{name}", value)
         for w in s.warnings:
             ctx.warn(w)
         for a in s.aliases:
@@ -156,13 +184,16 @@ def run_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
         ctx.metric(f"{s.output}.n_terms", len(s.terms))
         ctx.metric(f"{s.output}.unexplained", s.unexplained)
         models.append(
-            Model(s.output, tuple(s.terms), s.coefficients, s.std_errors, s.err, meta=s.meta())
+            Model(s.output, tuple(s.terms), s.coefficients, s.std_errors, s.err,
+                  meta={**s.meta(), **(fit.meta() if fit else {})})
         )
     shared = {k: meta[k] for k in ("inputs", "input_lags", "output_lags", "degree", "constant") if k in meta}
     shared.update(criterion=params.criterion, prune=params.prune,
                   **({"err_tol": params.err_tol} if params.criterion == "err_tol" else {}),
                   **({"n_terms_param": params.n_terms} if params.criterion == "n_terms" else {}),
-                  max_terms=params.max_terms, n_candidates=len(meta["candidates"]))
+                  max_terms=params.max_terms, n_candidates=len(meta["candidates"]),
+                  **({"noise_lags": noise.lags, "noise_degree": noise.degree, "noise_tol": noise.tol,
+                      "noise_max_iter": noise.max_iter} if noise else {}))
     model = models_to_table(models, shared)
     path = pl.DataFrame([r for s in selections for r in s.path], schema=PATH_SCHEMA)
     aliases = pl.DataFrame([a for s in selections for a in s.aliases], schema=ALIAS_SCHEMA)

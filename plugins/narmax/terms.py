@@ -8,6 +8,13 @@ constant term is ``1`` (see docs/conventions.md, "Model tables")::
     beta(k)      beta at the current step
     y(k-1)^2     y one step back, squared
     u3(k)*u11(k) a cross product of two sectors
+    e(k-1)       a noise term: the one-step residual one step back
+    u(k-1)*e(k-2) a noise term with a process factor
+
+The variable ``e`` (:data:`NOISE`) is reserved for the one-step residual of
+NARMAX noise models (``plugins/narmax/noise.py``): a term with an ``e``
+factor is a noise term, and ``narmax.regressors`` refuses a data column
+named ``e``.
 
 Internally a term is a tuple of :class:`Factor` in canonical order, so two
 spellings of one monomial (``u(k)*y(k-1)`` and ``y(k-1)*u(k)``) compare equal
@@ -23,6 +30,7 @@ from collections.abc import Iterable
 from typing import NamedTuple
 
 CONSTANT = "1"
+NOISE = "e"  # the one-step residual's name in noise terms
 
 _NAME = r"[A-Za-z_][A-Za-z0-9_]*"
 _FACTOR_RE = re.compile(rf"^\s*({_NAME})\s*\(\s*k\s*(?:-\s*(\d+)\s*)?\)\s*(?:\^\s*(\d+))?\s*$")
@@ -96,6 +104,11 @@ def canonical(term: Term) -> Term:
 def degree(term: Term) -> int:
     """The total degree of a monomial (0 for the constant)."""
     return sum(f.power for f in term)
+
+
+def is_noise(term: Term) -> bool:
+    """Whether a parsed term reads the residual ``e`` (a noise term of a NARMAX model)."""
+    return any(f.name == NOISE for f in term)
 
 
 def reformat(text: str, index: str = "n") -> str:

@@ -71,7 +71,7 @@ def test_table_round_trip_mimo():
                meta={"n_samples": 10})
     v = Model("v", ("d(k)", "1"), [0.025, 0.1], meta={"n_samples": 10})
     table = models_to_table([om, v], {"inputs": ["d", "alpha", "beta"], "degree": 1})
-    assert table.df.columns == ["output", "term", "coefficient", "std_error", "err", "order"]
+    assert table.df.columns == ["output", "term", "coefficient", "std_error", "err", "order", "kind"]
     assert table.meta["kind"] == "narmax.model" and table.meta["outputs"] == ["omega", "v"]
     back = models_from_table(table)
     assert back["omega"] == om and back["v"] == v

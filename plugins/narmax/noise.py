@@ -1,0 +1,324 @@
+"""NARMAX noise models: moving-average terms in the one-step residual, by extended least squares.
+
+A NARX fit to data with coloured noise is biased: the noise ``e(k-j)`` that
+is still in ``y(k)`` correlates with ``y(k-j)``, so forward selection picks
+proxy terms and drops true ones. The NARMAX remedy (Billings 2013, sections
+3.6 and 5.3; Billings, Chen and Korenberg 1989) models the residual too::
+
+    y(k) = F_process(y, u lags) + F_noise(e(k-1..n), y, u lags) + e(k)
+
+where ``e`` is the one-step residual of the current model. Extended least
+squares, iterative: fit the process (NARX) model; compute its residuals;
+add the noise candidates ``e(k-1) .. e(k-n)`` and their products with the
+process factors (the degree-1 candidates: every lagged input and output) up
+to ``degree``; re-run the whole selection on the augmented candidate set, so
+noise terms compete with process terms for every place of the model (not
+only a re-estimation after a NARX selection, which keeps the NARX
+structure); recompute the residuals; repeat until the coefficients settle.
+
+What this module decides (and docs/identification.md states):
+
+* Residual lags never cross an episode boundary. A lag that reaches before
+  an episode's first regressor row, or onto a row ``narmax.regressors``
+  dropped, reads ``e = 0`` (the residual's mean and its value when nothing is
+  known); every row is kept, so NARX and NARMAX fits use the same samples
+  and their criteria compare.
+* Between two selections the structure is held and the coefficients are
+  re-estimated by plain ELS (least squares with the noise columns rebuilt
+  from the latest residuals) until they change by less than ``tol``; a
+  selection is cheap to skip, a re-estimation costs one small least squares.
+  Converged: a selection returns the structure it was given and coefficients
+  within ``tol`` (relative change, Euclidean norm over the union of terms,
+  an absent term counting 0). ``max_iter`` caps selections plus
+  re-estimations; the last selection is returned either way, with a warning
+  when it did not converge.
+* Residuals are the fixed point ``e = y - X theta_p - Z(e) theta_n`` reached
+  by the iteration itself (each pass rebuilds ``Z`` from the previous
+  ``e``); at convergence this is the recursive one-step prediction error,
+  which is what :func:`one_step_noise` computes exactly on validation data.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from itertools import combinations_with_replacement
+from typing import Any
+
+import numpy as np
+import polars as pl
+
+from plugins.errors import InputError
+from plugins.narmax.ope import Selection, choose_algorithm, dense_columns, select_model
+from plugins.narmax.terms import NOISE, format_term, parse_term
+
+
+@dataclass(frozen=True)
+class NoiseSettings:
+    """The noise model asked for: residual lags ``1..lags``, monomials up to ``degree``."""
+
+    lags: int
+    degree: int = 1
+    tol: float = 1e-4
+    max_iter: int = 20
+
+    def __post_init__(self) -> None:
+        if self.lags < 1:
+            raise ValueError(f"noise lags must be >= 1. Got {self.lags}")
+        if self.degree < 1:
+            raise ValueError(f"noise degree must be >= 1. Got {self.degree}")
+        if not self.tol > 0:
+            raise ValueError(f"noise tolerance must be > 0. Got {self.tol}")
+        if self.max_iter < 1:
+            raise ValueError(f"noise iteration cap must be >= 1. Got {self.max_iter}")
+
+
+@dataclass(frozen=True)
+class NoiseFit:
+    """How the ELS iteration of one output went (reported in the model meta and as metrics)."""
+
+    iterations: int
+    selections: int
+    change: float
+    converged: bool
+    n_candidates: int
+
+    def meta(self) -> dict[str, Any]:
+        return {
+            "noise_iterations": self.iterations,
+            "noise_selections": self.selections,
+            "noise_change": self.change,
+            "noise_converged": self.converged,
+        }
+
+
+def base_factors(candidates: Sequence[str]) -> list[tuple[str, int]]:
+    """The process factors noise terms may multiply: the degree-1 candidates ``name(k-j)``."""
+    out = []
+    for c in candidates:
+        term = parse_term(c)
+        if any(f.name == NOISE for f in term):
+            raise InputError(
+                f"candidate {c!r} reads a variable named {NOISE!r}, which noise models reserve for "
+                "the one-step residual: rename that column",
+                source="regressor table",
+            )
+        if len(term) == 1 and term[0].power == 1:
+            out.append((term[0].name, term[0].lag))
+    return out
+
+
+def noise_candidates(base: Sequence[tuple[str, int]], lags: int, degree: int) -> list[str]:
+    """Names of the noise candidates: monomials up to ``degree`` with at least one ``e(k-j)``.
+
+    Process factors come first in a name (``u(k-1)*e(k-2)``); degree 1 is
+    ``e(k-1) .. e(k-lags)``, the linear moving average.
+    """
+    noise = [(NOISE, j) for j in range(1, lags + 1)]
+    pool = [*base, *noise]
+    first_noise = len(base)
+    names = []
+    for d in range(1, degree + 1):
+        for combo in combinations_with_replacement(range(len(pool)), d):
+            if combo[-1] >= first_noise:  # sorted: the last index is the largest
+                names.append(format_term([pool[i] for i in combo]))
+    return names
+
+
+def lag_rows(episode: np.ndarray, k: np.ndarray, lag: int) -> np.ndarray:
+    """For every row, the row of the same episode at step ``k - lag``, or -1 when there is none."""
+    codes = np.unique(episode, return_inverse=True)[1].astype(np.int64)
+    span = int(k.max()) + lag + 1 if k.size else 1
+    key = codes * span + k
+    order = np.argsort(key, kind="stable")
+    want = codes * span + (k - lag)
+    pos = np.searchsorted(key[order], want)
+    pos = np.minimum(pos, key.size - 1)
+    hit = (key[order][pos] == want) & (k - lag >= 0)
+    return np.where(hit, order[pos], -1)
+
+
+class NoiseColumns:
+    """Builds the noise candidate columns of one table from a residual vector.
+
+    The process factor columns and the residual lag indices are fixed; each
+    :meth:`build` only gathers ``e`` at the lags and multiplies.
+    """
+
+    def __init__(self, df: pl.DataFrame, names: Sequence[str], episode_values: np.ndarray):
+        self.names = list(names)
+        self.terms = [parse_term(n) for n in self.names]
+        k = df["k"].to_numpy().astype(np.int64)
+        lags = sorted({f.lag for t in self.terms for f in t if f.name == NOISE})
+        self._rows = {j: lag_rows(episode_values, k, j) for j in lags}
+        process = sorted({format_term([(f.name, f.lag)]) for t in self.terms for f in t if f.name != NOISE})
+        self._process = {p: df[p].to_numpy().astype(np.float64) for p in process}
+
+    def build(self, e: np.ndarray, names: Sequence[str] | None = None) -> np.ndarray:
+        """The columns (all, or those named), shape ``(N, len(names))``, from residuals ``e``."""
+        lagged = {j: np.where(r >= 0, e[np.maximum(r, 0)], 0.0) for j, r in self._rows.items()}
+        pick = self.terms if names is None else [self.terms[self.names.index(n)] for n in names]
+        out = np.empty((e.size, len(pick)))
+        for i, term in enumerate(pick):
+            col = np.ones(e.size)
+            for f in term:
+                x = lagged[f.lag] if f.name == NOISE else self._process[format_term([(f.name, f.lag)])]
+                col = col * (x if f.power == 1 else x**f.power)
+            out[:, i] = col
+        return out
+
+    def residuals(self, r: np.ndarray, noise: dict[str, float], e: np.ndarray, tol: float) -> np.ndarray:
+        """The one-step residuals ``e = r - Z(e) theta_n`` of a NARMAX model (``r``: y minus the process part).
+
+        The recursion is causal (every noise term reads ``e`` at lag >= 1),
+        so fixed-point sweeps from ``e`` converge to its solution: sweep ``p``
+        is exact on the first ``p`` steps of every episode, and the rest
+        contracts like the noise model's impulse response. Sweeps stop when
+        the largest change is below ``tol * 1e-3`` of the residuals' scale
+        (or after ``SWEEPS``); a non-finite residual (a non-invertible noise
+        model, whose residuals grow without bound) stops them too.
+        """
+        if not noise:
+            return r
+        names, coef = list(noise), np.array(list(noise.values()))
+        scale = max(float(np.max(np.abs(r))), 1e-300)
+        for _ in range(SWEEPS):
+            new = r - self.build(e, names) @ coef
+            step = float(np.max(np.abs(new - e))) if new.size else 0.0
+            e = new
+            if not np.isfinite(step) or step <= tol * 1e-3 * scale:
+                break
+        return e
+
+
+SWEEPS = 500  # cap on the fixed-point sweeps of one residual computation (see NoiseColumns.residuals)
+
+
+def identify_with_noise(
+    df: pl.DataFrame,
+    candidates: Sequence[str],
+    outputs: Sequence[str],
+    noise: NoiseSettings,
+    *,
+    episode: str = "episode",
+    algorithm: str = "auto",
+    chunk_rows: int = 50_000,
+    **rules: Any,
+) -> list[tuple[Selection, NoiseFit]]:
+    """Identify one NARMAX model per output: process and noise terms selected together.
+
+    ``df`` is a ``narmax.regressors`` table (columns ``episode``, ``k``, the
+    outputs, the candidates); ``rules`` are :func:`~plugins.narmax.ope.select_model`'s.
+    Each output starts from its NARX model, selected the same way.
+
+    The candidate matrix is held in memory (the residuals and noise columns
+    are full-length series anyway). ``tsqr`` factors ``[X Y] = Q R`` once;
+    each selection then extends ``R`` by the noise columns (``Q^T Z`` and a QR
+    of the part of ``Z`` outside ``Q``, orthogonalised twice), so an iteration
+    costs ``O(N M n_z)``, not another ``O(N M^2)`` QR. ``direct`` runs on
+    ``[X Z]`` itself. ``auto`` chooses as :func:`~plugins.narmax.ope.choose_algorithm`
+    does for the augmented size.
+    """
+    candidates, outputs = list(candidates), list(outputs)
+    if df.height == 0:
+        raise InputError("the regressor table has no rows", source="regressor table")
+    noise_names = noise_candidates(base_factors(candidates), noise.lags, noise.degree)
+    ep = df[episode].to_numpy() if episode in df.columns else np.zeros(df.height, dtype=np.int64)
+    columns = NoiseColumns(df, noise_names, ep)
+    X, norms2 = dense_columns(df, candidates)
+    Y, _ = dense_columns(df, outputs)
+    n, m = X.shape
+    used = choose_algorithm(n, m + len(noise_names), len(outputs), algorithm=algorithm, chunk_rows=max(chunk_rows, n),
+                            **rules)
+    Q, R = np.linalg.qr(np.hstack([X, Y])) if used == "tsqr" else (None, None)
+
+    def select(j: int, Z: np.ndarray | None) -> Selection:
+        names = candidates if Z is None else [*candidates, *noise_names]
+        if used == "direct":
+            A = X if Z is None else np.hstack([X, Z])
+            n2 = norms2 if Z is None else np.concatenate([norms2, np.einsum("ij,ij->j", Z, Z)])
+            sel = select_model(A, Y[:, j], names, n, output=outputs[j], norms2=n2, **rules)
+        else:
+            F = R if Z is None else _extend_r(Q, R, Z)
+            cols = [*range(m), *range(m + len(outputs), F.shape[1])]
+            sel = select_model(F[:, cols], F[:, m + j], names, n, output=outputs[j], **rules)
+        return replace(sel, algorithm=used)
+
+    results = []
+    for j in range(len(outputs)):
+        results.append(_els(select(j, None), Y[:, j], X, candidates, columns, lambda Z, j=j: select(j, Z), noise))
+    return results
+
+
+def _extend_r(Q: np.ndarray, R: np.ndarray, Z: np.ndarray) -> np.ndarray:
+    """An R factor of ``[W Z]`` from ``W = Q R`` (thin QR): ``[[R, Q^T Z], [0, R_2]]``.
+
+    ``R_2`` is the R of ``Z - Q Q^T Z``, projected out twice (classical
+    Gram-Schmidt needs the second pass when ``Z`` is nearly in the span of
+    ``Q``, as lagged residuals are of lagged outputs). Its inner products
+    are those of ``[W Z]``, which is all forward selection reads.
+    """
+    C = Q.T @ Z
+    Zp = Z - Q @ C
+    C2 = Q.T @ Zp
+    C += C2
+    Zp -= Q @ C2
+    R2 = np.linalg.qr(Zp, mode="r")
+    top = np.hstack([R, C])
+    bottom = np.hstack([np.zeros((R2.shape[0], R.shape[1])), R2])
+    return np.vstack([top, bottom])
+
+
+def _els(start: Selection, y: np.ndarray, X: np.ndarray, candidates: Sequence[str], columns: NoiseColumns,
+         select: Callable[[np.ndarray], Selection], noise: NoiseSettings) -> tuple[Selection, NoiseFit]:
+    """The ELS loop of one output (see the module docstring), from its NARX selection."""
+    index = {c: i for i, c in enumerate(candidates)}
+
+    def design(terms: Sequence[str], e: np.ndarray) -> tuple[np.ndarray, list[str]]:
+        proc = [t for t in terms if t in index]
+        rest = [t for t in terms if t not in index]
+        return np.hstack([X[:, [index[t] for t in proc]], columns.build(e, rest)]), [*proc, *rest]
+
+    def residual(theta: dict[str, float], e: np.ndarray) -> np.ndarray:
+        proc = [t for t in theta if t in index]
+        r = y - X[:, [index[t] for t in proc]] @ np.array([theta[t] for t in proc])
+        return columns.residuals(r, {t: c for t, c in theta.items() if t not in index}, e, noise.tol)
+
+    current = dict(zip(start.terms, start.coefficients, strict=True))
+    e = residual(current, np.zeros(y.size))
+    iterations = selections = 0
+    change, converged, last = np.inf, False, start
+    while iterations < noise.max_iter:
+        last = select(columns.build(e))
+        iterations, selections = iterations + 1, selections + 1
+        theta = dict(zip(last.terms, last.coefficients, strict=True))
+        same, change = set(theta) == set(current), _change(theta, current)
+        e, current = residual(theta, e), theta
+        if same and change <= noise.tol:
+            converged = True
+            break
+        while iterations < noise.max_iter:  # hold the structure: plain ELS re-estimation
+            A, names = design(list(current), e)
+            theta = dict(zip(names, np.linalg.lstsq(A, y, rcond=None)[0], strict=True))
+            iterations += 1
+            step = _change(theta, current)
+            e, current = residual(theta, e), theta
+            if step <= noise.tol:
+                break
+    warnings = list(last.warnings)
+    if not converged:
+        warnings.append(
+            f"output {last.output!r}: the noise model did not converge in {noise.max_iter} iterations "
+            f"(last relative change {change:.3g} > tol {noise.tol}); raise noise_max_iter or check the data"
+        )
+    fit = NoiseFit(iterations, selections, float(change), converged, len(columns.names))
+    return replace(last, warnings=warnings), fit
+
+
+def _change(new: dict[str, float], old: dict[str, float]) -> float:
+    """Relative change of a coefficient vector over the union of terms (absent terms count 0)."""
+    keys = set(new) | set(old)
+    diff = np.array([new.get(t, 0.0) - old.get(t, 0.0) for t in keys])
+    norm = np.linalg.norm([new.get(t, 0.0) for t in keys])
+    d = float(np.linalg.norm(diff))
+    return d / norm if norm > 0 else (0.0 if d == 0 else np.inf)
