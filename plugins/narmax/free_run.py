@@ -342,6 +342,7 @@ def free_run(
         (the reset), then the simulation; NaN beyond each segment's end. A diverging
         simulation gives inf or NaN, without warnings.
     """
+    models = {o: m.process() for o, m in models.items()}  # NARMAX noise terms have no part in a free run
     lag = set_max_lag(models)
     order = evaluation_order(models)
     names = variables(models)

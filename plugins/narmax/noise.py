@@ -18,9 +18,9 @@ structure); recompute the residuals; repeat until the coefficients settle.
 
 What this module decides (and docs/identification.md states):
 
-* Residual lags never cross an episode boundary. A lag that reaches before
-  an episode's first regressor row, or onto a row ``narmax.regressors``
-  dropped, reads ``e = 0`` (the residual's mean and its value when nothing is
+* Residual lags never cross an episode boundary or a row
+  ``narmax.regressors`` dropped: a lag that reaches before the start of its
+  gap-free run reads ``e = 0`` (the residual's mean and its value when nothing is
   known); every row is kept, so NARX and NARMAX fits use the same samples
   and their criteria compare.
 * Between two selections the structure is held and the coefficients are
@@ -35,12 +35,13 @@ What this module decides (and docs/identification.md states):
 * Residuals are the fixed point ``e = y - X theta_p - Z(e) theta_n`` reached
   by the iteration itself (each pass rebuilds ``Z`` from the previous
   ``e``); at convergence this is the recursive one-step prediction error,
-  which is what :func:`one_step_noise` computes exactly on validation data.
+  which :meth:`NoiseColumns.residuals` computes (exactly for the linear
+  moving average) for identification and for validation alike.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from itertools import combinations_with_replacement
 from typing import Any
@@ -49,8 +50,9 @@ import numpy as np
 import polars as pl
 
 from plugins.errors import InputError
+from plugins.narmax.model import Model
 from plugins.narmax.ope import Selection, choose_algorithm, dense_columns, select_model
-from plugins.narmax.terms import NOISE, format_term, parse_term
+from plugins.narmax.terms import NOISE, Term, format_term, parse_term
 
 
 @dataclass(frozen=True)
@@ -125,70 +127,165 @@ def noise_candidates(base: Sequence[tuple[str, int]], lags: int, degree: int) ->
     return names
 
 
-def lag_rows(episode: np.ndarray, k: np.ndarray, lag: int) -> np.ndarray:
-    """For every row, the row of the same episode at step ``k - lag``, or -1 when there is none."""
-    codes = np.unique(episode, return_inverse=True)[1].astype(np.int64)
-    span = int(k.max()) + lag + 1 if k.size else 1
-    key = codes * span + k
-    order = np.argsort(key, kind="stable")
-    want = codes * span + (k - lag)
-    pos = np.searchsorted(key[order], want)
-    pos = np.minimum(pos, key.size - 1)
-    hit = (key[order][pos] == want) & (k - lag >= 0)
-    return np.where(hit, order[pos], -1)
+def runs_of(episode: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """Start row of each gap-free run (same episode, consecutive ``k``), plus the end: shape (n_runs + 1,).
+
+    Rows are in time order within each episode, as ``narmax.regressors`` writes them.
+    """
+    if k.size == 0:
+        return np.zeros(1, dtype=np.int64)
+    new = np.ones(k.size, dtype=bool)
+    new[1:] = (episode[1:] != episode[:-1]) | (k[1:] != k[:-1] + 1)
+    return np.append(np.flatnonzero(new), k.size).astype(np.int64)
 
 
 class NoiseColumns:
     """Builds the noise candidate columns of one table from a residual vector.
 
-    The process factor columns and the residual lag indices are fixed; each
-    :meth:`build` only gathers ``e`` at the lags and multiplies.
+    The process factor products and the residual lag positions are fixed;
+    each :meth:`build` only shifts ``e`` within the gap-free runs and multiplies.
     """
 
     def __init__(self, df: pl.DataFrame, names: Sequence[str], episode_values: np.ndarray):
         self.names = list(names)
-        self.terms = [parse_term(n) for n in self.names]
+        self._terms = {n: parse_term(n) for n in self.names}
         k = df["k"].to_numpy().astype(np.int64)
-        lags = sorted({f.lag for t in self.terms for f in t if f.name == NOISE})
-        self._rows = {j: lag_rows(episode_values, k, j) for j in lags}
-        process = sorted({format_term([(f.name, f.lag)]) for t in self.terms for f in t if f.name != NOISE})
-        self._process = {p: df[p].to_numpy().astype(np.float64) for p in process}
+        self._runs = runs_of(episode_values, k)
+        start = np.repeat(self._runs[:-1], np.diff(self._runs))  # each row's run start
+        self._pos = np.arange(k.size) - start  # each row's position in its run
+        self._gain: dict[str, np.ndarray | None] = {}
+        for n, term in self._terms.items():
+            g = None
+            for f in term:
+                if f.name != NOISE:
+                    x = df[format_term([(f.name, f.lag)])].to_numpy().astype(np.float64)
+                    x = x if f.power == 1 else x**f.power
+                    g = x if g is None else g * x
+            self._gain[n] = g
+
+    def lagged(self, e: np.ndarray, lag: int) -> np.ndarray:
+        """``e(k - lag)`` per row: 0 before the start of the row's gap-free run."""
+        out = np.zeros_like(e)
+        out[lag:] = e[:-lag] if lag < e.size else 0.0
+        out[self._pos < lag] = 0.0
+        return out
 
     def build(self, e: np.ndarray, names: Sequence[str] | None = None) -> np.ndarray:
         """The columns (all, or those named), shape ``(N, len(names))``, from residuals ``e``."""
-        lagged = {j: np.where(r >= 0, e[np.maximum(r, 0)], 0.0) for j, r in self._rows.items()}
-        pick = self.terms if names is None else [self.terms[self.names.index(n)] for n in names]
-        out = np.empty((e.size, len(pick)))
-        for i, term in enumerate(pick):
-            col = np.ones(e.size)
-            for f in term:
-                x = lagged[f.lag] if f.name == NOISE else self._process[format_term([(f.name, f.lag)])]
-                col = col * (x if f.power == 1 else x**f.power)
-            out[:, i] = col
-        return out
+        names = self.names if names is None else list(names)
+        return noise_columns(e, [self._terms[n] for n in names], [self._gain[n] for n in names], self.lagged)
 
     def residuals(self, r: np.ndarray, noise: dict[str, float], e: np.ndarray, tol: float) -> np.ndarray:
-        """The one-step residuals ``e = r - Z(e) theta_n`` of a NARMAX model (``r``: y minus the process part).
+        """The one-step residuals of a NARMAX model on this table (see :func:`solve_residuals`)."""
+        from scipy.signal import lfilter
 
-        The recursion is causal (every noise term reads ``e`` at lag >= 1),
-        so fixed-point sweeps from ``e`` converge to its solution: sweep ``p``
-        is exact on the first ``p`` steps of every episode, and the rest
-        contracts like the noise model's impulse response. Sweeps stop when
-        the largest change is below ``tol * 1e-3`` of the residuals' scale
-        (or after ``SWEEPS``); a non-finite residual (a non-invertible noise
-        model, whose residuals grow without bound) stops them too.
-        """
-        if not noise:
-            return r
-        names, coef = list(noise), np.array(list(noise.values()))
-        scale = max(float(np.max(np.abs(r))), 1e-300)
-        for _ in range(SWEEPS):
-            new = r - self.build(e, names) @ coef
-            step = float(np.max(np.abs(new - e))) if new.size else 0.0
-            e = new
-            if not np.isfinite(step) or step <= tol * 1e-3 * scale:
-                break
-        return e
+        def filt(den: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+            out = np.empty_like(rhs)
+            for a, b in zip(self._runs[:-1], self._runs[1:], strict=True):
+                out[a:b] = lfilter([1.0], den, rhs[a:b])
+            return out
+
+        terms = {n: self._terms.get(n) or parse_term(n) for n in noise}
+        return solve_residuals(r, noise, terms, {n: self._gain.get(n) for n in noise}, self.lagged, filt, e, tol)
+
+
+def noise_columns(e: np.ndarray, terms: Sequence[Term], gains: Sequence[np.ndarray | None],
+                  lagged: Callable[[np.ndarray, int], np.ndarray]) -> np.ndarray:
+    """Noise term values: each term's process-factor product (``gain``, None for 1) times its ``e`` lags.
+
+    ``e`` has time along axis 0 (shape ``(N,)`` or ``(T, n)``); the result
+    stacks one column per term on a new last axis.
+    """
+    shifted = {j: lagged(e, j) for j in {f.lag for t in terms for f in t if f.name == NOISE}}
+    out = np.empty((*e.shape, len(terms)))
+    for i, (term, g) in enumerate(zip(terms, gains, strict=True)):
+        col = g
+        for f in term:
+            if f.name == NOISE:
+                x = shifted[f.lag] if f.power == 1 else shifted[f.lag] ** f.power
+                col = x if col is None else col * x
+        out[..., i] = col
+    return out
+
+
+def solve_residuals(r: np.ndarray, noise: Mapping[str, float], terms: Mapping[str, Term],
+                    gains: Mapping[str, np.ndarray | None], lagged: Callable[[np.ndarray, int], np.ndarray],
+                    filt: Callable[[np.ndarray, np.ndarray], np.ndarray], e: np.ndarray, tol: float) -> np.ndarray:
+    """The residuals ``e = r - sum_i c_i g_i e(k-j_i)...`` of a noise model (``r``: y minus the process part).
+
+    The linear moving-average terms ``c_j e(k-j)`` make an IIR filter
+    (``filt(den, rhs)``, ``scipy.signal.lfilter`` per gap-free run), solved
+    exactly; the other noise terms (products with process factors, or with
+    ``e`` again) are moved to the right-hand side and iterated from ``e``:
+    the recursion is causal, so the sweeps converge, at the rate of those
+    terms alone. They stop when the largest change is below ``tol / 100`` of
+    the residuals' scale, after ``SWEEPS``, or at a non-finite value (a
+    non-invertible noise model, whose residuals grow without bound).
+    """
+    linear: dict[int, float] = {}
+    rest: list[str] = []
+    for n, c in noise.items():
+        t = terms[n]
+        if len(t) == 1 and t[0].power == 1:
+            linear[t[0].lag] = linear.get(t[0].lag, 0.0) + c
+        else:
+            rest.append(n)
+    den = np.zeros(max(linear, default=0) + 1)
+    den[0] = 1.0
+    for j, c in linear.items():
+        den[j] = c
+    solve = (lambda rhs: filt(den, rhs)) if linear else (lambda rhs: rhs)
+    if not rest:
+        return solve(r)
+    coef = np.array([noise[n] for n in rest])
+    rest_terms, rest_gains = [terms[n] for n in rest], [gains[n] for n in rest]
+    scale = max(float(np.max(np.abs(r))), 1e-300) if r.size else 1.0
+    for _ in range(SWEEPS):
+        new = solve(r - noise_columns(e, rest_terms, rest_gains, lagged) @ coef)
+        step = float(np.max(np.abs(new - e))) if new.size else 0.0
+        e = new
+        if not np.isfinite(step) or step <= tol * 1e-2 * scale:
+            break
+    return e
+
+
+def one_step_noise(noise: Model, y: np.ndarray, process: np.ndarray, data: Mapping[str, np.ndarray], start: int,
+                   tol: float = 1e-10) -> np.ndarray:
+    """One-step predictions of a NARMAX model on segments: ``y - e`` with ``e`` its recursive residual.
+
+    Arrays are ``(T, n)``: time along axis 0, one gap-free segment per column
+    (NaN beyond a segment's end), as :class:`plugins.narmax.free_run.Segments`
+    holds them. ``process`` is the process part's one-step prediction; the
+    residual is 0 before ``start`` (the warm-up), as in identification, and
+    a noise term's process factor that reaches before the segment start
+    reads 0.
+    """
+    from scipy.signal import lfilter
+
+    pad = ~np.isfinite(process)
+    r = np.where(pad, 0.0, y - process)
+    r[:start] = 0.0
+
+    def lagged(a: np.ndarray, lag: int) -> np.ndarray:
+        out = np.zeros_like(a)
+        out[lag:] = a[:-lag] if lag < a.shape[0] else 0.0
+        return out
+
+    gains: dict[str, np.ndarray | None] = {}
+    for name, term in zip(noise.terms, noise.factors, strict=True):
+        g = None
+        for f in term:
+            if f.name != NOISE:
+                x = lagged(np.nan_to_num(data[f.name]), f.lag) ** f.power
+                g = x if g is None else g * x
+        gains[name] = g
+    coef = dict(zip(noise.terms, noise.coefficients.tolist(), strict=True))
+    terms = dict(zip(noise.terms, noise.factors, strict=True))
+    e = solve_residuals(r, coef, terms, gains, lagged, lambda den, rhs: lfilter([1.0], den, rhs, axis=0),
+                        np.zeros_like(r), tol)
+    out = y - e
+    out[pad] = np.nan
+    return out
 
 
 SWEEPS = 500  # cap on the fixed-point sweeps of one residual computation (see NoiseColumns.residuals)

@@ -38,6 +38,8 @@ from plugins.narmax.free_run import (
 )
 from plugins.narmax.metrics import metrics_frame
 from plugins.narmax.model import Model
+from plugins.narmax.noise import one_step_noise
+from plugins.narmax.terms import NOISE
 
 Mode = Literal["one_step", "free_run"]
 MODES: tuple[Mode, ...] = ("one_step", "free_run")
@@ -182,13 +184,16 @@ def validate(
     ValidationResult
     """
     reference = dict(reference or {})
+    narmax = {o: m for o, m in models.items() if m.has_noise}  # noise parts: one-step prediction only
+    models = {o: m.process() for o, m in models.items()}
     bad_ref = [o for o in reference if o not in models]
     if bad_ref:
         raise ValueError(f"reference names output(s) {', '.join(bad_ref)} that no model predicts; outputs: {', '.join(models)}")
     bad_modes = [m for m in modes if m not in MODES]
     if bad_modes or not modes:
         raise ValueError(f"modes must be a non-empty subset of {MODES}. Got {list(modes)}")
-    columns = list(dict.fromkeys([*variables(models), *reference.values()]))
+    noise_reads = [v for m in narmax.values() for v, _ in m.noise().regressors if v != NOISE]
+    columns = list(dict.fromkeys([*variables(models), *noise_reads, *reference.values()]))
     missing = [c for c in columns if c not in df.columns]
     if missing:
         raise InputError(
@@ -215,6 +220,8 @@ def validate(
     predicted: dict[Mode, dict[str, np.ndarray]] = {}
     if need_one_step:
         predicted["one_step"] = one_step(models, seg)
+        for o, m in narmax.items():
+            predicted["one_step"][o] = one_step_noise(m.noise(), seg.data[o], predicted["one_step"][o], seg.data, lag)
     if "free_run" in modes:
         predicted["free_run"] = free_run(models, seg)
         mask = _predicted_mask(seg, lag)

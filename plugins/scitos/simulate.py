@@ -47,7 +47,7 @@ class ControllerSpec:
         perception: dict[str, Any] = {}
         if self.kind != "hardwired":
             for table in self.models:
-                for out, m in models_from_table(table).items():
+                for out, m in ((o, m.process()) for o, m in models_from_table(table).items()):  # no noise part
                     if out in COMMANDS:
                         controller_models[out] = m
                     elif out in FEATURES:

@@ -92,7 +92,7 @@ def _controller_from_models(tables: list[Table], restructure: str) -> tuple[dict
 
     models = {}
     for t in tables:
-        models.update(models_from_table(t))
+        models.update({o: m.process() for o, m in models_from_table(t).items()})  # NARMAX: the process part
     for need in ("v", "omega"):
         if need not in models:
             raise DataError(f"no model for {need!r} among the inputs (outputs: {sorted(models)})", source="models")
