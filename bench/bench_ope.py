@@ -183,8 +183,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="smaller data, one repeat")
     ap.add_argument("--repeat", type=int, default=None)
+    ap.add_argument("--noise", action="store_true", help="only the noise-model part (NARMAX vs SysIdentPy ELS)")
     args = ap.parse_args()
     repeat = args.repeat or (1 if args.quick else 3)
+    if args.noise:
+        run_ours(paper_data(200, np.random.default_rng(0))[0], paper_data(200, np.random.default_rng(0))[1],
+                 {"criterion": "n_terms", "n_terms": 3})  # warm-up (imports)
+        print(f"OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}")
+        return noise_main(max(repeat, 5))
     rng = np.random.default_rng(0)
     n_paper, n_narx = (2000, 4000) if args.quick else (2000, 20000)
     paper, paper_reg = paper_data(n_paper, rng)
@@ -220,6 +226,103 @@ def main() -> None:
     print(f"information criterion: ratio {min(crit):.1f}x..{max(crit):.1f}x (target 20x)")
     agree = all(r["same_terms"] and r["max_coef_diff"] < 1e-8 for r in rows)
     print(f"terms identical and coefficients within 1e-8 in every case: {agree}")
+    noise_main(max(repeat, 3))
+
+# --------------------------------------------------------------------------- noise models (issue 12)
+
+NOISE_SYSTEMS = {
+    # y(k) = 0.5 y(k-1) + u(k-2) + 0.1 u(k-1)^2 + 0.5 e(k-1) + 0.2 u(k-1) e(k-2) + e(k) (Billings 2013)
+    "literature": {"y(k-1)": 0.5, "u(k-2)": 1.0, "u(k-1)^2": 0.1},
+    # SysIdentPy's quickstart, get_siso_data(colored_noise=True): e(k) = 0.8 nu(k-1) + nu(k)
+    "quickstart": {"y(k-1)": 0.2, "y(k-1)*u(k-1)": 0.1, "u(k-2)": 0.9},
+}
+
+
+def noise_data(system: str, n: int, rng: np.random.Generator, sigma: float = 0.2) -> pl.DataFrame:
+    """One of NOISE_SYSTEMS driven by uniform input in [-1, 1] and Gaussian noise of std ``sigma``."""
+    u, nu, y = rng.uniform(-1, 1, n), rng.normal(0, sigma, n), np.zeros(n)
+    if system == "literature":
+        for k in range(2, n):
+            y[k] = 0.5 * y[k - 1] + u[k - 2] + 0.1 * u[k - 1] ** 2 + 0.5 * nu[k - 1] + 0.2 * u[k - 1] * nu[k - 2] + nu[k]
+    else:
+        e = np.r_[nu[:2], 0.8 * nu[1:-1] + nu[2:]]
+        for k in range(2, n):
+            y[k] = 0.2 * y[k - 1] + 0.1 * y[k - 1] * u[k - 1] + 0.9 * u[k - 2] + e[k]
+    return pl.DataFrame({"u": u, "y": y})
+
+
+def _structure(terms: list[str], truth: dict[str, float]) -> tuple[int, int]:
+    """(true process terms found, spurious process terms), noise terms ``e(..)`` left out."""
+    from plugins.narmax.terms import canonical, is_noise, parse_term
+
+    key = lambda t: format_term(canonical(parse_term(t)))  # noqa: E731
+    proc = {key(t) for t in terms if not is_noise(parse_term(t))}
+    true = {key(t) for t in truth}
+    return len(proc & true), len(proc - true)
+
+
+def compare_noise(label: str, df: pl.DataFrame, reg: dict, truth: dict, ope: dict, repeat: int) -> dict:
+    """Our NARX and NARMAX (same data, same rules) against SysIdentPy FROLS with its ELS estimator."""
+    from sysidentpy.basis_function import Polynomial
+    from sysidentpy.model_structure_selection import FROLS
+    from sysidentpy.parameter_estimation import LeastSquares
+
+    narx_t, narmax_t, sid_t = [], [], []
+    for _ in range(repeat):
+        narx, _, t = run_ours(df, reg, {k: v for k, v in ope.items() if not k.startswith("noise")})
+        narx_t.append(t)
+        narmax, _, t = run_ours(df, reg, ope)
+        narmax_t.append(t)
+        model = FROLS(xlag=list(reg["input_lags"]), ylag=reg["output_lags"], elag=ope["noise_lags"],
+                      basis_function=Polynomial(degree=reg["degree"]), estimator=LeastSquares(unbiased=True),
+                      info_criteria=ope["criterion"], n_info_values=ope["max_terms"])
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            model.fit(X=df["u"].to_numpy().reshape(-1, 1), y=df["y"].to_numpy().reshape(-1, 1))
+        sid_t.append(time.perf_counter() - t0)
+    names = {1: "y", 2: "u"}
+    sid_terms = [format_term([(names[int(c) // 1000], int(c) % 1000) for c in sorted(row) if c])
+                 for row in model.final_model]
+    row = {
+        "case": label,
+        "narx_s": min(narx_t),
+        "narmax_s": min(narmax_t),
+        "sysidentpy_els_s": min(sid_t),
+        "narmax_over_narx": min(narmax_t) / min(narx_t),
+        "narx": _structure(list(narx.terms), truth),
+        "narmax": _structure(list(narmax.terms), truth),
+        "sysidentpy_els": _structure(sid_terms, truth),
+        "noise_terms": list(narmax.noise().terms),
+        "iterations": narmax.meta.get("noise_iterations"),
+    }
+    print(
+        f"{label:<34} NARX {row['narx_s']:6.3f}s  NARMAX {row['narmax_s']:6.3f}s ({row['narmax_over_narx']:4.1f}x,"
+        f" {row['iterations']} it)  sysidentpy ELS {row['sysidentpy_els_s']:6.3f}s"
+        f"  true/spurious: NARX {row['narx']}, NARMAX {row['narmax']}, sysidentpy {row['sysidentpy_els']}"
+        f"  noise {', '.join(row['noise_terms']) or '-'}",
+        flush=True,
+    )
+    return row
+
+
+def noise_main(repeat: int) -> None:
+    """The noise-model part: times (ope stage only) and structure correctness on the literature systems."""
+    rng = np.random.default_rng(1)
+    small = {"inputs": ["u"], "output": "y", "degree": 2, "input_lags": [1, 2], "output_lags": 2}
+    large = {"inputs": ["u"], "output": "y", "degree": 3, "input_lags": [1, 2, 3, 4], "output_lags": 4}
+    ope = {"criterion": "bic", "max_terms": 15, "noise_lags": 2}
+    print("noise models: 3,000 samples, BIC over 15 terms; times are the ope stage; true/spurious = process terms")
+    rows = []
+    for system, truth in NOISE_SYSTEMS.items():
+        df = noise_data(system, 3000, rng)
+        deg = 2 if system == "literature" else 1
+        rows.append(compare_noise(f"{system}, 15 candidates", df, small, truth, {**ope, "noise_degree": deg}, repeat))
+        rows.append(compare_noise(f"{system}, 165 candidates", df, large, truth, {**ope, "noise_degree": deg}, repeat))
+    worst = max(r["narmax_over_narx"] for r in rows)
+    slowest = max(r["narmax_s"] for r in rows)
+    print(f"NARMAX / NARX time: at most {worst:.1f}x (target 3x); slowest NARMAX {slowest:.3f}s (target < 1 s)")
+
 
 if __name__ == "__main__":
     main()
