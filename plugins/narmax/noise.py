@@ -288,6 +288,7 @@ def one_step_noise(noise: Model, y: np.ndarray, process: np.ndarray, data: Mappi
     return out
 
 
+INNER = 0.1  # re-estimate until the step is this fraction of the last selection's change (see _els)
 SWEEPS = 500  # cap on the fixed-point sweeps of one residual computation (see NoiseColumns.residuals)
 
 
@@ -394,13 +395,16 @@ def _els(start: Selection, y: np.ndarray, X: np.ndarray, candidates: Sequence[st
         if same and change <= noise.tol:
             converged = True
             break
-        while iterations < noise.max_iter:  # hold the structure: plain ELS re-estimation
+        # hold the structure: plain ELS re-estimation, until the steps are well below the selection's change
+        # (no point settling a structure the next selection may change; the goal tightens as selections settle)
+        goal = max(noise.tol, INNER * change)
+        while iterations < noise.max_iter:
             A, names = design(list(current), e)
             theta = dict(zip(names, np.linalg.lstsq(A, y, rcond=None)[0], strict=True))
             iterations += 1
             step = _change(theta, current)
             e, current = residual(theta, e), theta
-            if step <= noise.tol:
+            if step <= goal:
                 break
     warnings = list(last.warnings)
     if not converged:
