@@ -91,7 +91,8 @@ def run_regressors(inputs: dict, params: RegressorsParams, ctx) -> Table:
 
 class OpeParams(Params):
     criterion: Literal["err_tol", "n_terms", "aic", "bic", "fpe", "lilc"] = Field(
-        "aic", description="Stopping rule: err_tol, n_terms, or an information criterion (global minimum)."
+        "bic", description="Stopping rule: err_tol, n_terms, or an information criterion (global minimum). Default bic: "
+        "fewest spurious terms on correlated, coloured-noise and closed-loop data (docs/identification.md)."
     )
     err_tol: float = Field(
         1e-3, gt=0, lt=1, description="For criterion err_tol: stop once 1 - sum(ERR) <= err_tol."
