@@ -34,6 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_ope import NOISE_SYSTEMS, noise_data, paper_data  # noqa: E402
+
 from pipeline import SimpleContext, Table  # noqa: E402
 from plugins.narmax.model import Model  # noqa: E402
 from plugins.narmax.stages import OpeParams, RegressorsParams, run_ope, run_regressors  # noqa: E402
