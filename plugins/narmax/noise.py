@@ -386,12 +386,14 @@ def _els(start: Selection, y: np.ndarray, X: np.ndarray, candidates: Sequence[st
     e = residual(current, np.zeros(y.size))
     iterations = selections = 0
     change, converged, last = np.inf, False, start
-    while iterations < noise.max_iter:
+    while iterations < noise.max_iter and np.all(np.isfinite(e)):
         last = select(columns.build(e))
         iterations, selections = iterations + 1, selections + 1
         theta = dict(zip(last.terms, last.coefficients, strict=True))
         same, change = set(theta) == set(current), _change(theta, current)
         e, current = residual(theta, e), theta
+        if not np.all(np.isfinite(e)):
+            break  # a non-invertible noise model: its residuals grow without bound (warned below)
         if same and change <= noise.tol:
             converged = True
             break
@@ -404,10 +406,15 @@ def _els(start: Selection, y: np.ndarray, X: np.ndarray, candidates: Sequence[st
             iterations += 1
             step = _change(theta, current)
             e, current = residual(theta, e), theta
-            if step <= goal:
+            if step <= goal or not np.all(np.isfinite(e)):
                 break
     warnings = list(last.warnings)
-    if not converged:
+    if not np.all(np.isfinite(e)):
+        warnings.append(
+            f"output {last.output!r}: the noise model's residuals diverge (a non-invertible noise part); "
+            "the last selection is returned unconverged: lower noise_lags or noise_degree"
+        )
+    elif not converged:
         warnings.append(
             f"output {last.output!r}: the noise model did not converge in {noise.max_iter} iterations "
             f"(last relative change {change:.3g} > tol {noise.tol}); raise noise_max_iter or check the data"

@@ -191,3 +191,23 @@ def test_one_step_uses_the_noise_part_and_free_run_ignores_it():
     np.testing.assert_allclose(pred[1:], (y - e)[1:], atol=1e-9)
     seg = Segments.from_arrays([{"y": y[:, 0]}, {"y": y[:, 1]}])
     np.testing.assert_array_equal(free_run({"y": model}, seg)["y"], free_run({"y": model.process()}, seg)["y"])
+
+
+def test_a_diverging_noise_model_stops_with_a_warning():
+    """A selection whose noise part is not invertible (|c| > 1): residuals explode, ELS stops and says so."""
+    from dataclasses import replace
+
+    from plugins.narmax.noise import NoiseSettings, _els
+    from plugins.narmax.ope import select_model
+
+    n = 1000
+    rng = np.random.default_rng(5)
+    u = rng.normal(size=n)
+    y = u + 0.1 * rng.normal(size=n)
+    df = pl.DataFrame({"episode": [0] * n, "k": np.arange(n), "u(k-1)": u})
+    cols = NoiseColumns(df, ["e(k-1)"], df["episode"].to_numpy())
+    start = select_model(u[:, None], y, ["u(k-1)"], n)
+    bad = replace(start, terms=["u(k-1)", "e(k-1)"], coefficients=np.array([1.0, 3.0]))
+    sel, fit = _els(start, y, u[:, None], ["u(k-1)"], cols, lambda Z: bad, NoiseSettings(1))
+    assert not fit.converged and fit.selections == 1
+    assert any("diverge" in w for w in sel.warnings)
