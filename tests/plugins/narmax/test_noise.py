@@ -211,3 +211,31 @@ def test_a_diverging_noise_model_stops_with_a_warning():
     sel, fit = _els(start, y, u[:, None], ["u(k-1)"], cols, lambda Z: bad, NoiseSettings(1))
     assert not fit.converged and fit.selections == 1
     assert any("diverge" in w for w in sel.warnings)
+
+
+def test_mimo_each_output_gets_its_own_noise_model_and_validate_stage_uses_it():
+    from plugins.narmax.stages import ValidateParams, run_validate
+
+    rng = np.random.default_rng(6)
+    n = 3000
+    u, nu = rng.uniform(-1, 1, n), rng.normal(0, 0.2, (n, 2))
+    ea = np.r_[0.0, 0.8 * nu[:-1, 0]] + nu[:, 0]
+    a, b = np.zeros(n), np.zeros(n)
+    for k in range(2, n):
+        a[k] = 0.5 * a[k - 1] + 0.8 * u[k - 1] + ea[k]
+        b[k] = 0.3 * b[k - 1] + 0.4 * a[k - 1] + nu[k, 1]  # white noise: no noise terms
+    df = pl.DataFrame({"episode": np.repeat([0, 1, 2], n // 3), "u": u, "a": a, "b": b})
+    ctx = SimpleContext()
+    reg = {"inputs": ["u"], "output": ["a", "b"], "degree": 2, "input_lags": [1, 2], "output_lags": 2}
+    regs = run_regressors({"data": Table(df)}, RegressorsParams(**reg), ctx)
+    r2 = {}
+    for lags in (0, 2):
+        table = run_ope({"regressors": regs}, OpeParams(noise_lags=lags), ctx)["model"]
+        models = models_from_table(table)
+        if lags:
+            assert [key(t) for t in models["a"].noise().terms] == ["e(k-1)"] and not models["b"].has_noise
+            assert abs(models["a"].coefficient("e(k-1)") - 0.8) < 0.05
+        out = run_validate({"models": table, "data": Table(df)},
+                           ValidateParams(mode="one_step", plot=False, correlation_tests=False), ctx)
+        r2[lags] = out["metrics"].df.filter(pl.col("output") == "a")["r2"].item()
+    assert r2[2] > r2[0]  # the noise part predicts the coloured part of the next sample
