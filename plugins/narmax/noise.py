@@ -320,6 +320,11 @@ def identify_with_noise(
     candidates, outputs = list(candidates), list(outputs)
     if df.height == 0:
         raise InputError("the regressor table has no rows", source="regressor table")
+    if "k" not in df.columns:
+        raise InputError(
+            "noise models need the step column 'k' (narmax.regressors writes it) to lag the residuals "
+            "within episodes", source="regressor table",
+        )
     noise_names = noise_candidates(base_factors(candidates), noise.lags, noise.degree)
     ep = df[episode].to_numpy() if episode in df.columns else np.zeros(df.height, dtype=np.int64)
     columns = NoiseColumns(df, noise_names, ep)

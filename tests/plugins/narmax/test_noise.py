@@ -239,3 +239,10 @@ def test_mimo_each_output_gets_its_own_noise_model_and_validate_stage_uses_it():
                            ValidateParams(mode="one_step", plot=False, correlation_tests=False), ctx)
         r2[lags] = out["metrics"].df.filter(pl.col("output") == "a")["r2"].item()
     assert r2[2] > r2[0]  # the noise part predicts the coloured part of the next sample
+
+
+def test_noise_model_needs_the_step_column():
+    ctx = SimpleContext()
+    regs = run_regressors({"data": Table(quickstart(n=200))}, RegressorsParams(**REG), ctx)
+    with pytest.raises(DataError, match="step column 'k'"):
+        run_ope({"regressors": regs.with_df(regs.df.drop("k"))}, OpeParams(noise_lags=1), ctx)
