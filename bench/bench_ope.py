@@ -35,6 +35,22 @@ where both sides take milliseconds and ours is dominated by fixed costs
 steps, assembling the model, path and alias tables). The forced-tsqr rows show
 the other path: a QR of [X y] costs 2 N M^2 flops before the first term, which
 pays back when several outputs, criteria or pruning share it.
+
+Noise models (``--noise``, also run at the end of a full run; issue 12): our NARX and
+NARMAX (``noise_lags: 2``, BIC over 15 terms) against SysIdentPy's FROLS with its
+extended-least-squares estimator (``LeastSquares(unbiased=True)``, ``elag=2``) on the
+literature systems, 3,000 samples, 15 and 165 candidates. Two runs this session, the
+machine loaded by other work (times of the ope stage):
+
+    case                        NARX     NARMAX            SysIdentPy ELS  true/spurious NARX, NARMAX, SysIdentPy
+    literature, 15 candidates   0.003 s  0.014 s (5.3x)    0.113 s         (3, 1) (3, 0) (3, 1)
+    literature, 165 candidates  0.007 s  0.040 s (5.4x)    0.868 s         (3, 7) (3, 1) (3, 7)
+    quickstart, 15 candidates   0.004 s  0.023 s (5.9x)    0.183 s         (3, 1) (3, 0) (3, 1)
+    quickstart, 165 candidates  0.018 s  0.077 s (4.2x)    2.691 s         (3, 5) (3, 0) (3, 5)
+
+(the second run: 5.5-8.9x, slowest NARMAX 0.18 s). Under a second everywhere; the 3x
+target against our NARX is not met: a NARMAX fit is the NARX start plus 2-4 selections on
+the augmented candidates and a few cheap re-estimations (docs/identification.md).
 """
 
 from __future__ import annotations
