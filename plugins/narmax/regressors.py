@@ -84,6 +84,11 @@ class CandidateSpec:
         would otherwise exhaust memory building names); ``None`` lifts the limit.
         """
         outs = (outputs,) if isinstance(outputs, str) else tuple(outputs)
+        if NOISE in outs or NOISE in tuple(inputs):
+            raise ValueError(
+                f"a column named {NOISE!r} cannot be an input or output: {NOISE!r} is the one-step residual "
+                "of NARMAX noise terms (e(k-1) in narmax.ope's noise_lags); rename the column"
+            )
         if degree < 1:
             raise ValueError(f"degree must be >= 1. Got {degree}")
         n_base = len(outs) * _lag_count(output_lags, first=1) + len(tuple(inputs)) * _lag_count(input_lags, first=0)
@@ -103,11 +108,6 @@ class CandidateSpec:
             output_lags=normalise_lags(output_lags, first=1, what="output_lags"),
             constant=constant,
         )
-        if NOISE in spec.outputs or NOISE in spec.inputs:
-            raise ValueError(
-                f"a column named {NOISE!r} cannot be an input or output: {NOISE!r} is the one-step residual "
-                "of NARMAX noise terms (e(k-1) in narmax.ope's noise_lags); rename the column"
-            )
         overlap = set(spec.outputs) & set(spec.inputs)
         if overlap:
             raise ValueError(

@@ -104,16 +104,6 @@ class OpeParams(Params):
     prune: Literal["none", "backward"] = Field(
         "none", description="After the forward pass: none, or backward elimination (keeps the better subset per size)."
     )
-    chunk_rows: int = Field(50_000, ge=1, description="Rows per TSQR chunk (memory O(chunk_rows * M)).")
-    algorithm: Literal["auto", "tsqr", "direct"] = Field(
-        "auto",
-        description="Forward pass: tsqr (R factor of [X Y], chunked, shared by all outputs), direct (one read-only "
-        "pass over the candidate matrix per term), auto (the cheaper; both agree to round-off).",
-    )
-    alias_tol: float = Field(
-        ALIAS_TOL, gt=0, lt=1e-3, description="Relative remainder below which a candidate is a dependent alias."
-    )
-    outputs: list[str] | None = Field(None, description="Outputs to identify (default: all of the regressor table's).")
     noise_lags: int = Field(
         0, ge=0, description="NARMAX noise model: residual lags e(k-1)..e(k-n) as candidates, by extended least "
         "squares (0: a NARX model, no noise terms)."
@@ -126,7 +116,16 @@ class OpeParams(Params):
         1e-4, gt=0, description="Noise model converged when the coefficients change by less than this (relative)."
     )
     noise_max_iter: int = Field(20, ge=1, description="Cap on the noise model's selections plus re-estimations.")
-
+    chunk_rows: int = Field(50_000, ge=1, description="Rows per TSQR chunk (memory O(chunk_rows * M)).")
+    algorithm: Literal["auto", "tsqr", "direct"] = Field(
+        "auto",
+        description="Forward pass: tsqr (R factor of [X Y], chunked, shared by all outputs), direct (one read-only "
+        "pass over the candidate matrix per term), auto (the cheaper; both agree to round-off).",
+    )
+    alias_tol: float = Field(
+        ALIAS_TOL, gt=0, lt=1e-3, description="Relative remainder below which a candidate is a dependent alias."
+    )
+    outputs: list[str] | None = Field(None, description="Outputs to identify (default: all of the regressor table's).")
     @model_validator(mode="after")
     def _check(self) -> OpeParams:
         if self.criterion == "n_terms" and self.n_terms is None:

@@ -192,8 +192,7 @@ def validate(
     bad_modes = [m for m in modes if m not in MODES]
     if bad_modes or not modes:
         raise ValueError(f"modes must be a non-empty subset of {MODES}. Got {list(modes)}")
-    noise_reads = [v for m in narmax.values() for v, _ in m.noise().regressors if v != NOISE]
-    columns = list(dict.fromkeys([*variables(models), *noise_reads, *reference.values()]))
+    columns = list(dict.fromkeys([*variables(models), *reference.values()]))
     missing = [c for c in columns if c not in df.columns]
     if missing:
         raise InputError(
@@ -203,6 +202,11 @@ def validate(
     non_numeric = [c for c in columns if not df.schema[c].is_numeric()]
     if non_numeric:
         raise InputError(f"column(s) {', '.join(non_numeric)} are not numeric", source=source)
+    noise_reads = [v for m in narmax.values() for v, _ in m.noise().regressors if v != NOISE and v not in columns]
+    absent = [v for v in noise_reads if v not in df.columns]
+    if absent:
+        raise InputError(f"missing column(s) {', '.join(absent)} that the noise models use", source=source)
+    columns = [*columns, *noise_reads]  # the noise parts' process factors (u in u(k-1)*e(k-2))
 
     seg, dropped = segments_from_frame(df, columns, episode, position)
     lag = set_max_lag(models)
