@@ -31,7 +31,8 @@ What this module decides (and docs/identification.md states):
   within ``tol`` (relative change, Euclidean norm over the union of terms,
   an absent term counting 0). ``max_iter`` caps selections plus
   re-estimations; the last selection is returned either way, with a warning
-  when it did not converge.
+  when it did not converge. Selections that alternate between structures
+  (one seen before comes back) stop the loop at the cycle's best criterion.
 * Residuals are the fixed point ``e = y - X theta_p - Z(e) theta_n`` reached
   by the iteration itself (each pass rebuilds ``Z`` from the previous
   ``e``); at convergence this is the recursive one-step prediction error,
@@ -390,12 +391,20 @@ def _els(start: Selection, y: np.ndarray, X: np.ndarray, candidates: Sequence[st
     current = dict(zip(start.terms, start.coefficients, strict=True))
     e = residual(current, np.zeros(y.size))
     iterations = selections = 0
-    change, converged, last = np.inf, False, start
+    change, converged, last, cycle = np.inf, False, start, None
+    seen: list[tuple[frozenset, Selection]] = []
     while iterations < noise.max_iter and np.all(np.isfinite(e)):
         last = select(columns.build(e))
         iterations, selections = iterations + 1, selections + 1
         theta = dict(zip(last.terms, last.coefficients, strict=True))
         same, change = set(theta) == set(current), _change(theta, current)
+        structure = frozenset(theta)
+        earlier = [i for i, (s, _) in enumerate(seen) if s == structure]
+        if not same and earlier:  # the selections alternate between structures: keep the best of the cycle
+            cycle = [sel for _, sel in seen[earlier[0]:]]
+            last = min(cycle, key=_score)
+            break
+        seen.append((structure, last))
         e, current = residual(theta, e), theta
         if not np.all(np.isfinite(e)):
             break  # a non-invertible noise model: its residuals grow without bound (warned below)
@@ -419,6 +428,13 @@ def _els(start: Selection, y: np.ndarray, X: np.ndarray, candidates: Sequence[st
             f"output {last.output!r}: the noise model's residuals diverge (a non-invertible noise part); "
             "the last selection is returned unconverged: lower noise_lags or noise_degree"
         )
+    elif cycle is not None:
+        sets = [set(c.terms) for c in cycle]
+        differ = ", ".join(sorted(set.union(*sets) - set.intersection(*sets)))
+        warnings.append(
+            f"output {last.output!r}: the noise model's selections alternate between {len(cycle)} structures "
+            f"(differing in {differ}); kept the one with the lowest criterion, unconverged"
+        )
     elif not converged:
         warnings.append(
             f"output {last.output!r}: the noise model did not converge in {noise.max_iter} iterations "
@@ -426,6 +442,11 @@ def _els(start: Selection, y: np.ndarray, X: np.ndarray, candidates: Sequence[st
         )
     fit = NoiseFit(iterations, selections, float(change), converged, len(columns.names))
     return replace(last, warnings=warnings), fit
+
+
+def _score(sel: Selection) -> float:
+    """A selection's criterion value (lower is better), its residual sum of squares without one."""
+    return sel.criterion_value if sel.criterion_value is not None else sel.rss
 
 
 def _change(new: dict[str, float], old: dict[str, float]) -> float:

@@ -246,3 +246,24 @@ def test_noise_model_needs_the_step_column():
     regs = run_regressors({"data": Table(quickstart(n=200))}, RegressorsParams(**REG), ctx)
     with pytest.raises(DataError, match="step column 'k'"):
         run_ope({"regressors": regs.with_df(regs.df.drop("k"))}, OpeParams(noise_lags=1), ctx)
+
+
+def test_alternating_structures_stop_at_the_best_of_the_cycle():
+    from dataclasses import replace
+
+    from plugins.narmax.noise import NoiseSettings, _els
+    from plugins.narmax.ope import select_model
+
+    n = 500
+    rng = np.random.default_rng(7)
+    u = rng.normal(size=n)
+    y = u + 0.1 * rng.normal(size=n)
+    df = pl.DataFrame({"episode": [0] * n, "k": np.arange(n), "u(k-1)": u})
+    cols = NoiseColumns(df, ["e(k-1)", "e(k-2)"], df["episode"].to_numpy())
+    start = select_model(u[:, None], y, ["u(k-1)"], n)
+    one = replace(start, terms=["u(k-1)", "e(k-1)"], coefficients=np.array([1.0, 0.1]), criterion_value=-5.0)
+    two = replace(start, terms=["u(k-1)", "e(k-2)"], coefficients=np.array([1.0, 0.1]), criterion_value=-7.0)
+    calls = iter([one, two] * 10)
+    sel, fit = _els(start, y, u[:, None], ["u(k-1)"], cols, lambda Z: next(calls), NoiseSettings(2))
+    assert sel.terms == ["u(k-1)", "e(k-2)"] and not fit.converged and fit.selections == 3
+    assert any("alternate between 2 structures (differing in e(k-1), e(k-2))" in w for w in sel.warnings)
