@@ -25,19 +25,20 @@ What this module decides (and docs/identification.md states):
   and their criteria compare.
 * Between two selections the structure is held and the coefficients are
   re-estimated by plain ELS (least squares with the noise columns rebuilt
-  from the latest residuals) until they change by less than ``tol``; a
-  selection is cheap to skip, a re-estimation costs one small least squares.
+  from the latest residuals) until a step is below ``max(tol, INNER * c)``,
+  ``c`` the change the last selection made: no point settling a structure
+  the next selection may change, and a re-estimation costs one small least
+  squares where a selection costs a pass over all candidates.
   Converged: a selection returns the structure it was given and coefficients
   within ``tol`` (relative change, Euclidean norm over the union of terms,
   an absent term counting 0). ``max_iter`` caps selections plus
   re-estimations; the last selection is returned either way, with a warning
   when it did not converge. Selections that alternate between structures
   (one seen before comes back) stop the loop at the cycle's best criterion.
-* Residuals are the fixed point ``e = y - X theta_p - Z(e) theta_n`` reached
-  by the iteration itself (each pass rebuilds ``Z`` from the previous
-  ``e``); at convergence this is the recursive one-step prediction error,
-  which :meth:`NoiseColumns.residuals` computes (exactly for the linear
-  moving average) for identification and for validation alike.
+* The residuals of given coefficients solve the causal recursion
+  ``e = y - X theta_p - Z(e) theta_n`` (:func:`solve_residuals`: exactly for
+  the linear moving average, by converging sweeps for the rest), for
+  identification and for validation (:func:`one_step_noise`) alike.
 """
 
 from __future__ import annotations
