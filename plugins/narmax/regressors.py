@@ -26,7 +26,7 @@ import numpy as np
 import polars as pl
 
 from plugins.errors import InputError
-from plugins.narmax.terms import format_term
+from plugins.narmax.terms import NOISE, format_term
 
 
 def normalise_lags(lags: int | Sequence[int], *, first: int, what: str) -> tuple[int, ...]:
@@ -84,6 +84,11 @@ class CandidateSpec:
         would otherwise exhaust memory building names); ``None`` lifts the limit.
         """
         outs = (outputs,) if isinstance(outputs, str) else tuple(outputs)
+        if NOISE in outs or NOISE in tuple(inputs):
+            raise ValueError(
+                f"a column named {NOISE!r} cannot be an input or output: {NOISE!r} is the one-step residual "
+                "of NARMAX noise terms (e(k-1) in narmax.ope's noise_lags); rename the column"
+            )
         if degree < 1:
             raise ValueError(f"degree must be >= 1. Got {degree}")
         n_base = len(outs) * _lag_count(output_lags, first=1) + len(tuple(inputs)) * _lag_count(input_lags, first=0)

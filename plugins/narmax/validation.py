@@ -38,6 +38,8 @@ from plugins.narmax.free_run import (
 )
 from plugins.narmax.metrics import metrics_frame
 from plugins.narmax.model import Model
+from plugins.narmax.noise import one_step_noise
+from plugins.narmax.terms import NOISE
 
 Mode = Literal["one_step", "free_run"]
 MODES: tuple[Mode, ...] = ("one_step", "free_run")
@@ -182,6 +184,8 @@ def validate(
     ValidationResult
     """
     reference = dict(reference or {})
+    narmax = {o: m for o, m in models.items() if m.has_noise}  # noise parts: one-step prediction only
+    models = {o: m.process() for o, m in models.items()}
     bad_ref = [o for o in reference if o not in models]
     if bad_ref:
         raise ValueError(f"reference names output(s) {', '.join(bad_ref)} that no model predicts; outputs: {', '.join(models)}")
@@ -198,6 +202,11 @@ def validate(
     non_numeric = [c for c in columns if not df.schema[c].is_numeric()]
     if non_numeric:
         raise InputError(f"column(s) {', '.join(non_numeric)} are not numeric", source=source)
+    noise_reads = [v for m in narmax.values() for v, _ in m.noise().regressors if v != NOISE and v not in columns]
+    absent = [v for v in noise_reads if v not in df.columns]
+    if absent:
+        raise InputError(f"missing column(s) {', '.join(absent)} that the noise models use", source=source)
+    columns = [*columns, *noise_reads]  # the noise parts' process factors (u in u(k-1)*e(k-2))
 
     seg, dropped = segments_from_frame(df, columns, episode, position)
     lag = set_max_lag(models)
@@ -215,6 +224,8 @@ def validate(
     predicted: dict[Mode, dict[str, np.ndarray]] = {}
     if need_one_step:
         predicted["one_step"] = one_step(models, seg)
+        for o, m in narmax.items():
+            predicted["one_step"][o] = one_step_noise(m.noise(), seg.data[o], predicted["one_step"][o], seg.data, lag)
     if "free_run" in modes:
         predicted["free_run"] = free_run(models, seg)
         mask = _predicted_mask(seg, lag)
