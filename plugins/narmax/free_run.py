@@ -40,6 +40,7 @@ from typing import Any, Literal
 import numpy as np
 import polars as pl
 
+from plugins.narmax.functions import CandidateFunctions
 from plugins.narmax.model import Model
 
 #: Above this many segments the compiled free run steps all segments at once with numpy;
@@ -211,17 +212,45 @@ def evaluation_order(models: Mapping[str, Model]) -> list[str]:
 
 
 def variables(models: Mapping[str, Model]) -> list[str]:
-    """Every variable the set reads or predicts: outputs first, then inputs, in order of use."""
+    """Every variable the set reads or predicts: outputs first, then inputs, in order of use.
+
+    Candidate functions (``meta["functions"]``, :mod:`plugins.narmax.functions`) count
+    as variables, and so do the columns their formulas read.
+    """
     seen = dict.fromkeys(models)
     for m in models.values():
         for name, _ in m.regressors:
             seen.setdefault(name, None)
+    for a in set_functions(models).arguments:
+        seen.setdefault(a, None)
     return list(seen)
+
+
+def set_functions(models: Mapping[str, Model]) -> CandidateFunctions:
+    """The candidate functions the set's models read (from their metadata)."""
+    return CandidateFunctions.from_models(models.values())
+
+
+def data_variables(models: Mapping[str, Model]) -> list[str]:
+    """The columns the data must provide: :func:`variables` without the functions (computed)."""
+    fns = set_functions(models)
+    return [v for v in variables(models) if v not in fns.exprs]
 
 
 def inputs_of(models: Mapping[str, Model]) -> list[str]:
     """The variables the set reads but does not predict."""
     return [v for v in variables(models) if v not in models]
+
+
+def with_functions(models: Mapping[str, Model], seg: Segments) -> Segments:
+    """``seg`` with every function column of the set computed from its arguments' columns."""
+    fns = set_functions(models)
+    if not fns:
+        return seg
+    missing = [a for a in fns.arguments if a not in seg.data]
+    if missing:
+        raise KeyError(f"the candidate functions need column(s) {', '.join(missing)}")
+    return Segments({**seg.data, **fns.columns(seg.data)}, seg.lengths, seg.episode, seg.k0)
 
 
 # --------------------------------------------------------------------------- one step
@@ -246,6 +275,7 @@ def one_step(models: Mapping[str, Model], seg: Segments, warmup: int | None = No
         segment's end.
     """
     lag = set_max_lag(models) if warmup is None else warmup
+    seg = with_functions(models, seg)
     t = seg.horizon
     valid = seg.valid()
     out: dict[str, np.ndarray] = {}
@@ -272,9 +302,12 @@ def compile_free_run(models: Mapping[str, Model]) -> Any:
     every output in :func:`evaluation_order` and stores it in its buffer. Each lagged
     value is read once per step; coefficients are exact float literals; the code is
     generated from the parsed factors (``Model.factors``), never from user text.
+    Candidate functions that read an output are recomputed at the end of each step from
+    the values just simulated (their source built from the parsed formula).
     """
     order = evaluation_order(models)
     names = variables(models)
+    fns = set_functions(models)
     index = {v: i for i, v in enumerate(names)}
     loads: dict[tuple[str, int], str] = {}
     for m in models.values():
@@ -302,11 +335,15 @@ def compile_free_run(models: Mapping[str, Model]) -> Any:
         i = index[out]
         body.append(f"o{i} = " + (" + ".join(terms) if terms else "0.0"))
         body.append(f"b{i}[k] = o{i}")
+    scope: dict[str, Any] = {"inf": math.inf, "nan": math.nan}
+    for f in fns.depending_on(models):
+        src, needs = fns.source(f, lambda a: f"b{index[a]}[k]")
+        scope.update(needs)
+        body.append(f"b{index[f]}[k] = {src}")
     lines = ["def run(buffers, start, stop):"]
     lines += [f"    b{i} = buffers[{i}]" for i in range(len(names))]
     lines.append("    for k in range(start, stop):")
     lines += [f"        {line}" for line in body]
-    scope: dict[str, Any] = {"inf": math.inf, "nan": math.nan}
     exec("\n".join(lines), scope)  # generated from parsed factors and float reprs only
     return scope["run"]
 
@@ -345,6 +382,8 @@ def free_run(
     lag = set_max_lag(models)
     order = evaluation_order(models)
     names = variables(models)
+    seg = with_functions(models, seg)
+    derived = set(set_functions(models).depending_on(models))  # recomputed from simulated outputs
     t, n = seg.horizon, seg.n
     valid = seg.valid()
     if vectorise is None:
@@ -352,7 +391,7 @@ def free_run(
     buffers: list[np.ndarray] = []
     for v in names:
         a = seg.data[v]
-        if v in models:
+        if v in models or v in derived:
             a = a.copy()
             a[lag:] = np.nan  # an output is never read from the data after the reset
         buffers.append(a)
@@ -369,7 +408,7 @@ def free_run(
                     cols = [b[:length, s].tolist() for b in buffers]
                     run(cols, lag, length)
                     for i, v in enumerate(names):
-                        if v in models:
+                        if v in models or v in derived:
                             buffers[i][:length, s] = cols[i]
         else:
             raise ValueError(f"method must be 'compiled' or 'evaluate'. Got {method!r}")
@@ -386,8 +425,12 @@ def _free_run_evaluate(
     models: Mapping[str, Model], order: list[str], names: list[str], buffers: list[np.ndarray], lag: int, t: int
 ) -> None:
     index = {v: i for i, v in enumerate(names)}
+    fns = set_functions(models)
+    derived = fns.depending_on(models)
     for k in range(lag, t):
         for out in order:
             m = models[out]
             values = {(v, j): buffers[index[v]][k - j] for v, j in m.regressors}
             buffers[index[out]][k] = m.evaluate(values)
+        for f, value in fns.columns({a: buffers[index[a]][k] for a in fns.arguments}, derived).items():
+            buffers[index[f]][k] = value

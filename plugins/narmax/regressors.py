@@ -16,7 +16,7 @@ infinite; the caller reports the count.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 from itertools import combinations_with_replacement
@@ -26,6 +26,8 @@ import numpy as np
 import polars as pl
 
 from plugins.errors import InputError
+from plugins.narmax.functions import META_KEY as FUNCTIONS_KEY
+from plugins.narmax.functions import CandidateFunctions
 from plugins.narmax.terms import format_term
 
 
@@ -65,6 +67,8 @@ class CandidateSpec:
     input_lags: tuple[int, ...]
     output_lags: tuple[int, ...]
     constant: bool = True
+    functions: tuple[tuple[str, str], ...] = ()  # (name, formula), see plugins/narmax/functions.py
+    function_lags: tuple[tuple[int, ...], ...] = ()  # per function
 
     @classmethod
     def build(
@@ -76,8 +80,14 @@ class CandidateSpec:
         output_lags: int | Sequence[int] = 0,
         constant: bool = True,
         max_candidates: int | None = MAX_CANDIDATES,
+        functions: Mapping[str, str] | None = None,
+        function_lags: int | Sequence[int] | None = None,
     ) -> CandidateSpec:
         """Normalise user-facing lag and output arguments (see :func:`normalise_lags`).
+
+        ``functions`` (name -> formula) are further base variables, lagged at
+        ``function_lags``; by default a function that reads an output takes the
+        output lags (it cannot be known at lag 0), any other the input lags.
 
         Settings that expand to more than ``max_candidates`` candidates are
         refused before anything is expanded (a lag of 10**9 or a degree of 50
@@ -86,7 +96,10 @@ class CandidateSpec:
         outs = (outputs,) if isinstance(outputs, str) else tuple(outputs)
         if degree < 1:
             raise ValueError(f"degree must be >= 1. Got {degree}")
+        fns = CandidateFunctions.parse(functions)
+        f_lags = _function_lags(fns, outs, tuple(inputs), input_lags, output_lags, function_lags)
         n_base = len(outs) * _lag_count(output_lags, first=1) + len(tuple(inputs)) * _lag_count(input_lags, first=0)
+        n_base += sum(len(lags) for lags in f_lags)
         count = comb(n_base + int(degree), int(degree)) - (0 if constant else 1)
         if max_candidates is not None and count > max_candidates:
             raise ValueError(
@@ -102,7 +115,12 @@ class CandidateSpec:
             input_lags=normalise_lags(input_lags, first=0, what="input_lags"),
             output_lags=normalise_lags(output_lags, first=1, what="output_lags"),
             constant=constant,
+            functions=tuple(fns.texts.items()),
+            function_lags=f_lags,
         )
+        clash = sorted(set(fns.names) & (set(spec.outputs) | set(spec.inputs)))
+        if clash:
+            raise ValueError(f"function name(s) {clash} are also inputs or outputs; name the new variables apart")
         overlap = set(spec.outputs) & set(spec.inputs)
         if overlap:
             raise ValueError(
@@ -115,10 +133,16 @@ class CandidateSpec:
 
     @property
     def base(self) -> list[tuple[str, int]]:
-        """Base regressors ``(variable, lag)``: outputs' lags first, then inputs' lags."""
-        return [(y, lag) for y in self.outputs for lag in self.output_lags] + [
-            (u, lag) for u in self.inputs for lag in self.input_lags
-        ]
+        """Base regressors ``(variable, lag)``: outputs' lags first, then inputs', then functions'."""
+        return (
+            [(y, lag) for y in self.outputs for lag in self.output_lags]
+            + [(u, lag) for u in self.inputs for lag in self.input_lags]
+            + [(f, lag) for (f, _), lags in zip(self.functions, self.function_lags, strict=True) for lag in lags]
+        )
+
+    @property
+    def candidate_functions(self) -> CandidateFunctions:
+        return CandidateFunctions.parse(dict(self.functions))
 
     @property
     def max_lag(self) -> int:
@@ -164,6 +188,12 @@ class CandidateSpec:
         return comb(n + self.degree, self.degree) - (0 if self.constant else 1)
 
     def meta(self) -> dict:
+        extra = {}
+        if self.functions:
+            extra = {
+                FUNCTIONS_KEY: dict(self.functions),
+                "function_lags": {f: list(lags) for (f, _), lags in zip(self.functions, self.function_lags, strict=True)},
+            }
         return {
             "inputs": list(self.inputs),
             "outputs": list(self.outputs),
@@ -172,7 +202,33 @@ class CandidateSpec:
             "output_lags": list(self.output_lags),
             "constant": self.constant,
             "max_lag": self.max_lag,
+            **extra,
         }
+
+
+def _function_lags(
+    fns: CandidateFunctions,
+    outputs: tuple[str, ...],
+    inputs: tuple[str, ...],
+    input_lags: int | Sequence[int],
+    output_lags: int | Sequence[int],
+    function_lags: int | Sequence[int] | None,
+) -> tuple[tuple[int, ...], ...]:
+    """Each function's lags (see :meth:`CandidateSpec.build`); lag 0 of an output-reading one is refused."""
+    out: list[tuple[int, ...]] = []
+    for name in fns.names:
+        reads_output = bool(fns.reads(name) & set(outputs))
+        if function_lags is not None:
+            lags = normalise_lags(function_lags, first=0, what="function_lags")
+        elif reads_output:
+            lags = normalise_lags(output_lags, first=1, what="output_lags")
+        else:
+            lags = normalise_lags(input_lags, first=0, what="input_lags")
+        if reads_output and 0 in lags:
+            raise ValueError(f"function {name!r} reads an output, so it cannot be a regressor at lag 0 "
+                             f"(function_lags {list(lags)})")
+        out.append(lags)
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -217,7 +273,12 @@ def build_regressors(
     polars expression per candidate and lets ``narmax.ope`` view the block
     without a copy.
     """
-    used = list(dict.fromkeys([*spec.outputs, *spec.inputs]))
+    fns = spec.candidate_functions
+    used = list(dict.fromkeys([*spec.outputs, *spec.inputs, *fns.arguments]))
+    shadowed = [f for f in fns.names if f in data.columns]
+    if shadowed:
+        raise InputError(f"function name(s) {', '.join(shadowed)} are also columns of the table; rename them",
+                         source=source)
     missing = [c for c in used if c not in data.columns]
     if missing:
         raise InputError(
@@ -249,6 +310,7 @@ def build_regressors(
     values = {c: data.get_column(c).cast(pl.Float64).to_numpy() for c in used}
     if order is not None:
         values = {c: v[order] for c, v in values.items()}
+    values.update(fns.columns(values))
     base = spec.base
     B = np.empty((rows.size, len(base)), order="F")
     for i, (name, lag) in enumerate(base):

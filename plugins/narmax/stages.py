@@ -12,12 +12,13 @@ from collections.abc import Mapping, Sequence
 from typing import Any, Literal
 
 import polars as pl
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from pipeline import DataError, Params, StageContext, Table, data_errors
 from plugins.errors import InputError
 from plugins.narmax.criteria import CRITERIA
 from plugins.narmax.frols import ALIAS_TOL
+from plugins.narmax.functions import CandidateFunctions
 from plugins.narmax.model import Model, models_from_table, models_to_frame
 from plugins.narmax.ope import ALIAS_SCHEMA, PATH_SCHEMA, identify
 from plugins.narmax.regressors import MAX_CANDIDATES, CandidateSpec, build_regressors
@@ -52,6 +53,22 @@ class RegressorsParams(Params):
     max_candidates: int = Field(
         MAX_CANDIDATES, ge=1, description="Refuse settings expanding to more candidate terms (C(n_base + degree, degree))."
     )
+    functions: dict[str, str] = Field(
+        default_factory=dict,
+        description="New variables from formulas over the table's columns, e.g. {s: 'v*sin(alpha)/d', inv_d: '1/d'} "
+        "(numbers, columns, + - * / ^, sin cos tan exp log sqrt abs tanh ...); lagged and multiplied like inputs.",
+    )
+    function_lags: int | list[int] | None = Field(
+        None,
+        description="Lags of the functions (as input_lags); null: output_lags for a function reading an output, "
+        "else input_lags.",
+    )
+
+    @field_validator("functions")
+    @classmethod
+    def _parse_functions(cls, value: dict[str, str]) -> dict[str, str]:
+        CandidateFunctions.parse(value)  # ValueError with the function's name and the column
+        return value
 
     @model_validator(mode="after")
     def _check(self) -> RegressorsParams:
@@ -61,7 +78,7 @@ class RegressorsParams(Params):
     def spec(self) -> CandidateSpec:
         return CandidateSpec.build(
             self.inputs, self.output, self.degree, self.input_lags, self.output_lags, self.constant,
-            max_candidates=self.max_candidates,
+            max_candidates=self.max_candidates, functions=self.functions, function_lags=self.function_lags,
         )
 
 
@@ -158,7 +175,8 @@ def run_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
         models.append(
             Model(s.output, tuple(s.terms), s.coefficients, s.std_errors, s.err, meta=s.meta())
         )
-    shared = {k: meta[k] for k in ("inputs", "input_lags", "output_lags", "degree", "constant") if k in meta}
+    shared = {k: meta[k] for k in ("inputs", "input_lags", "output_lags", "degree", "constant", "functions",
+                                   "function_lags") if k in meta}
     shared.update(criterion=params.criterion, prune=params.prune,
                   **({"err_tol": params.err_tol} if params.criterion == "err_tol" else {}),
                   **({"n_terms_param": params.n_terms} if params.criterion == "n_terms" else {}),

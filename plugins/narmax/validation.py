@@ -30,11 +30,12 @@ from plugins.errors import InputError
 from plugins.narmax.correlation import residual_tests
 from plugins.narmax.free_run import (
     Segments,
+    data_variables,
     free_run,
     one_step,
     segments_from_frame,
     set_max_lag,
-    variables,
+    with_functions,
 )
 from plugins.narmax.metrics import metrics_frame
 from plugins.narmax.model import Model
@@ -188,7 +189,7 @@ def validate(
     bad_modes = [m for m in modes if m not in MODES]
     if bad_modes or not modes:
         raise ValueError(f"modes must be a non-empty subset of {MODES}. Got {list(modes)}")
-    columns = list(dict.fromkeys([*variables(models), *reference.values()]))
+    columns = list(dict.fromkeys([*data_variables(models), *reference.values()]))
     missing = [c for c in columns if c not in df.columns]
     if missing:
         raise InputError(
@@ -200,6 +201,7 @@ def validate(
         raise InputError(f"column(s) {', '.join(non_numeric)} are not numeric", source=source)
 
     seg, dropped = segments_from_frame(df, columns, episode, position)
+    seg = with_functions(models, seg)  # function columns from their arguments (the residual tests read them)
     lag = set_max_lag(models)
     notes: list[str] = []
     if dropped:

@@ -31,6 +31,7 @@ import numpy as np
 
 from plugins.laser.coarse import coarse_code
 from plugins.laser.door import detect_doors
+from plugins.narmax.functions import CandidateFunctions
 from plugins.scitos.laser import LaserSpec
 
 FEATURES = ("d", "alpha", "beta")
@@ -93,6 +94,7 @@ class ModelController:
     _current: set[str] = field(default_factory=set, init=False, repr=False)
     _needs_u: bool = field(default=False, init=False, repr=False)
     _max_lag: int = field(default=0, init=False, repr=False)
+    _functions: CandidateFunctions = field(default_factory=lambda: CandidateFunctions({}), init=False, repr=False)
 
     def __post_init__(self) -> None:
         bad = set(self.models) - set(COMMANDS)
@@ -112,6 +114,13 @@ class ModelController:
             )
         sector_names = {f"u{i + 1}" for i in range(self.sectors)}
         known = set(FEATURES) | set(COMMANDS) | sector_names
+        # candidate functions (plugins/narmax/functions.py) are recomputed from the simulated values
+        self._functions = CandidateFunctions.from_models([*self.models.values(), *self.perception.values()])
+        for f in self._functions.names:
+            unknown = sorted(self._functions.reads(f) - known)
+            if unknown:
+                raise ValueError(f"candidate function {f!r} reads {unknown}, which the simulator does not provide")
+        known |= set(self._functions.names)
         for kind, group in (("controller", self.models), ("perception", self.perception)):
             for out, m in group.items():
                 unknown = sorted({name for name, _ in m.regressors} - known)
@@ -121,14 +130,15 @@ class ModelController:
                         f"provide (it provides d, alpha, beta, v, omega, u1..u{self.sectors})"
                     )
                 for name, lag in m.regressors:
-                    if group is self.perception and lag == 0 and name in FEATURES + COMMANDS:
+                    current = {name} if name not in self._functions.exprs else self._functions.reads(name)
+                    if group is self.perception and lag == 0 and current & set(FEATURES + COMMANDS):
                         raise ValueError(
                             f"perception model {out!r} reads {name}(k); it may only use past values"
                         )
                     self._max_lag = max(self._max_lag, lag)
         self._needs_u = any(
             name in sector_names for m in self.models.values() for name, _ in m.regressors
-        )
+        ) or bool(set(self._functions.arguments) & sector_names)
         self.reset()
 
     def reset(self) -> None:
@@ -161,6 +171,8 @@ class ModelController:
         self._current = set()
         if self.blind and k > 0:
             past = self._values()  # nothing of scan k yet: only lags >= 1
+            for m in self.perception.values():
+                self._functions.fill(past, m.regressors)
             feats = {f: float(self.perception[f].evaluate(past)) for f in FEATURES}
             detected = True
         else:
@@ -185,6 +197,8 @@ class ModelController:
             v, omega = (hist[-1] if hist else 0.0), 0.0
             return Command(v, omega, feats, False)
         vals = self._values()
+        for m in self.models.values():
+            self._functions.fill(vals, m.regressors)
         v_hw, w_hw = hardwired_law(feats["d"], feats["alpha"], feats["beta"])
         v = float(self.models["v"].evaluate(vals)) if "v" in self.models else v_hw
         omega = float(self.models["omega"].evaluate(vals)) if "omega" in self.models else w_hw
