@@ -293,8 +293,14 @@ def one_step(models: Mapping[str, Model], seg: Segments, warmup: int | None = No
 # --------------------------------------------------------------------------- free run
 
 
-def compile_free_run(models: Mapping[str, Model]) -> Any:
+def compile_free_run(models: Mapping[str, Model], symbolic: bool = False) -> Any:
     """Compile a model set into one function running the whole free-run loop.
+
+    With ``symbolic=True`` the coefficients are not literals but read from a fourth
+    argument, ``run(buffers, start, stop, coefs)`` with ``coefs[out][t]`` the
+    coefficient (a number, or an array broadcasting against the buffers' rows) of term
+    ``t`` of ``out``: many coefficient sets of one structure then simulate in one loop
+    (:mod:`plugins.narmax.simerr` runs candidate structures side by side this way).
 
     The generated function ``run(buffers, start, stop)`` takes one buffer per variable of
     :func:`variables` (a list of floats or a 2-D array indexed by step; output buffers
@@ -325,8 +331,8 @@ def compile_free_run(models: Mapping[str, Model]) -> Any:
     for out in order:
         m = models[out]
         terms: list[str] = []
-        for term, c in zip(m.factors, m.coefficients, strict=True):
-            pieces = [repr(float(c))]
+        for t, (term, c) in enumerate(zip(m.factors, m.coefficients, strict=True)):
+            pieces = [f"c{index[out]}[{t}]" if symbolic else repr(float(c))]
             for f in term:
                 x = ref(f.name, f.lag)
                 # repeated products, never **: a Python float ** raises OverflowError on divergence
@@ -340,8 +346,10 @@ def compile_free_run(models: Mapping[str, Model]) -> Any:
         src, needs = fns.source(f, lambda a: f"b{index[a]}[k]")
         scope.update(needs)
         body.append(f"b{index[f]}[k] = {src}")
-    lines = ["def run(buffers, start, stop):"]
+    lines = ["def run(buffers, start, stop, coefs=None):"]
     lines += [f"    b{i} = buffers[{i}]" for i in range(len(names))]
+    if symbolic:
+        lines += [f"    c{index[out]} = coefs[{out!r}]" for out in order]
     lines.append("    for k in range(start, stop):")
     lines += [f"        {line}" for line in body]
     exec("\n".join(lines), scope)  # generated from parsed factors and float reprs only

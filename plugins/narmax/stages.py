@@ -22,6 +22,7 @@ from plugins.narmax.functions import CandidateFunctions
 from plugins.narmax.model import Model, models_from_table, models_to_frame
 from plugins.narmax.ope import ALIAS_SCHEMA, PATH_SCHEMA, identify
 from plugins.narmax.regressors import MAX_CANDIDATES, CandidateSpec, build_regressors
+from plugins.narmax.simerr import simulation_selection
 from plugins.narmax.validation import MODES, select_validation, validate
 from plugins.narmax.validation_plot import plot_validation
 
@@ -129,6 +130,18 @@ class OpeParams(Params):
         ALIAS_TOL, gt=0, lt=1e-3, description="Relative remainder below which a candidate is a dependent alias."
     )
     outputs: list[str] | None = Field(None, description="Outputs to identify (default: all of the regressor table's).")
+    selection: Literal["one_step", "free_run"] = Field(
+        "one_step",
+        description="one_step: the stopping rule's choice; free_run: refined by the joint free-run (simulation) error "
+        "over the training episodes (prefixes of the forward path, then pruning; docs/identification.md).",
+    )
+    min_improvement: float = Field(
+        0.01, gt=0, lt=1, description="With selection free_run: add a term only while it lowers the joint simulation "
+        "error by more than this fraction.",
+    )
+    refine: bool = Field(
+        False, description="With selection free_run: refine the coefficients on the simulation error (scipy least_squares)."
+    )
 
     @model_validator(mode="after")
     def _check(self) -> OpeParams:
@@ -163,6 +176,14 @@ def run_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
         prune=params.prune,
         alias_tol=params.alias_tol,
     )
+    if params.selection == "free_run":
+        selections, summary = simulation_selection(
+            reg.df, meta, selections, chunk_rows=params.chunk_rows, refine=params.refine,
+            episode=meta.get("episode", "episode"), max_terms=params.max_terms, min_improvement=params.min_improvement,
+        )
+        ctx.metric("simulation.one_step_error", summary["one_step_error"])
+        ctx.metric("simulation.free_run_error", summary["free_run_error"])
+        ctx.metric("simulation.free_runs", summary["free_runs"])
     models = []
     for s in selections:
         for w in s.warnings:
@@ -178,6 +199,7 @@ def run_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
     shared = {k: meta[k] for k in ("inputs", "input_lags", "output_lags", "degree", "constant", "functions",
                                    "function_lags") if k in meta}
     shared.update(criterion=params.criterion, prune=params.prune,
+                  **({"selection": "free_run", "refine": params.refine} if params.selection == "free_run" else {}),
                   **({"err_tol": params.err_tol} if params.criterion == "err_tol" else {}),
                   **({"n_terms_param": params.n_terms} if params.criterion == "n_terms" else {}),
                   max_terms=params.max_terms, n_candidates=len(meta["candidates"]))

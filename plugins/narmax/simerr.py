@@ -1,0 +1,308 @@
+"""Simulation-error (free-run) selection: choose the terms by how the models simulate, not predict.
+
+One-step-ahead selection (FROLS/ERR) judges a term by how much it lowers the one-step
+residual; on closed-loop or non-polynomial data it picks terms that predict one step
+well and simulate badly (issue 12). This module refines the forward pass's result by
+the *free-run error over the training episodes*, in the spirit of Piroddi and Spinelli
+(2003, simulation error minimisation with pruning) and Farina and Piroddi:
+
+1. **Pool.** The one-step forward pass (``ope.identify``) gives each output its ordered
+   path of up to ``max_terms`` terms: the candidates the simulation search considers.
+2. **Forward selection by simulation error.** Each output starts from the first term of
+   its path; each step adds the pool term (to whichever output) that lowers the *joint*
+   simulation error most, while it lowers it by more than ``min_improvement`` of the
+   current value (a rule stated in the config).
+3. **Pruning.** Each term of every output is tried out; the removal that lowers the
+   joint simulation error most is made, until none does.
+4. **Refinement** (optional). All coefficients are refined together by
+   ``scipy.optimize.least_squares`` on the simulation residuals, from the least-squares
+   start; kept only when it lowers the simulation error.
+
+Every candidate structure gets least-squares coefficients (exact, from the R factor of
+the candidate matrix), then one free run of the whole model set over all training
+segments at once (``free_run.free_run``, vectorised across episodes), each reset from
+real data at its start. The joint simulation error is the sum over outputs of the
+free-run mean squared error divided by the output's variance (so outputs in metres
+and radians weigh alike); a diverging run scores infinity. Coupled outputs (d, alpha,
+beta) are therefore selected against their joint free run.
+
+Exact: the least-squares coefficients of each structure, the free-run errors. Heuristic:
+the search (greedy additions from the one-step path, then greedy removals) explores a
+small part of the structures; it can miss a term the forward pass never ranked, and
+neither greedy pass is a global optimum.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+import polars as pl
+
+from plugins.errors import InputError
+from plugins.narmax.free_run import (
+    Segments,
+    compile_free_run,
+    free_run,
+    segments_from_frame,
+    set_functions,
+    set_max_lag,
+    variables,
+    with_functions,
+)
+from plugins.narmax.frols import LeastSquares, least_squares
+from plugins.narmax.functions import META_KEY, CandidateFunctions
+from plugins.narmax.model import Model
+from plugins.narmax.ope import Selection, r_factor
+from plugins.narmax.terms import parse_term
+
+
+def training_segments(
+    df: pl.DataFrame, candidates: Sequence[str], outputs: Sequence[str], functions: Mapping[str, str] | None = None,
+    episode: str = "episode",
+) -> Segments:
+    """The training episodes' time series, rebuilt from a ``narmax.regressors`` table.
+
+    The column of a single lagged variable ``x(k-j)`` at row ``k`` is ``x`` at step
+    ``k - j``; the outputs' own columns are their values at ``k``. Every variable the
+    candidates use is rebuilt this way (the candidate functions from their arguments
+    later); gaps split the episodes into segments.
+    """
+    fns = CandidateFunctions.parse(functions)
+    where: dict[str, list[tuple[str, int]]] = {y: [(y, 0)] for y in outputs}
+    for c in candidates:
+        factors = parse_term(c)
+        if len(factors) == 1 and factors[0].power == 1 and factors[0].name not in fns.exprs:
+            where.setdefault(factors[0].name, []).append((c, factors[0].lag))
+    missing = [a for a in fns.arguments if a not in where]
+    if missing:
+        raise InputError(f"free-run selection needs the candidate functions' argument(s) {', '.join(missing)} "
+                         "among the inputs or outputs", source="regressor table")
+    ep = df.get_column(episode) if episode in df.columns else pl.Series(episode, np.zeros(df.height, np.int64))
+    k = df.get_column("k").to_numpy()
+    parts = []
+    for var, cols in where.items():
+        for col, lag in cols:
+            parts.append(pl.DataFrame({"episode": ep, "pos": k - lag, "var": var, "value": df.get_column(col)}))
+    long = pl.concat(parts).unique(["episode", "pos", "var"], keep="first", maintain_order=True)
+    wide = long.pivot(on="var", index=["episode", "pos"], values="value").sort(["episode", "pos"], maintain_order=True)
+    seg, _ = segments_from_frame(wide, list(where), "episode", position="pos")
+    return seg
+
+
+@dataclass
+class SimulationSearch:
+    """The state of one simulation-error search over a coupled model set."""
+
+    R: np.ndarray  # R factor of [X Y] (inner products of the candidate matrix)
+    candidates: list[str]
+    outputs: list[str]
+    n_samples: int
+    seg: Segments
+    meta: dict
+    evaluations: int = 0
+    log: list[dict] = field(default_factory=list)
+
+    def least_squares(self, terms: Mapping[str, Sequence[str]]) -> dict[str, LeastSquares]:
+        """Least-squares fit of each output's terms (one-step, exact, from the R factor)."""
+        index = {c: i for i, c in enumerate(self.candidates)}
+        m = len(self.candidates)
+        return {
+            out: least_squares(self.R[:, :m], self.R[:, m + j], [index[t] for t in terms[out]], self.n_samples)
+            for j, out in enumerate(self.outputs)
+        }
+
+    def fit(self, terms: Mapping[str, Sequence[str]]) -> dict[str, Model]:
+        """The model set with each output's least-squares coefficients."""
+        return {
+            out: Model(out, tuple(terms[out]), ls.theta, ls.std_errors, meta=self.meta)
+            for out, ls in self.least_squares(terms).items()
+        }
+
+    def error(self, models: Mapping[str, Model]) -> float:
+        """Joint free-run error: sum over outputs of MSE / variance over the predicted samples."""
+        self.evaluations += 1
+        sim = free_run(models, self.seg)
+        mask = self.seg.valid()
+        mask[: set_max_lag(models)] = False
+        total = 0.0
+        for out in self.outputs:
+            real, pred = self.seg.data[out][mask], sim[out][mask]
+            if not np.all(np.isfinite(pred)):
+                return np.inf
+            var = float(np.var(real)) or 1.0
+            total += float(np.mean((pred - real) ** 2)) / var
+        return total
+
+    def batch_errors(self, trials: Sequence[Mapping[str, Sequence[str]]]) -> np.ndarray:
+        """Joint free-run errors of many structures, simulated side by side in one loop.
+
+        Each output's terms over all trials form a pool; trial ``j`` is the pool with
+        its own least-squares coefficients and zeros for the terms it lacks. The
+        segments are repeated once per trial (columns ``j * n + s``) and one compiled
+        free run with per-column coefficients steps them all.
+        """
+        self.evaluations += len(trials)
+        pools = {o: list(dict.fromkeys(t for tr in trials for t in tr[o])) for o in self.outputs}
+        K, n, T = len(trials), self.seg.n, self.seg.horizon
+        coefs = {o: np.zeros((K, len(pools[o]))) for o in self.outputs}
+        fits: dict[tuple, np.ndarray] = {}
+        for j, tr in enumerate(trials):
+            for o in self.outputs:
+                key = (o, tuple(tr[o]))
+                if key not in fits:
+                    fits[key] = self.least_squares({**{x: [] for x in self.outputs}, o: tr[o]})[o].theta
+                pos = [pools[o].index(t) for t in tr[o]]
+                coefs[o][j, pos] = fits[key]
+        models = {o: Model(o, tuple(pools[o]), np.ones(len(pools[o])), meta=self.meta) for o in self.outputs}
+        seg = with_functions(models, self.seg)
+        lag = set_max_lag(models)
+        names = variables(models)
+        derived = set(set_functions(models).depending_on(models))
+        buffers = []
+        for v in names:
+            a = np.tile(seg.data[v], (1, K))
+            if v in models or v in derived:
+                a[lag:] = np.nan
+            buffers.append(a)
+        c = {o: [np.repeat(coefs[o][:, t], n) for t in range(len(pools[o]))] for o in self.outputs}
+        with np.errstate(all="ignore"):
+            compile_free_run(models, symbolic=True)(buffers, lag, T, c)
+        mask = self.seg.valid()
+        mask[:lag] = False
+        total = np.zeros(K)
+        for o in self.outputs:
+            real = seg.data[o]
+            var = float(np.var(real[mask])) or 1.0
+            pred = buffers[names.index(o)].reshape(T, K, n)
+            sq = np.where(mask[:, None, :], (pred - real[:, None, :]) ** 2, 0.0)
+            with np.errstate(all="ignore"):
+                total += sq.sum(axis=(0, 2)) / mask.sum() / var
+        return np.where(np.isfinite(total), total, np.inf)
+
+    def score(self, terms: Mapping[str, Sequence[str]]) -> float:
+        if any(not t for t in terms.values()):
+            return np.inf
+        return self.error(self.fit(terms))
+
+
+def select_by_simulation(
+    search: SimulationSearch,
+    paths: Mapping[str, Sequence[str]],
+    *,
+    max_terms: int = 30,
+    min_improvement: float = 0.01,
+    prune: bool = True,
+) -> tuple[dict[str, list[str]], float]:
+    """Steps 2-3 of the module docstring: forward selection from the pool, then pruning.
+
+    Each output starts from the first term of its one-step path. A forward step tries
+    every pool term missing from every output and keeps the one that lowers the joint
+    simulation error most, while it lowers it by more than ``min_improvement`` (a
+    fraction of the current error). Each step scores all its candidate structures in
+    one batched free run (:meth:`SimulationSearch.batch_errors`), never one loop per
+    candidate.
+    """
+    terms = {o: list(paths[o][:1]) for o in search.outputs}
+    best = search.score(terms)
+    search.log.append({"step": "start", "output": None, "term": None, "error": best})
+    while sum(len(t) for t in terms.values()) < max_terms * len(terms):
+        moves = [(o, t) for o in search.outputs for t in paths[o] if t not in terms[o] and len(terms[o]) < max_terms]
+        if not moves:
+            break
+        trials = [{**terms, o: [*terms[o], t]} for o, t in moves]
+        errors = search.batch_errors(trials)
+        i = int(np.argmin(errors))
+        if not errors[i] < best * (1.0 - min_improvement):
+            break
+        best, terms = float(errors[i]), trials[i]
+        search.log.append({"step": "add", "output": moves[i][0], "term": moves[i][1], "error": best})
+    while prune:
+        moves = [(o, t) for o in search.outputs for t in terms[o] if len(terms[o]) > 1]
+        if not moves:
+            break
+        trials = [{**terms, o: [x for x in terms[o] if x != t]} for o, t in moves]
+        errors = search.batch_errors(trials)
+        i = int(np.argmin(errors))
+        if not errors[i] < best:
+            break
+        best, terms = float(errors[i]), trials[i]
+        search.log.append({"step": "prune", "output": moves[i][0], "term": moves[i][1], "error": best})
+    return terms, best
+
+
+def refine_coefficients(search: SimulationSearch, models: Mapping[str, Model], max_nfev: int = 20) -> dict[str, Model]:
+    """Step 4: all coefficients refined on the simulation residuals (scipy least_squares, from LS)."""
+    from scipy.optimize import least_squares as scipy_lsq
+
+    outs = list(models)
+    sizes = [len(models[o].terms) for o in outs]
+    x0 = np.concatenate([models[o].coefficients for o in outs])
+    mask = search.seg.valid()
+    mask[: set_max_lag(models)] = False
+    scale = {o: float(np.std(search.seg.data[o][mask])) or 1.0 for o in outs}
+
+    def build(x: np.ndarray) -> dict[str, Model]:
+        parts = np.split(x, np.cumsum(sizes)[:-1])
+        return {o: models[o].replace(coefficients=p, std_errors=None) for o, p in zip(outs, parts, strict=True)}
+
+    def residuals(x: np.ndarray) -> np.ndarray:
+        sim = free_run(build(x), search.seg)
+        r = np.concatenate([(sim[o][mask] - search.seg.data[o][mask]) / scale[o] for o in outs])
+        return np.where(np.isfinite(r), r, 1e6)
+
+    fit = scipy_lsq(residuals, x0, method="trf", x_scale="jac", max_nfev=max_nfev * (x0.size + 1))
+    refined = build(fit.x)
+    return refined if search.error(refined) < search.error(models) else dict(models)
+
+
+def functions_meta(meta: Mapping) -> dict:
+    """The shared model-table metadata the free runs need (the candidate functions)."""
+    return {META_KEY: dict(meta[META_KEY])} if meta.get(META_KEY) else {}
+
+
+def simulation_selection(
+    df: pl.DataFrame,
+    meta: Mapping,
+    selections: Sequence[Selection],
+    *,
+    chunk_rows: int = 50_000,
+    refine: bool = False,
+    episode: str = "episode",
+    max_terms: int = 30,
+    min_improvement: float = 0.01,
+) -> tuple[list[Selection], dict]:
+    """Re-select one-step ``selections`` (one per output, a coupled set) by the joint free-run error.
+
+    Returns the new selections (``chosen_from = "free_run"``, coefficients by least
+    squares or refined) and a summary: the errors of the one-step and the chosen
+    structures, the number of free runs, and the search's log.
+    """
+    candidates = list(meta["candidates"])
+    outputs = [s.output for s in selections]
+    seg = training_segments(df, candidates, outputs, meta.get(META_KEY), episode)
+    R = r_factor(df, [*candidates, *outputs], chunk_rows)
+    search = SimulationSearch(R, candidates, outputs, df.height, seg, functions_meta(meta))
+    paths = {s.output: [r["term"] for r in s.path if r["pass"] == "forward"] or list(s.terms) for s in selections}
+    one_step_error = search.score({s.output: list(s.terms) for s in selections}) if all(s.terms for s in selections) else np.inf
+    terms, best = select_by_simulation(search, paths, max_terms=max_terms, min_improvement=min_improvement)
+    models = search.fit(terms)
+    refined = False
+    if refine:
+        better = refine_coefficients(search, models)
+        refined = better is not models and any(better[o] is not models[o] for o in models)
+        models, best = better, search.error(better)
+    fits = search.least_squares(terms)
+    out = []
+    for s in selections:
+        m, ls = models[s.output], fits[s.output]
+        err_of = {r["term"]: r["err"] for r in s.path if r["pass"] == "forward"}
+        out.append(replace(
+            s, terms=list(m.terms), coefficients=m.coefficients, std_errors=ls.std_errors,
+            rss=ls.rss, sigma2=ls.sigma2, criterion_value=None,
+            err=np.array([err_of.get(t, np.nan) for t in m.terms]), chosen_from="free_run",
+        ))
+    summary = {"one_step_error": one_step_error, "free_run_error": best, "free_runs": search.evaluations,
+               "refined": refined, "log": search.log}
+    return out, summary
