@@ -103,6 +103,7 @@ class SimulationSearch:
     meta: dict
     evaluations: int = 0
     log: list[dict] = field(default_factory=list)
+    _theta: dict[tuple, np.ndarray] = field(default_factory=dict, repr=False)
 
     def least_squares(self, terms: Mapping[str, Sequence[str]]) -> dict[str, LeastSquares]:
         """Least-squares fit of each output's terms (one-step, exact, from the R factor)."""
@@ -112,6 +113,18 @@ class SimulationSearch:
             out: least_squares(self.R[:, :m], self.R[:, m + j], [index[t] for t in terms[out]], self.n_samples)
             for j, out in enumerate(self.outputs)
         }
+
+    def theta(self, output: str, terms: Sequence[str]) -> np.ndarray:
+        """Least-squares coefficients of one output's terms (cached: the search revisits structures)."""
+        key = (output, tuple(terms))
+        if key not in self._theta:
+            index = {c: i for i, c in enumerate(self.candidates)}
+            m, j = len(self.candidates), self.outputs.index(output)
+            A = self.R[:, [index[t] for t in terms]]
+            scale = np.linalg.norm(A, axis=0)
+            scale[scale == 0] = 1.0
+            self._theta[key] = np.linalg.lstsq(A / scale, self.R[:, m + j], rcond=None)[0] / scale
+        return self._theta[key]
 
     def fit(self, terms: Mapping[str, Sequence[str]]) -> dict[str, Model]:
         """The model set with each output's least-squares coefficients."""
@@ -147,14 +160,10 @@ class SimulationSearch:
         pools = {o: list(dict.fromkeys(t for tr in trials for t in tr[o])) for o in self.outputs}
         K, n, T = len(trials), self.seg.n, self.seg.horizon
         coefs = {o: np.zeros((K, len(pools[o]))) for o in self.outputs}
-        fits: dict[tuple, np.ndarray] = {}
         for j, tr in enumerate(trials):
             for o in self.outputs:
-                key = (o, tuple(tr[o]))
-                if key not in fits:
-                    fits[key] = self.least_squares({**{x: [] for x in self.outputs}, o: tr[o]})[o].theta
                 pos = [pools[o].index(t) for t in tr[o]]
-                coefs[o][j, pos] = fits[key]
+                coefs[o][j, pos] = self.theta(o, tr[o])
         models = {o: Model(o, tuple(pools[o]), np.ones(len(pools[o])), meta=self.meta) for o in self.outputs}
         seg = with_functions(models, self.seg)
         lag = set_max_lag(models)
@@ -176,8 +185,8 @@ class SimulationSearch:
             real = seg.data[o]
             var = float(np.var(real[mask])) or 1.0
             pred = buffers[names.index(o)].reshape(T, K, n)
-            sq = np.where(mask[:, None, :], (pred - real[:, None, :]) ** 2, 0.0)
             with np.errstate(all="ignore"):
+                sq = np.where(mask[:, None, :], (pred - real[:, None, :]) ** 2, 0.0)
                 total += sq.sum(axis=(0, 2)) / mask.sum() / var
         return np.where(np.isfinite(total), total, np.inf)
 
