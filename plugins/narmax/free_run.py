@@ -442,3 +442,50 @@ def _free_run_evaluate(
             buffers[index[out]][k] = m.evaluate(values)
         for f, value in fns.columns({a: buffers[index[a]][k] for a in fns.arguments}, derived).items():
             buffers[index[f]][k] = value
+
+
+# --------------------------------------------------------------------------- k steps ahead
+
+
+def k_step(models: Mapping[str, Model], seg: Segments, k: int, warmup: int | None = None) -> dict[str, np.ndarray]:
+    """k-step-ahead predictions: each sample predicted by a free run started ``k`` steps before it.
+
+    The prediction of sample ``j`` of a segment resets the outputs from the real data at
+    samples ``j - k - L + 1 .. j - k`` (``L`` the set's largest lag) and runs the models
+    free for ``k`` steps with the real inputs; samples fewer than ``k`` steps after the
+    segment's warm-up get the free run from the segment start (so ``k = 1`` is the
+    one-step prediction and a ``k`` beyond every segment's length the free run). All
+    windows are stepped at once, as columns of one vectorised free run.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray, each shape (T, n)
+        Like :func:`free_run`: NaN for the first ``L`` samples and beyond each segment's end.
+    """
+    if k < 1:
+        raise ValueError(f"k must be >= 1. Got {k}")
+    lag = set_max_lag(models) if warmup is None else warmup
+    t, n = seg.horizon, seg.n
+    out = {o: np.full((t, n), np.nan) for o in models}
+    mask = seg.valid()
+    mask[: min(lag, t)] = False
+    js, ss = np.nonzero(mask)
+    if not js.size:
+        return out
+    first = np.maximum(0, js - lag - k + 1)
+    lengths = js - first + 1
+    width = int(lengths.max())
+    rows = first[None, :] + np.arange(width)[:, None]
+    inside = np.arange(width)[:, None] < lengths[None, :]
+    cols = np.broadcast_to(ss[None, :], rows.shape)
+    data = {}
+    for v, a in seg.data.items():
+        w = np.full((width, js.size), np.nan)
+        w[inside] = a[rows[inside], cols[inside]]
+        data[v] = w
+    windows = Segments(data, lengths, [seg.episode[s] for s in ss.tolist()], seg.k0[ss] + first)
+    sim = free_run(models, windows, vectorise=True)
+    last = np.arange(js.size)
+    for o in models:
+        out[o][js, ss] = sim[o][lengths - 1, last]
+    return out

@@ -308,7 +308,8 @@ def simulation_selection(
         m, ls = models[s.output], fits[s.output]
         err_of = {r["term"]: r["err"] for r in s.path if r["pass"] == "forward"}
         out.append(replace(
-            s, terms=list(m.terms), coefficients=m.coefficients, std_errors=ls.std_errors,
+            s, terms=list(m.terms), coefficients=m.coefficients,
+            std_errors=np.full(len(m.terms), np.nan) if refined else ls.std_errors,  # no LS errors for refined ones
             rss=ls.rss, sigma2=ls.sigma2, criterion_value=None,
             err=np.array([err_of.get(t, np.nan) for t in m.terms]), chosen_from="free_run",
         ))

@@ -233,13 +233,15 @@ class EpisodeSplit(Params):
 class ValidateParams(Params):
     """Parameters of ``narmax.validate``."""
 
-    mode: Literal["one_step", "free_run", "both"] = Field(
+    mode: Literal["one_step", "free_run", "both", "k_step"] = Field(
         "both",
         description=(
             "one_step: every regressor from the data; free_run: the models fed their own past outputs, "
-            "reset from real data at the start of each episode; both."
+            "reset from real data at the start of each episode; both; k_step: each sample predicted by a free "
+            "run started k steps before it."
         ),
     )
+    k: int = Field(5, ge=1, description="For mode k_step: the prediction horizon in steps.")
     episodes: list[int | str] | EpisodeSplit | None = Field(
         None,
         description=(
@@ -302,6 +304,7 @@ def run_validate(inputs: dict[str, Any], params: ValidateParams, ctx: StageConte
             correlation_tests=params.correlation_tests,
             max_lag=params.max_lag,
             position=_POSITION,
+            k=params.k,
         )
     except ValueError as exc:  # a model set that cannot be simulated, a bad reference
         raise DataError(str(exc), source="models") from None

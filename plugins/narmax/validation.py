@@ -32,6 +32,7 @@ from plugins.narmax.free_run import (
     Segments,
     data_variables,
     free_run,
+    k_step,
     one_step,
     segments_from_frame,
     set_max_lag,
@@ -40,8 +41,9 @@ from plugins.narmax.free_run import (
 from plugins.narmax.metrics import metrics_frame
 from plugins.narmax.model import Model
 
-Mode = Literal["one_step", "free_run"]
-MODES: tuple[Mode, ...] = ("one_step", "free_run")
+Mode = Literal["one_step", "free_run", "k_step"]
+MODES: tuple[Mode, ...] = ("one_step", "free_run")  # the default pair ("both")
+ALL_MODES: tuple[Mode, ...] = ("one_step", "free_run", "k_step")
 
 
 @dataclass(frozen=True)
@@ -150,6 +152,7 @@ def validate(
     max_lag: int = 20,
     position: str | None = None,
     source: str = "data",
+    k: int = 5,
 ) -> ValidationResult:
     """Predict with a model set on a table and measure how well it does.
 
@@ -160,7 +163,9 @@ def validate(
     df : polars.DataFrame
         Validation rows (see :func:`select_validation`), in time order per episode, with
         a column for every variable the models use.
-    modes : sequence of {"one_step", "free_run"}
+    modes : sequence of {"one_step", "free_run", "k_step"}
+        ``k_step``: each sample predicted by a free run started ``k`` steps before it
+        (:func:`plugins.narmax.free_run.k_step`).
     episode : str or None
         The episode column; None treats the table as one episode.
     reference : mapping of str to str, optional
@@ -186,9 +191,9 @@ def validate(
     bad_ref = [o for o in reference if o not in models]
     if bad_ref:
         raise ValueError(f"reference names output(s) {', '.join(bad_ref)} that no model predicts; outputs: {', '.join(models)}")
-    bad_modes = [m for m in modes if m not in MODES]
+    bad_modes = [m for m in modes if m not in ALL_MODES]
     if bad_modes or not modes:
-        raise ValueError(f"modes must be a non-empty subset of {MODES}. Got {list(modes)}")
+        raise ValueError(f"modes must be a non-empty subset of {ALL_MODES}. Got {list(modes)}")
     columns = list(dict.fromkeys([*data_variables(models), *reference.values()]))
     missing = [c for c in columns if c not in df.columns]
     if missing:
@@ -224,6 +229,8 @@ def validate(
             count = int(np.sum(np.any(~np.isfinite(p) & mask, axis=0)))
             if count:
                 notes.append(f"the free run of {o!r} diverged (inf or NaN) in {count} of {seg.n} segments")
+    if "k_step" in modes:
+        predicted["k_step"] = k_step(models, seg, k)
 
     ep_dtype = df.schema[episode] if episode is not None else pl.Int64()
     frames = [
