@@ -41,6 +41,27 @@ stages:
     inputs: [perception_terms]
     with: {criterion: bic}
 
+  # --- improved perception models (issue 13): a generic candidate library, free-run selection --
+  # The rule, not the answer: every angle enters also through its sine and cosine, every
+  # distance also through its inverse, and products of up to three factors are candidates
+  # (286 terms); the one-step forward pass ranks them, and the structure is chosen by the
+  # joint free-run error of d, alpha and beta over the training episodes (docs/identification.md).
+  - id: perception_plus_terms
+    uses: narmax.regressors
+    inputs: [explore_features]
+    with:
+      inputs: [v, omega]
+      input_lags: [1]
+      output: [d, alpha, beta]
+      output_lags: 1
+      degree: 3
+      functions: {sin_alpha: "sin(alpha)", cos_alpha: "cos(alpha)", sin_beta: "sin(beta)",
+                  cos_beta: "cos(beta)", inv_d: "1/d"}
+  - id: perception_plus
+    uses: narmax.ope
+    inputs: [perception_plus_terms]
+    with: {criterion: bic, selection: free_run, min_improvement: 0.01}
+
   # --- the controller models (Table 2), identified from the same runs ------------------------
   - id: controller_terms
     uses: narmax.regressors
@@ -65,11 +86,19 @@ stages:
     uses: narmax.validate
     inputs: {models: [perception], data: check_features}
     with: {mode: free_run}
+  - id: validate_plus
+    uses: narmax.validate
+    inputs: {models: [perception_plus], data: check_features}
+    with: {mode: free_run}
 
   # --- blind traversal (Figure 17) and the same starts with real perception ------------------
   - id: blind_runs
     uses: scitos.simulate
     inputs: {models: [controller, perception]}
+    with: {scenario: door, region: A, episodes: 23, controller: blind, seed: 3}
+  - id: blind_plus
+    uses: scitos.simulate
+    inputs: {models: [controller, perception_plus]}
     with: {scenario: door, region: A, episodes: 23, controller: blind, seed: 3}
   - id: sighted_runs
     uses: scitos.simulate
@@ -84,7 +113,8 @@ stages:
     uses: report.markdown
     inputs:
       tables: [perception.model, perception.aliases, validate.metrics, validate.plot, controller.model,
-               blind_runs.summary, blind_runs.plot, sighted_runs.summary, sighted_vs_blind]
+               blind_runs.summary, blind_runs.plot, sighted_runs.summary, sighted_vs_blind,
+               perception_plus.model, validate_plus.metrics, validate_plus.plot, blind_plus.summary, blind_plus.plot]
     with:
       title: "Perception models and blind door traversal (Tables 5-6, Figures 16-17)"
       intro: >
@@ -112,12 +142,20 @@ stages:
            value: {table: validate.metrics, column: mae, where: {output: beta}}}
         - {quantity: "free run: Spearman of d", paper: 0.951, note: "Table 6",
            value: {table: validate.metrics, column: spearman, where: {output: d}}}
+        - {quantity: "free run: Spearman of d, improved setup", paper: 0.951, note: "perception_plus; target -",
+           value: {table: validate_plus.metrics, column: spearman, where: {output: d}}}
         - {quantity: "free run: Spearman of alpha", paper: 0.963, note: "Table 6",
            value: {table: validate.metrics, column: spearman, where: {output: alpha}}}
+        - {quantity: "free run: Spearman of alpha, improved setup", paper: 0.963, note: "perception_plus; target 0.95",
+           value: {table: validate_plus.metrics, column: spearman, where: {output: alpha}}}
         - {quantity: "free run: Spearman of beta", paper: 0.757, note: "Table 6",
            value: {table: validate.metrics, column: spearman, where: {output: beta}}}
+        - {quantity: "free run: Spearman of beta, improved setup", paper: 0.757, note: "perception_plus; target 0.90",
+           value: {table: validate_plus.metrics, column: spearman, where: {output: beta}}}
         - {quantity: "blind traversal: success rate", paper: 1.0, note: "Figure 17",
            value: {table: blind_runs.summary, column: success_rate}}
+        - {quantity: "blind traversal: success rate, improved setup", paper: 1.0, note: "blind_plus; target 0.9",
+           value: {table: blind_plus.summary, column: success_rate}}
         - {quantity: "blind traversal: median deviation", paper: 5.456, unit: cm, note: "section 4.3.1",
            value: {table: blind_runs.summary, column: median_deviation_cm}}
         - {quantity: "same starts with the laser: median deviation", note: "sighted controller, same 23 starts",
@@ -137,3 +175,21 @@ stages:
           equations: [controller.model]
           tables: [blind_runs.summary, sighted_runs.summary, sighted_vs_blind]
           figures: [blind_runs.plot]
+        - title: "Improved perception models (issue 13)"
+          text: >
+            What changed: the candidates also hold the sine and cosine of every angle and the inverse of
+            every distance, multiplied up to degree 3 (a generic library stated in the config, not the
+            kinematics), and the structure is chosen by the joint free-run error of d, alpha and beta over the
+            training episodes (selection: free_run) instead of the one-step criterion. Why: the motion the
+            models must predict, alpha' = omega + v sin(alpha)/d, is not a polynomial in the logged signals,
+            and one-step selection over a large library picks terms that predict one step well but diverge
+            in free run. The exact kinematics integrated from the first scan reach Spearman 0.973 (alpha) and
+            0.961 (beta) on these validation runs, 0.591 and 0.312 without v sin(alpha)/d
+            (bench/evidence_unicycle.py). The blind traversal is a harder test than the free run: see
+            docs/results.md ("Perception models and blind traversal") for why it still fails and the evidence.
+          equations: [perception_plus.model]
+          tables: [validate_plus.metrics]
+          figures: [validate_plus.plot]
+        - title: "Blind traversal with the improved models (Figure 17, improved setup)"
+          tables: [blind_plus.summary]
+          figures: [blind_plus.plot]
