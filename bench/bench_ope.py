@@ -221,5 +221,69 @@ def main() -> None:
     agree = all(r["same_terms"] and r["max_coef_diff"] < 1e-8 for r in rows)
     print(f"terms identical and coefficients within 1e-8 in every case: {agree}")
 
+
+
+# --------------------------------------------------------------------------- simulation-error selection (issue 12)
+
+PERCEPTION_FUNCTIONS = {"sin_alpha": "sin(alpha)", "cos_alpha": "cos(alpha)", "sin_beta": "sin(beta)",
+                        "cos_beta": "cos(beta)", "inv_d": "1/d"}  # fmt: skip
+
+
+def perception_data(samples: int, rng: np.random.Generator) -> pl.DataFrame:
+    """Coupled d, alpha, beta of the exact unicycle (dt 0.25 s) under the hard-wired law with noisy commands.
+
+    Episodes start 2-3.5 m from the door and end 0.3 m before its centre (where the polar
+    coordinates become singular), until ``samples`` rows; features carry laser-like noise.
+    """
+    parts, total, ep = [], 0, 0
+    while total < samples:
+        d, a, b = rng.uniform(2.0, 3.5), rng.uniform(-0.6, 0.6), rng.uniform(-0.5, 0.5)
+        rows = []
+        while d > 0.3 and len(rows) < min(150, samples - total):
+            v = d / 40 + 0.1 + rng.normal(0, 0.03)
+            w = b / 2 - a / 4 + rng.normal(0, 0.15)
+            rows.append((d, a, b, v, w))
+            s = v * np.sin(a) / d
+            d, a, b = d - 0.25 * v * np.cos(a), a + 0.25 * (w + s), b - 0.25 * s
+        arr = np.array(rows) + rng.normal(0, [0.005, 0.01, 0.01, 0, 0], (len(rows), 5))
+        parts.append(pl.DataFrame(arr, schema=["d", "alpha", "beta", "v", "omega"]).with_columns(episode=pl.lit(ep)))
+        total, ep = total + len(rows), ep + 1
+    return pl.concat(parts)
+
+
+def simulation_error_section(quick: bool) -> None:
+    """Free-run selection of three coupled perception models (2,000 samples, 286 candidates), one core.
+
+    Baseline in the same run: the one-step OPE (BIC) on the same candidate table, which the
+    free-run selection starts from; printed: both times, their ratio, the free-run errors.
+    """
+    rng = np.random.default_rng(1)
+    df = perception_data(1000 if quick else 2000, rng)
+    reg = {"inputs": ["v", "omega"], "input_lags": [1], "output": ["d", "alpha", "beta"], "output_lags": 1,
+           "degree": 3, "functions": PERCEPTION_FUNCTIONS}  # fmt: skip
+    table = run_regressors({"data": Table(df)}, RegressorsParams(**reg), SimpleContext())
+    print(f"simulation-error selection: {df.height} samples in {df['episode'].n_unique()} episodes x "
+          f"{len(table.meta['candidates'])} candidates, 3 coupled outputs, "
+          f"OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}")
+    base = None
+    for label, params in (("one-step OPE (bic)", {}), ("free-run selection", {"selection": "free_run"}),
+                          ("free-run, 2 folds", {"selection": "free_run", "folds": 2})):
+        ctx = SimpleContext()
+        t0 = time.perf_counter()
+        out = run_ope({"regressors": table}, OpeParams(criterion="bic", **params), ctx)
+        dt = time.perf_counter() - t0
+        base = base or dt
+        err = ctx.metrics.get("simulation.free_run_error")
+        print(f"  {label:22s} {dt:6.2f} s  {dt / base:5.1f}x" + (f"  free-run error {err:.4f}" if err else ""))
+        terms = out["model"].df.group_by("output", maintain_order=True).agg(pl.col("term"))
+        for o, ts in terms.iter_rows():
+            print(f"      {o}: {', '.join(ts)}")
+    print("  target: free-run selection under 10 s on one core")
+
+
 if __name__ == "__main__":
-    main()
+    if "--simulation-only" in sys.argv:
+        simulation_error_section("--quick" in sys.argv)
+    else:
+        main()
+        simulation_error_section("--quick" in sys.argv)

@@ -30,7 +30,11 @@ def pipe_register_stages(register):
             name="narmax.ope",
             func=run_ope,
             params=OpeParams,
-            inputs=("regressors",),
+            inputs=(
+                "regressors",
+                Input("loop", many=True, optional=True,
+                      doc="fixed models (e.g. a controller) that close the loop in selection: free_run"),
+            ),
             outputs=("model", "path", "aliases"),
             version="1",
             doc="Orthogonal parameter estimation (FROLS/ERR, on the data or a TSQR R factor): model table, criterion path, aliases.",

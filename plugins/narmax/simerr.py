@@ -12,8 +12,10 @@ the *free-run error over the training episodes*, in the spirit of Piroddi and Sp
    its path; each step adds the pool term (to whichever output) that lowers the *joint*
    simulation error most, while it lowers it by more than ``min_improvement`` of the
    current value (a rule stated in the config).
-3. **Pruning.** Each term of every output is tried out; the removal that lowers the
-   joint simulation error most is made, until none does.
+3. **Pruning.** Each term of every output is tried out; the removal that raises the
+   joint simulation error least is made while that rise stays below ``min_improvement``
+   of the current value (the rule of step 2 backwards: a term stays only if it is worth
+   as much as a term must be worth to enter), until no removal qualifies.
 4. **Refinement** (optional). All coefficients are refined together by
    ``scipy.optimize.least_squares`` on the simulation residuals, from the least-squares
    start; kept only when it lowers the simulation error.
@@ -101,6 +103,9 @@ class SimulationSearch:
     n_samples: int
     seg: Segments
     meta: dict
+    loop: Mapping[str, Model] = field(default_factory=dict)  # fixed models closing the loop (e.g. a controller)
+    fold_R: list[np.ndarray] | None = None  # per fold: R factor of the rows of the *other* folds
+    fold_of: np.ndarray | None = None  # (n_segments,) each segment's fold
     evaluations: int = 0
     log: list[dict] = field(default_factory=list)
     _theta: dict[tuple, np.ndarray] = field(default_factory=dict, repr=False)
@@ -114,16 +119,17 @@ class SimulationSearch:
             for j, out in enumerate(self.outputs)
         }
 
-    def theta(self, output: str, terms: Sequence[str]) -> np.ndarray:
-        """Least-squares coefficients of one output's terms (cached: the search revisits structures)."""
-        key = (output, tuple(terms))
+    def theta(self, output: str, terms: Sequence[str], fold: int | None = None) -> np.ndarray:
+        """Least-squares coefficients of one output's terms, on all rows or without ``fold``'s (cached)."""
+        key = (output, tuple(terms), fold)
         if key not in self._theta:
+            R = self.R if fold is None or self.fold_R is None else self.fold_R[fold]
             index = {c: i for i, c in enumerate(self.candidates)}
             m, j = len(self.candidates), self.outputs.index(output)
-            A = self.R[:, [index[t] for t in terms]]
+            A = R[:, [index[t] for t in terms]]
             scale = np.linalg.norm(A, axis=0)
             scale[scale == 0] = 1.0
-            self._theta[key] = np.linalg.lstsq(A / scale, self.R[:, m + j], rcond=None)[0] / scale
+            self._theta[key] = np.linalg.lstsq(A / scale, R[:, m + j], rcond=None)[0] / scale
         return self._theta[key]
 
     def fit(self, terms: Mapping[str, Sequence[str]]) -> dict[str, Model]:
@@ -136,7 +142,7 @@ class SimulationSearch:
     def error(self, models: Mapping[str, Model]) -> float:
         """Joint free-run error: sum over outputs of MSE / variance over the predicted samples."""
         self.evaluations += 1
-        sim = free_run(models, self.seg)
+        sim = free_run({**models, **self.loop}, self.seg)
         mask = self.seg.valid()
         mask[: set_max_lag(models)] = False
         total = 0.0
@@ -154,17 +160,22 @@ class SimulationSearch:
         Each output's terms over all trials form a pool; trial ``j`` is the pool with
         its own least-squares coefficients and zeros for the terms it lacks. The
         segments are repeated once per trial (columns ``j * n + s``) and one compiled
-        free run with per-column coefficients steps them all.
+        free run with per-column coefficients steps them all. With folds, a segment's
+        coefficients are fitted on the other folds' rows (cross-validation by episode).
         """
         self.evaluations += len(trials)
         pools = {o: list(dict.fromkeys(t for tr in trials for t in tr[o])) for o in self.outputs}
         K, n, T = len(trials), self.seg.n, self.seg.horizon
-        coefs = {o: np.zeros((K, len(pools[o]))) for o in self.outputs}
+        fold_of = self.fold_of if self.fold_of is not None else np.zeros(n, dtype=np.int64)
+        folds = [None] if self.fold_R is None else list(range(len(self.fold_R)))
+        coefs = {o: np.zeros((K, len(folds), len(pools[o]))) for o in self.outputs}
         for j, tr in enumerate(trials):
             for o in self.outputs:
                 pos = [pools[o].index(t) for t in tr[o]]
-                coefs[o][j, pos] = self.theta(o, tr[o])
+                for f in folds:
+                    coefs[o][j, f or 0, pos] = self.theta(o, tr[o], f)
         models = {o: Model(o, tuple(pools[o]), np.ones(len(pools[o])), meta=self.meta) for o in self.outputs}
+        models.update(self.loop)
         seg = with_functions(models, self.seg)
         lag = set_max_lag(models)
         names = variables(models)
@@ -175,7 +186,8 @@ class SimulationSearch:
             if v in models or v in derived:
                 a[lag:] = np.nan
             buffers.append(a)
-        c = {o: [np.repeat(coefs[o][:, t], n) for t in range(len(pools[o]))] for o in self.outputs}
+        c = {o: [coefs[o][:, fold_of, t].reshape(-1) for t in range(len(pools[o]))] for o in self.outputs}
+        c.update({o: m.coefficients.tolist() for o, m in self.loop.items()})
         with np.errstate(all="ignore"):
             compile_free_run(models, symbolic=True)(buffers, lag, T, c)
         mask = self.seg.valid()
@@ -191,9 +203,10 @@ class SimulationSearch:
         return np.where(np.isfinite(total), total, np.inf)
 
     def score(self, terms: Mapping[str, Sequence[str]]) -> float:
+        """The joint free-run error of one structure, as :meth:`batch_errors` scores it."""
         if any(not t for t in terms.values()):
             return np.inf
-        return self.error(self.fit(terms))
+        return float(self.batch_errors([terms])[0])
 
 
 def select_by_simulation(
@@ -234,7 +247,7 @@ def select_by_simulation(
         trials = [{**terms, o: [x for x in terms[o] if x != t]} for o, t in moves]
         errors = search.batch_errors(trials)
         i = int(np.argmin(errors))
-        if not errors[i] < best:
+        if not errors[i] < best * (1.0 + min_improvement):  # a term stays only when it is worth its keep
             break
         best, terms = float(errors[i]), trials[i]
         search.log.append({"step": "prune", "output": moves[i][0], "term": moves[i][1], "error": best})
@@ -257,13 +270,27 @@ def refine_coefficients(search: SimulationSearch, models: Mapping[str, Model], m
         return {o: models[o].replace(coefficients=p, std_errors=None) for o, p in zip(outs, parts, strict=True)}
 
     def residuals(x: np.ndarray) -> np.ndarray:
-        sim = free_run(build(x), search.seg)
+        sim = free_run({**build(x), **search.loop}, search.seg)
         r = np.concatenate([(sim[o][mask] - search.seg.data[o][mask]) / scale[o] for o in outs])
         return np.where(np.isfinite(r), r, 1e6)
 
     fit = scipy_lsq(residuals, x0, method="trf", x_scale="jac", max_nfev=max_nfev * (x0.size + 1))
     refined = build(fit.x)
     return refined if search.error(refined) < search.error(models) else dict(models)
+
+
+def _fold_factors(
+    df: pl.DataFrame, columns: list[str], seg: Segments, folds: int, episode: str, chunk_rows: int
+) -> tuple[list[np.ndarray], np.ndarray]:
+    """Episodes dealt to ``folds`` folds in order of appearance; per fold the R factor of the other folds' rows."""
+    eps = df.get_column(episode).unique(maintain_order=True).to_list() if episode in df.columns else [0]
+    if len(eps) < folds:
+        raise InputError(f"cross-validation over {folds} folds needs at least {folds} episodes; the table has "
+                         f"{len(eps)}", source="regressor table")
+    fold = {e: i % folds for i, e in enumerate(eps)}
+    rows = df.get_column(episode).replace_strict(fold, return_dtype=pl.Int64) if episode in df.columns else None
+    fold_R = [r_factor(df.filter(rows != f), columns, chunk_rows) for f in range(folds)]
+    return fold_R, np.array([fold[e] for e in seg.episode], dtype=np.int64)
 
 
 def functions_meta(meta: Mapping) -> dict:
@@ -281,6 +308,8 @@ def simulation_selection(
     episode: str = "episode",
     max_terms: int = 30,
     min_improvement: float = 0.01,
+    folds: int = 1,
+    loop: Mapping[str, Model] | None = None,
 ) -> tuple[list[Selection], dict]:
     """Re-select one-step ``selections`` (one per output, a coupled set) by the joint free-run error.
 
@@ -291,8 +320,17 @@ def simulation_selection(
     candidates = list(meta["candidates"])
     outputs = [s.output for s in selections]
     seg = training_segments(df, candidates, outputs, meta.get(META_KEY), episode)
-    R = r_factor(df, [*candidates, *outputs], chunk_rows)
-    search = SimulationSearch(R, candidates, outputs, df.height, seg, functions_meta(meta))
+    columns = [*candidates, *outputs]
+    R = r_factor(df, columns, chunk_rows)
+    search = SimulationSearch(R, candidates, outputs, df.height, seg, functions_meta(meta), loop=dict(loop or {}))
+    clash = sorted(set(search.loop) & set(outputs))
+    if clash:
+        raise InputError(f"loop models predict {clash}, which this stage identifies", source="loop")
+    unknown = sorted({v for m in search.loop.values() for v, _ in m.regressors} - set(seg.data))
+    if unknown:
+        raise InputError(f"loop models read {unknown}, which the regressor table does not provide", source="loop")
+    if folds > 1:
+        search.fold_R, search.fold_of = _fold_factors(df, columns, seg, folds, episode, chunk_rows)
     paths = {s.output: [r["term"] for r in s.path if r["pass"] == "forward"] or list(s.terms) for s in selections}
     one_step_error = search.score({s.output: list(s.terms) for s in selections}) if all(s.terms for s in selections) else np.inf
     terms, best = select_by_simulation(search, paths, max_terms=max_terms, min_improvement=min_improvement)

@@ -139,6 +139,10 @@ class OpeParams(Params):
         0.01, gt=0, lt=1, description="With selection free_run: add a term only while it lowers the joint simulation "
         "error by more than this fraction.",
     )
+    folds: int = Field(
+        1, ge=1, description="With selection free_run: score each structure on every fold of episodes with "
+        "coefficients fitted on the others (cross-validation; 1: fit and score on all training episodes).",
+    )
     refine: bool = Field(
         False, description="With selection free_run: refine the coefficients on the simulation error (scipy least_squares)."
     )
@@ -180,6 +184,7 @@ def run_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
         selections, summary = simulation_selection(
             reg.df, meta, selections, chunk_rows=params.chunk_rows, refine=params.refine,
             episode=meta.get("episode", "episode"), max_terms=params.max_terms, min_improvement=params.min_improvement,
+            folds=params.folds, loop=_model_set(inputs["loop"]) if inputs.get("loop") else None,
         )
         ctx.metric("simulation.one_step_error", summary["one_step_error"])
         ctx.metric("simulation.free_run_error", summary["free_run_error"])

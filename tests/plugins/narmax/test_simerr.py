@@ -61,3 +61,20 @@ def test_batched_free_runs_agree_with_one_at_a_time(problem):
     trials = [{"y": TRUE}, {"y": TRUE[:2]}, {"y": ["y(k-1)", "u(k-2)", "y(k-2)^2"]}]
     batched = search.batch_errors(trials)
     np.testing.assert_allclose(batched, [search.score(t) for t in trials], rtol=1e-10)
+
+
+def test_loop_models_close_the_loop_in_the_batched_free_run(problem):
+    from plugins.narmax.free_run import free_run
+    from plugins.narmax.model import Model
+
+    rm, meta, _ = problem
+    seg = training_segments(rm.df, rm.candidates, ["y"])
+    R = r_factor(rm.df, [*rm.candidates, "y"], 50_000)
+    loop = {"u": Model("u", ("y(k-1)",), [-0.5])}  # a fixed feedback law replaces the logged input
+    search = SimulationSearch(R, rm.candidates, ["y"], rm.df.height, seg, {}, loop=loop)
+    models = {**search.fit({"y": TRUE}), **loop}
+    sim = free_run(models, seg)["y"]
+    mask = seg.valid()
+    mask[:2] = False
+    expected = np.mean((sim[mask] - seg.data["y"][mask]) ** 2) / np.var(seg.data["y"][mask])
+    assert search.score({"y": TRUE}) == pytest.approx(expected, rel=1e-10)
