@@ -236,7 +236,7 @@ def select_by_simulation(
         trials = [{**terms, o: [*terms[o], t]} for o, t in moves]
         errors = search.batch_errors(trials)
         i = int(np.argmin(errors))
-        if not errors[i] < best * (1.0 - min_improvement):
+        if not errors[i] < best - _margin(best, min_improvement):
             break
         best, terms = float(errors[i]), trials[i]
         search.log.append({"step": "add", "output": moves[i][0], "term": moves[i][1], "error": best})
@@ -247,11 +247,20 @@ def select_by_simulation(
         trials = [{**terms, o: [x for x in terms[o] if x != t]} for o, t in moves]
         errors = search.batch_errors(trials)
         i = int(np.argmin(errors))
-        if not errors[i] < best * (1.0 + min_improvement):  # a term stays only when it is worth its keep
+        if not errors[i] <= best + _margin(best, min_improvement):  # a term stays only when worth its keep
             break
         best, terms = float(errors[i]), trials[i]
         search.log.append({"step": "prune", "output": moves[i][0], "term": moves[i][1], "error": best})
     return terms, best
+
+
+#: Joint simulation errors (fractions of the outputs' variances) closer than this are equal: round-off.
+ERROR_FLOOR = 1e-12
+
+
+def _margin(error: float, min_improvement: float) -> float:
+    """How much a term must change the joint error to count (relative, with the round-off floor)."""
+    return max(error * min_improvement, ERROR_FLOOR) if np.isfinite(error) else 0.0
 
 
 def refine_coefficients(search: SimulationSearch, models: Mapping[str, Model], max_nfev: int = 20) -> dict[str, Model]:
