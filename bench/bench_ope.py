@@ -14,6 +14,14 @@ each for a fixed term count and for AIC over 30 terms. Targets (issue 5):
 10x at a fixed term count, 20x with a criterion.
 
     /work/venv/bin/python bench/bench_ope.py [--quick] [--repeat N]
+    /work/venv/bin/python bench/bench_ope.py --simulation-only [--quick]
+
+Simulation-error selection (issue 12, ``simulation_error_section``): three coupled
+perception models (d, alpha, beta of the exact unicycle under the hard-wired law with
+noisy commands), 2,000 samples in 26 episodes, 286 candidates (the library of
+configs/door_perception.yaml), one BLAS thread. Baseline in the same run: the one-step
+OPE the selection starts from. Measured (loaded machine): one-step 0.38 s; free-run
+selection 1.53 s (4.0x); with 2 folds 2.22 s (5.8x); target under 10 s.
 
 Measured on the shared 2-core machine (quiet at the time; +-50% when loaded), full run;
 terms identical and in the same order in every case, coefficients within 5e-15:
