@@ -27,8 +27,9 @@ from typing import Any
 
 from pipeline.cache import Cache, Staging
 from pipeline.codehash import code_hash
-from pipeline.config import Pipeline, Ref, StageNode
+from pipeline.config import Pipeline, Ref, StageNode, _hint, project_root
 from pipeline.errors import ConfigError, PipeError, Problem, StageError
+from pipeline.history import History
 from pipeline.plugins import PluginManager
 from pipeline.progress import Progress
 from pipeline.table import Table, as_table
@@ -98,8 +99,11 @@ class Runner:
         force: Iterable[str] | None = None,
         until: str | None = None,
         progress: bool = False,
+        record: bool = True,
     ):
         self.pipeline = pipeline
+        self.history = History(pipeline.cache_dir) if record else None
+        self.run_id: str | None = None
         self.pm = pm
         self.cache = Cache(pipeline.cache_dir)
         self.jobs = max(1, jobs)
@@ -111,11 +115,14 @@ class Runner:
         self._keys: dict[str, str] = {}  # stage id -> cache key, fixed when a run is planned
         self._lock = threading.Lock()
         problems = []
-        for sid in self.force - {"*"}:
-            if sid not in pipeline.stages:
-                problems.append(Problem(f"--force names unknown stage {sid!r}", str(pipeline.path)))
-        if until is not None and until not in pipeline.stages:
-            problems.append(Problem(f"--until names unknown stage {until!r}", str(pipeline.path)))
+        known = list(pipeline.stages) + list(pipeline.variants)
+        for sid in sorted(self.force - {"*"}):
+            if not pipeline.resolve(sid):
+                problems.append(Problem(f"--force names unknown stage {sid!r}{_hint(sid, known)}",
+                                        str(pipeline.path)))
+        if until is not None and not pipeline.resolve(until):
+            problems.append(Problem(f"--until names unknown stage {until!r}{_hint(until, known)}",
+                                    str(pipeline.path)))
         if problems:
             raise ConfigError(problems)
 
@@ -168,16 +175,38 @@ class Runner:
 
     # -- running ------------------------------------------------------------
     def run(self) -> dict[str, Any]:
+        """Run the plan; the run is recorded in the cache's history (``pipe runs``) from start to end."""
+        if self.history is None:
+            return self._run()
+        path = Path(self.pipeline.path) if self.pipeline.path else None
+        self.run_id = self.history.begin(pipeline=self.pipeline.name, config=path or Path("<config>"),
+                                         overrides=dict(self.pipeline.overrides),
+                                         project=project_root(path.resolve().parent) if path else None)
+        try:
+            summary = self._run()
+        except PipeError as exc:
+            self.history.finish(self.run_id, getattr(exc, "summary", None) or {"ok": False, "error": str(exc)})
+            raise
+        except BaseException as exc:  # Ctrl-C, a crash in the engine: the run did not end normally
+            self.history.finish(self.run_id, getattr(exc, "summary", None) or {"ok": False, "error": repr(exc)},
+                                status="interrupted" if isinstance(exc, KeyboardInterrupt) else "failed")
+            raise
+        self.history.finish(self.run_id, summary)
+        return summary
+
+    def _run(self) -> dict[str, Any]:
         started = time.perf_counter()
         plan = self.plan()
         self._keys = {p.stage_id: p.key for p in plan}
         by_id = {p.stage_id: p for p in plan}
         summary: dict[str, Any] = {
+            "run_id": self.run_id,
             "pipeline": self.pipeline.name,
             "config": str(self.pipeline.path),
             "cache": str(self.pipeline.cache_dir),
             "output": str(self.pipeline.output_dir),
             "jobs": self.jobs,
+            **({"overrides": dict(self.pipeline.overrides)} if self.pipeline.overrides else {}),
             "ok": False,
             "stages": [],
         }
@@ -266,7 +295,8 @@ class Runner:
         with self._lock:
             if k not in self._tables:
                 loaded = self.cache.load(keys[ref.stage], ref.output)
-                self._tables[k] = dataclasses.replace(loaded, source=str(ref))
+                variant = dict(self.pipeline.stages[ref.stage].variant)
+                self._tables[k] = dataclasses.replace(loaded, source=str(ref), variant=variant)
             return self._tables[k]
 
     def _stage(self, p: PlannedStage, executor) -> dict[str, Any]:
@@ -287,6 +317,7 @@ class Runner:
             "id": p.stage_id,
             "type": p.stage_type,
             "status": "hit" if cached else "run",
+            **({"variant": dict(node.variant)} if node.variant else {}),
             "seconds": round(time.perf_counter() - t0, 3),
             "key": p.key,
             "outputs": {

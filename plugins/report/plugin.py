@@ -1,7 +1,7 @@
 """Built-in plugin: registers the report.markdown stage."""
 
 from pipeline import Input, StageSpec, hookimpl
-from plugins.report.stages import ReportParams, report
+from plugins.report.stages import ReportParams, report, table_references
 
 
 @hookimpl
@@ -13,4 +13,6 @@ def pipe_register_stages(register):
         inputs=(Input("tables", many=True, doc="every table the report cites or shows"),),
         outputs=("comparison", "files"),
         doc="A Markdown report: sections, tables, equations, figures and our figures beside the paper's.",
+        requires=("narmax",),
+        references=table_references,
     ))
