@@ -386,8 +386,15 @@ def models_to_frame(
 
 
 def format_models(table: TableLike, precision: int = 3) -> str:
-    """All equations of a model table, one per line (what ``pipe show`` prints)."""
-    return "\n".join(m.equation(precision=precision) for m in models_from_table(table).values())
+    """All equations of a model table, one per line (what ``pipe show`` prints), then its candidate functions."""
+    lines = [m.equation(precision=precision) for m in models_from_table(table).values()]
+    return "\n".join([*lines, *function_definitions(table)])
+
+
+def function_definitions(table: TableLike) -> list[str]:
+    """``where inv_d = 1/d`` lines for the candidate functions a model table's metadata carries."""
+    fns = dict(table.meta).get("functions") or {}
+    return [f"where {name} = {text}" for name, text in fns.items()]
 
 
 # ---------------------------------------------------------------------- helpers

@@ -11,7 +11,7 @@ import polars as pl
 from pydantic import Field
 
 from pipeline import DataError, Params, Table
-from plugins.narmax.model import MODEL_KIND, models_from_table
+from plugins.narmax.model import MODEL_KIND, function_definitions, models_from_table
 from plugins.report.markdown import (
     Comparison,
     ReportInputError,
@@ -83,7 +83,7 @@ def _equations(table: Table) -> list[str]:
     if table.meta.get("kind") != MODEL_KIND:
         raise DataError(f"{table.source} is not a model table (kind {table.meta.get('kind')!r})",
                         source="report.markdown")
-    return [m.equation(precision=4) for m in models_from_table(table).values()]
+    return [m.equation(precision=4) for m in models_from_table(table).values()] + function_definitions(table)
 
 
 def report(inputs: dict[str, Any], params: ReportParams, ctx) -> dict[str, Table]:
