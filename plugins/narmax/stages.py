@@ -12,7 +12,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any, Literal
 
 import polars as pl
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from pipeline import DataError, Params, StageContext, Table, data_errors
 from plugins.errors import InputError
@@ -20,10 +20,12 @@ from plugins.narmax.compare import Candidate, Scores, compare
 from plugins.narmax.criteria import CRITERIA
 from plugins.narmax.export import FORMATS, export
 from plugins.narmax.frols import ALIAS_TOL
+from plugins.narmax.functions import CandidateFunctions
 from plugins.narmax.model import MODEL_KIND, Model, models_from_table, models_to_frame
 from plugins.narmax.noise import NoiseSettings, identify_with_noise
 from plugins.narmax.ope import ALIAS_SCHEMA, PATH_SCHEMA, identify
 from plugins.narmax.regressors import MAX_CANDIDATES, CandidateSpec, build_regressors
+from plugins.narmax.simerr import simulation_selection
 from plugins.narmax.validation import MODES, select_validation, validate
 from plugins.narmax.validation_plot import plot_validation
 
@@ -55,6 +57,22 @@ class RegressorsParams(Params):
     max_candidates: int = Field(
         MAX_CANDIDATES, ge=1, description="Refuse settings expanding to more candidate terms (C(n_base + degree, degree))."
     )
+    functions: dict[str, str] = Field(
+        default_factory=dict,
+        description="New variables from formulas over the table's columns, e.g. {s: 'v*sin(alpha)/d', inv_d: '1/d'} "
+        "(numbers, columns, + - * / ^, sin cos tan exp log sqrt abs tanh ...); lagged and multiplied like inputs.",
+    )
+    function_lags: int | list[int] | None = Field(
+        None,
+        description="Lags of the functions (as input_lags); null: output_lags for a function reading an output, "
+        "else input_lags.",
+    )
+
+    @field_validator("functions")
+    @classmethod
+    def _parse_functions(cls, value: dict[str, str]) -> dict[str, str]:
+        CandidateFunctions.parse(value)  # ValueError with the function's name and the column
+        return value
 
     @model_validator(mode="after")
     def _check(self) -> RegressorsParams:
@@ -64,7 +82,7 @@ class RegressorsParams(Params):
     def spec(self) -> CandidateSpec:
         return CandidateSpec.build(
             self.inputs, self.output, self.degree, self.input_lags, self.output_lags, self.constant,
-            max_candidates=self.max_candidates,
+            max_candidates=self.max_candidates, functions=self.functions, function_lags=self.function_lags,
         )
 
 
@@ -128,10 +146,30 @@ class OpeParams(Params):
         ALIAS_TOL, gt=0, lt=1e-3, description="Relative remainder below which a candidate is a dependent alias."
     )
     outputs: list[str] | None = Field(None, description="Outputs to identify (default: all of the regressor table's).")
+    selection: Literal["one_step", "free_run"] = Field(
+        "one_step",
+        description="one_step: the stopping rule's choice; free_run: refined by the joint free-run (simulation) error "
+        "over the training episodes (prefixes of the forward path, then pruning; docs/identification.md).",
+    )
+    min_improvement: float = Field(
+        0.01, gt=0, lt=1, description="With selection free_run: add a term only while it lowers the joint simulation "
+        "error by more than this fraction.",
+    )
+    folds: int = Field(
+        1, ge=1, description="With selection free_run: score each structure on every fold of episodes with "
+        "coefficients fitted on the others (cross-validation; 1: fit and score on all training episodes).",
+    )
+    refine: bool = Field(
+        False, description="With selection free_run: refine the coefficients on the simulation error (scipy least_squares)."
+    )
+
     @model_validator(mode="after")
     def _check(self) -> OpeParams:
         if self.criterion == "n_terms" and self.n_terms is None:
             raise ValueError("criterion 'n_terms' needs n_terms (an int >= 1)")
+        if self.noise_lags and self.selection == "free_run":
+            raise ValueError("noise_lags > 0 with selection 'free_run' is not supported: a free run has no residuals "
+                             "to feed the noise terms; choose one (docs/identification.md)")
         return self
 
     def noise(self) -> NoiseSettings | None:
@@ -172,6 +210,15 @@ def run_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
         found = identify_with_noise(reg.df, meta["candidates"], outputs, noise,
                                     episode=meta.get("episode", "episode"), **common)
         selections, fits = [s for s, _ in found], {s.output: f for s, f in found}
+    if params.selection == "free_run":
+        selections, summary = simulation_selection(
+            reg.df, meta, selections, chunk_rows=params.chunk_rows, refine=params.refine,
+            episode=meta.get("episode", "episode"), max_terms=params.max_terms, min_improvement=params.min_improvement,
+            folds=params.folds, loop=_model_set(inputs["loop"]) if inputs.get("loop") else None,
+        )
+        ctx.metric("simulation.one_step_error", summary["one_step_error"])
+        ctx.metric("simulation.free_run_error", summary["free_run_error"])
+        ctx.metric("simulation.free_runs", summary["free_runs"])
     models = []
     for s in selections:
         fit = fits.get(s.output)
@@ -189,8 +236,10 @@ def run_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
             Model(s.output, tuple(s.terms), s.coefficients, s.std_errors, s.err,
                   meta={**s.meta(), **(fit.meta() if fit else {})})
         )
-    shared = {k: meta[k] for k in ("inputs", "input_lags", "output_lags", "degree", "constant") if k in meta}
+    shared = {k: meta[k] for k in ("inputs", "input_lags", "output_lags", "degree", "constant", "functions",
+                                   "function_lags") if k in meta}
     shared.update(criterion=params.criterion, prune=params.prune,
+                  **({"selection": "free_run", "refine": params.refine} if params.selection == "free_run" else {}),
                   **({"err_tol": params.err_tol} if params.criterion == "err_tol" else {}),
                   **({"n_terms_param": params.n_terms} if params.criterion == "n_terms" else {}),
                   max_terms=params.max_terms, n_candidates=len(meta["candidates"]),
@@ -226,13 +275,15 @@ class EpisodeSplit(Params):
 class ValidateParams(Params):
     """Parameters of ``narmax.validate``."""
 
-    mode: Literal["one_step", "free_run", "both"] = Field(
+    mode: Literal["one_step", "free_run", "both", "k_step"] = Field(
         "both",
         description=(
             "one_step: every regressor from the data; free_run: the models fed their own past outputs, "
-            "reset from real data at the start of each episode; both."
+            "reset from real data at the start of each episode; both; k_step: each sample predicted by a free "
+            "run started k steps before it."
         ),
     )
+    k: int = Field(5, ge=1, description="For mode k_step: the prediction horizon in steps.")
     episodes: list[int | str] | EpisodeSplit | None = Field(
         None,
         description=(
@@ -295,6 +346,7 @@ def run_validate(inputs: dict[str, Any], params: ValidateParams, ctx: StageConte
             correlation_tests=params.correlation_tests,
             max_lag=params.max_lag,
             position=_POSITION,
+            k=params.k,
         )
     except ValueError as exc:  # a model set that cannot be simulated, a bad reference
         raise DataError(str(exc), source="models") from None
