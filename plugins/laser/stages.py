@@ -8,33 +8,67 @@ rows, split them by scan geometry and into chunks, and report counts.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import polars as pl
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from pipeline import DataError, Params, StageContext, Table
-from plugins.laser.coarse import coarse_code
+from plugins.laser.coarse import CoarseCoding
 from plugins.laser.door import detect_doors
 from plugins.laser.scans import geometry_groups, ranges_matrix
 
 
-class CoarseCodeParams(Params):
-    """Parameters of laser.coarse_code."""
+class SectorCodingParams(Params):
+    """How scans become sector values: laser.coarse_code's rule, also given to the simulator."""
 
     sectors: int = Field(
-        11, ge=1, description="Number of sectors; beams per sector = beams / sectors."
+        11,
+        ge=1,
+        description="Number of sectors; the beams are split as equally as possible (682 / 11 = 62, "
+        "1,081 / 11 = 98 or 99), the split stated in the output metadata (coarse_code).",
     )
-    column: str = Field("ranges", description="The list column holding each scan's ranges.")
-    prefix: str = Field(
-        "u", min_length=1, description="Output columns are prefix1..prefixN (u1 the rightmost)."
+    statistic: Literal["mean", "min", "median"] = Field(
+        "mean", description="How a sector's beams become one value (the paper: mean)."
+    )
+    fov: tuple[float, float] | None = Field(
+        None,
+        description="Angle window [min_deg, max_deg] of the beams used, relative to the laser's "
+        "forward axis (positive to the left; from angle_min and angle_increment); default: all beams.",
+    )
+    no_return: Literal["range_max", "ignore"] = Field(
+        "range_max",
+        description="No-return (inf) and NaN beams: count as range_max (the paper), or leave them "
+        "out of the sector's statistic (a sector without any return reads range_max).",
     )
     range_max: float | None = Field(
         None,
         gt=0,
         description="Range that no-return beams count as (and the clip); default: each row's "
         "range_max column, 4.0 m without one.",
+    )
+
+    @field_validator("fov")
+    @classmethod
+    def _fov_ordered(cls, value):
+        if value is not None and not value[0] < value[1]:
+            raise ValueError(
+                f"fov must be [min_deg, max_deg] with min_deg < max_deg. Got {list(value)}"
+            )
+        return value
+
+    def coding(self) -> CoarseCoding:
+        """The rule as the library's :class:`CoarseCoding` (shared with the simulator)."""
+        return CoarseCoding(self.sectors, self.statistic, self.fov, self.no_return, self.range_max)
+
+
+class CoarseCodeParams(SectorCodingParams):
+    """Parameters of laser.coarse_code."""
+
+    column: str = Field("ranges", description="The list column holding each scan's ranges.")
+    prefix: str = Field(
+        "u", min_length=1, description="Output columns are prefix1..prefixN (u1 the rightmost)."
     )
     drop_ranges: bool = Field(False, description="Leave the ranges column out of the output.")
     chunk_rows: int = Field(20_000, gt=0, description="Rows processed at once (bounds memory).")
@@ -51,39 +85,71 @@ def _source(table: Table) -> str:
     return str(getattr(table, "source", None) or "input scans")
 
 
+def _geometry(chunk: pl.DataFrame, params: CoarseCodeParams, source: str) -> np.ndarray:
+    """Per row ``(angle_min, angle_increment, range_max)``: what the coding needs of each scan."""
+    n = chunk.height
+    has_angles = all(c in chunk.columns for c in ("angle_min", "angle_increment"))
+    if params.fov is not None and not has_angles:
+        raise DataError(
+            "fov needs the scan geometry, but there is no angle_min/angle_increment column",
+            source=source,
+            where="laser.coarse_code fov",
+        )
+    if has_angles:
+        a0 = chunk["angle_min"].cast(pl.Float64).to_numpy()
+        da = chunk["angle_increment"].cast(pl.Float64).to_numpy()
+        if params.fov is not None and (np.isnan(a0).any() or np.isnan(da).any()):
+            row = int(np.flatnonzero(np.isnan(a0) | np.isnan(da))[0])
+            raise DataError("angle_min/angle_increment is null", source=source, where=f"row {row}")
+        a0, da = np.nan_to_num(a0), np.nan_to_num(da)
+    else:
+        a0 = da = np.zeros(n)
+    if params.range_max is not None:
+        rmax = np.full(n, params.range_max)
+    elif "range_max" in chunk.columns:
+        rmax = chunk["range_max"].cast(pl.Float64).fill_null(4.0).to_numpy()
+    else:
+        rmax = np.full(n, 4.0)
+    return np.column_stack([a0, da, rmax])
+
+
 def coarse_code_stage(
     inputs: dict[str, Table], params: CoarseCodeParams, ctx: StageContext
 ) -> Table:
-    """Average consecutive beams into sectors: columns u1..u11 added to the scan rows."""
+    """Reduce each scan's beams to sector statistics: columns u1..u11 added to the scan rows."""
     table = inputs["scans"]
     df, source = table.df, _source(table)
+    coding = params.coding()
     names = [f"{params.prefix}{k + 1}" for k in range(params.sectors)]
     out = np.empty((df.height, params.sectors), dtype=np.float64)
+    splits: list[dict] = []
     starts = range(0, df.height, params.chunk_rows)
     for start in ctx.progress(starts, total=len(starts), desc="coarse code"):
         chunk = df.slice(start, params.chunk_rows)
         ranges = _ranges(chunk, params.column, source)  # (m, beams)
-        if ranges.shape[1] % params.sectors:
-            raise DataError(
-                f"{ranges.shape[1]} beams cannot be split into {params.sectors} equal sectors; "
-                f"choose sectors dividing {ranges.shape[1]}",
-                source=source,
-                where=f"column {params.column!r}",
-            )
-        if params.range_max is not None:
-            rmax = np.full(chunk.height, params.range_max)
-        elif "range_max" in chunk.columns:
-            rmax = chunk["range_max"].cast(pl.Float64).fill_null(4.0).to_numpy()
-        else:
-            rmax = np.full(chunk.height, 4.0)
-        for value in np.unique(rmax):
-            rows = np.flatnonzero(rmax == value)
-            out[start + rows] = coarse_code(ranges[rows], params.sectors, float(value))
+        geometry = _geometry(chunk, params, source)  # (m, 3)
+        keys, inverse = np.unique(geometry, axis=0, return_inverse=True)
+        for g, (a0, da, rmax) in enumerate(keys):
+            rows = np.flatnonzero(inverse.ravel() == g)
+            try:
+                out[start + rows] = coding.apply(ranges[rows], a0, da, float(rmax))
+                split = coding.describe(ranges.shape[1], a0, da, angles=da != 0)
+            except ValueError as exc:
+                where = f"column {params.column!r}, row {start + int(rows[0])}"
+                raise DataError(str(exc), source=source, where=where) from None
+            if split not in splits:
+                splits.append(split)
     result = df.drop(params.column) if params.drop_ranges else df
     result = result.with_columns(pl.Series(n, out[:, k]) for k, n in enumerate(names))
     ctx.metric("scans", df.height)
     ctx.metric("sectors", params.sectors)
-    return Table(result, meta={**table.meta, "sectors": params.sectors, "sector_columns": names})
+    meta = {
+        **table.meta,
+        "sectors": params.sectors,
+        "sector_columns": names,
+        "coarse_code": splits[0] if len(splits) == 1 else splits,
+    }
+    return Table(result, meta=meta)
 
 
 class DoorFeaturesParams(Params):
