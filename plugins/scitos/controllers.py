@@ -29,7 +29,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from plugins.laser.coarse import coarse_code
+from plugins.laser.coarse import CoarseCoding
 from plugins.laser.door import detect_doors
 from plugins.scitos.laser import LaserSpec
 
@@ -79,8 +79,9 @@ class ModelController:
         Replace perception by the perception models after the first scan.
     v_equilibrium : float or None
         Lower bound on ``v`` (the paper's equilibrium option).
-    sectors : int
-        Sector count for ``u1..u<sectors>``.
+    coding : CoarseCoding
+        How a scan becomes ``u1..u<sectors>`` (the ``laser.coarse_code`` rule the
+        model was trained with; default the paper's 11 sector means).
     """
 
     laser: LaserSpec
@@ -88,7 +89,7 @@ class ModelController:
     perception: Mapping[str, Evaluator] = field(default_factory=dict)
     blind: bool = False
     v_equilibrium: float | None = None
-    sectors: int = 11
+    coding: CoarseCoding = field(default_factory=CoarseCoding)
     _history: dict[str, list[float]] = field(default_factory=dict, init=False, repr=False)
     _current: set[str] = field(default_factory=set, init=False, repr=False)
     _needs_u: bool = field(default=False, init=False, repr=False)
@@ -110,7 +111,7 @@ class ModelController:
                 "blind mode needs perception models for d, alpha and beta; got "
                 f"{sorted(self.perception) or 'none'}"
             )
-        sector_names = {f"u{i + 1}" for i in range(self.sectors)}
+        sector_names = {f"u{i + 1}" for i in range(self.coding.sectors)}
         known = set(FEATURES) | set(COMMANDS) | sector_names
         for kind, group in (("controller", self.models), ("perception", self.perception)):
             for out, m in group.items():
@@ -118,7 +119,7 @@ class ModelController:
                 if unknown:
                     raise ValueError(
                         f"{kind} model {out!r} reads {unknown}, which the simulator does not "
-                        f"provide (it provides d, alpha, beta, v, omega, u1..u{self.sectors})"
+                        f"provide (it provides d, alpha, beta, v, omega, u1..u{self.coding.sectors})"
                     )
                 for name, lag in m.regressors:
                     if group is self.perception and lag == 0 and name in FEATURES + COMMANDS:
@@ -176,7 +177,8 @@ class ModelController:
         for f in FEATURES:
             self._push(f, feats[f])
         if self._needs_u:
-            u = coarse_code(ranges, self.sectors, self.laser.range_max)
+            las = self.laser
+            u = self.coding.apply(ranges, las.angle_min, las.angle_increment, las.range_max)
             for i, val in enumerate(u):
                 self._push(f"u{i + 1}", val)
 

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import polars as pl
 
+from plugins.laser.coarse import CoarseCoding
 from plugins.narmax.model import models_from_table
 from plugins.scitos.controllers import COMMANDS, FEATURES, ModelController
 from plugins.scitos.episode import EpisodeLog, EpisodeSettings, run_episode
@@ -40,6 +41,7 @@ class ControllerSpec:
     kind: str = "hardwired"  # hardwired | model | blind
     models: tuple[Any, ...] = ()  # pipeline.Table model tables
     v_equilibrium: float | None = None
+    coding: CoarseCoding = CoarseCoding()  # how the simulator codes u1..uN for the models
 
     def build(self, laser: LaserSpec) -> ModelController:
         """The controller object for one process."""
@@ -63,6 +65,7 @@ class ControllerSpec:
             perception=perception if self.kind == "blind" else {},
             blind=self.kind == "blind",
             v_equilibrium=self.v_equilibrium,
+            coding=self.coding,
         )
 
 

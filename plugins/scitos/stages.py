@@ -9,6 +9,7 @@ import polars as pl
 from pydantic import Field, field_validator, model_validator
 
 from pipeline import DataError, Params, Table
+from plugins.laser.stages import SectorCodingParams
 from plugins.scitos.episode import EpisodeSettings
 from plugins.scitos.laser import LaserSpec
 from plugins.scitos.metrics import mann_whitney, median_ci
@@ -46,6 +47,11 @@ class SimulateParams(Params):
         gt=0,
         description="Raise v to this value (m/s) when the model's v falls below it, "
         "so a controller with v = 0 at the door centre passes the door (the paper uses 0.1).",
+    )
+    coarse_code: SectorCodingParams = Field(
+        default_factory=SectorCodingParams,
+        description="How a model's u1..uN are coded from the simulated scan: set it as in the "
+        "laser.coarse_code stage the model was trained on (default the paper's 11 sector means).",
     )
     noise: float = Field(0.01, ge=0, description="Gaussian range noise sigma (m).")
     command_noise: tuple[Annotated[float, Field(ge=0)], Annotated[float, Field(ge=0)]] = Field(
@@ -118,7 +124,9 @@ def simulate(inputs: dict, params: SimulateParams, ctx) -> dict:
         dt=params.dt, max_time=params.max_time, pass_distance=params.pass_distance,
         command_noise=tuple(params.command_noise),
     )
-    spec = ControllerSpec(params.controller, tuple(models), params.v_equilibrium)
+    spec = ControllerSpec(
+        params.controller, tuple(models), params.v_equilibrium, params.coarse_code.coding()
+    )
     try:
         spec.build(laser)  # fail here, once, with the model problem named
     except (ValueError, KeyError) as exc:
