@@ -60,13 +60,64 @@ stages:
     uses: scitos.compare
     inputs: {a: hardwired_A.episodes, b: model_A.episodes}
 
+  # --- the improved setup (issue 13), beside the paper's -------------------------------------
+  # Rule, on training data only: bench/ablation_region_b.py fits every candidate setup
+  # (coarse-coding statistic and no-return coding, criterion, pruning, degree, field of view,
+  # sector count, mirror images, training coverage: more starts, a noisy demonstrator) on
+  # region-A runs and drives it from 20 held-out region-A starts (seed 3, never a test start);
+  # kept: the most held-out successes, then the smallest held-out median deviation, then the
+  # fewest terms. That is the paper's setup trained on 60 region-A starts instead of 23.
+  # select_A / select_A_plus rerun the rule's check for both setups.
+  - id: train_runs_plus
+    uses: scitos.simulate
+    with: {scenario: door, region: A, episodes: 60, controller: hardwired, seed: 1, plot: false}
+  - id: train_logs_plus
+    uses: ingest.mcap
+    inputs: {files: train_runs_plus}
+  - id: train_sectors_plus
+    uses: laser.coarse_code
+    inputs: [train_logs_plus]
+    with: {sectors: 11, statistic: mean, no_return: range_max, range_max: 4.0, drop_ranges: true}
+  - id: terms_plus
+    uses: narmax.regressors
+    inputs: [train_sectors_plus]
+    with: {inputs: [u1, u2, u3, u4, u5, u6, u7, u8, u9, u10, u11], output: omega, degree: 2}
+  - id: omega_model_plus
+    uses: narmax.ope
+    inputs: [terms_plus]
+    with: {criterion: bic, max_terms: 78}
+  - id: imitation_plus
+    uses: narmax.validate
+    inputs: {models: [omega_model_plus], data: imitation_sectors}
+    with: {mode: one_step}
+  - id: select_A
+    uses: scitos.simulate
+    inputs: {models: [omega_model]}
+    with: {scenario: door, region: A, episodes: 20, controller: model, seed: 3, plot: false, log: false}
+  - id: select_A_plus
+    uses: scitos.simulate
+    inputs: {models: [omega_model_plus]}
+    with: {scenario: door, region: A, episodes: 20, controller: model, seed: 3, plot: false, log: false}
+  - id: model_A_plus
+    uses: scitos.simulate
+    inputs: {models: [omega_model_plus]}
+    with: {scenario: door, region: A, episodes: 20, controller: model, seed: 7,
+           coarse_code: {sectors: 11, statistic: mean, no_return: range_max, range_max: 4.0}}
+  - id: model_B_plus
+    uses: scitos.simulate
+    inputs: {models: [omega_model_plus]}
+    with: {scenario: door, region: B, episodes: 16, controller: model, seed: 8,
+           coarse_code: {sectors: 11, statistic: mean, no_return: range_max, range_max: 4.0}}
+
   # --- the report -----------------------------------------------------------------------------
   - id: report
     uses: report.markdown
     inputs:
       tables: [omega_model.model, omega_model.path, imitation.metrics, imitation.plot, train_runs.plot,
                hardwired_A.summary, model_A.summary, model_A.plot, hardwired_B.summary, model_B.summary,
-               model_B.plot, hardwired_vs_model]
+               model_B.plot, hardwired_vs_model, omega_model_plus.model, imitation_plus.metrics,
+               select_A.summary, select_A_plus.summary, model_A_plus.summary, model_A_plus.plot,
+               model_B_plus.summary, model_B_plus.plot]
     with:
       title: "Door traversal from 11 coarse-coded laser sectors (Table 1)"
       intro: >
@@ -91,6 +142,18 @@ stages:
            value: {table: model_A.summary, column: median_deviation_cm}}
         - {quantity: "U test p, hard-wired vs model (region A)", note: "the paper reports the medians only",
            value: {table: hardwired_vs_model, column: p_value}}
+        - {quantity: "improved setup: omega model terms", paper: 49, note: "60 region-A training starts",
+           value: {table: omega_model_plus.model, column: term, agg: count}}
+        - {quantity: "improved setup: Spearman vs hard-wired omega (60 runs)", paper: 0.937,
+           value: {table: imitation_plus.metrics, column: spearman}}
+        - {quantity: "held-out region A (the selection rule), paper setup", note: "20 starts, seed 3",
+           value: {table: select_A.summary, column: success_rate}}
+        - {quantity: "held-out region A (the selection rule), improved setup", note: "20 starts, seed 3",
+           value: {table: select_A_plus.summary, column: success_rate}}
+        - {quantity: "improved setup, region A: success rate (20 starts)", paper: 1.0, note: "target 20/20",
+           value: {table: model_A_plus.summary, column: success_rate}}
+        - {quantity: "improved setup, region B: success rate (16 starts)", paper: 0.9375, note: "target >= 14/16",
+           value: {table: model_B_plus.summary, column: success_rate}}
       sections:
         - title: "Identified model (Table 1)"
           equations: [omega_model.model]
@@ -104,3 +167,17 @@ stages:
         - title: "Generalisation to region B (Figure 7)"
           tables: [hardwired_B.summary, model_B.summary]
           figures: [model_B.plot]
+        - title: "The improved setup beside the paper's (issue 13)"
+          text: >
+            What changed: the training set, 60 region-A starts instead of 23 (everything else is the
+            paper's: 11 sector means saturated at 4 m, degree 2, OPE with the BIC). Why: of the
+            setups of bench/ablation_region_b.py it drives best from 20 held-out region-A starts
+            (seed 3), the rule stated in configs/door_raw.yaml; the wider sample of region-A poses
+            gives OPE the evidence for more terms. It does not make region B work: region B shows
+            the door far away and far off-axis, poses that region-A runs never visit (at d > 1.5 m
+            68% of region-B scans have a larger |alpha| than any training scan), and the paper's
+            model turns away from the door on its first command in every failed region-B start.
+            No setup of the ablation passes more than 6 of 16 region-B starts; see docs/results.md.
+          tables: [select_A.summary, select_A_plus.summary, model_A_plus.summary, model_B_plus.summary]
+          equations: [omega_model_plus.model]
+          figures: [model_B.plot, model_B_plus.plot, model_A_plus.plot]
