@@ -12,15 +12,17 @@ from collections.abc import Mapping, Sequence
 from typing import Any, Literal
 
 import polars as pl
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from pipeline import DataError, Params, StageContext, Table, data_errors
 from plugins.errors import InputError
 from plugins.narmax.criteria import CRITERIA
 from plugins.narmax.frols import ALIAS_TOL
+from plugins.narmax.functions import CandidateFunctions
 from plugins.narmax.model import Model, models_from_table, models_to_frame
 from plugins.narmax.ope import ALIAS_SCHEMA, PATH_SCHEMA, identify
 from plugins.narmax.regressors import MAX_CANDIDATES, CandidateSpec, build_regressors
+from plugins.narmax.simerr import simulation_selection
 from plugins.narmax.validation import MODES, select_validation, validate
 from plugins.narmax.validation_plot import plot_validation
 
@@ -52,6 +54,22 @@ class RegressorsParams(Params):
     max_candidates: int = Field(
         MAX_CANDIDATES, ge=1, description="Refuse settings expanding to more candidate terms (C(n_base + degree, degree))."
     )
+    functions: dict[str, str] = Field(
+        default_factory=dict,
+        description="New variables from formulas over the table's columns, e.g. {s: 'v*sin(alpha)/d', inv_d: '1/d'} "
+        "(numbers, columns, + - * / ^, sin cos tan exp log sqrt abs tanh ...); lagged and multiplied like inputs.",
+    )
+    function_lags: int | list[int] | None = Field(
+        None,
+        description="Lags of the functions (as input_lags); null: output_lags for a function reading an output, "
+        "else input_lags.",
+    )
+
+    @field_validator("functions")
+    @classmethod
+    def _parse_functions(cls, value: dict[str, str]) -> dict[str, str]:
+        CandidateFunctions.parse(value)  # ValueError with the function's name and the column
+        return value
 
     @model_validator(mode="after")
     def _check(self) -> RegressorsParams:
@@ -61,7 +79,7 @@ class RegressorsParams(Params):
     def spec(self) -> CandidateSpec:
         return CandidateSpec.build(
             self.inputs, self.output, self.degree, self.input_lags, self.output_lags, self.constant,
-            max_candidates=self.max_candidates,
+            max_candidates=self.max_candidates, functions=self.functions, function_lags=self.function_lags,
         )
 
 
@@ -112,6 +130,18 @@ class OpeParams(Params):
         ALIAS_TOL, gt=0, lt=1e-3, description="Relative remainder below which a candidate is a dependent alias."
     )
     outputs: list[str] | None = Field(None, description="Outputs to identify (default: all of the regressor table's).")
+    selection: Literal["one_step", "free_run"] = Field(
+        "one_step",
+        description="one_step: the stopping rule's choice; free_run: refined by the joint free-run (simulation) error "
+        "over the training episodes (prefixes of the forward path, then pruning; docs/identification.md).",
+    )
+    min_improvement: float = Field(
+        0.01, gt=0, lt=1, description="With selection free_run: add a term only while it lowers the joint simulation "
+        "error by more than this fraction.",
+    )
+    refine: bool = Field(
+        False, description="With selection free_run: refine the coefficients on the simulation error (scipy least_squares)."
+    )
 
     @model_validator(mode="after")
     def _check(self) -> OpeParams:
@@ -146,6 +176,14 @@ def run_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
         prune=params.prune,
         alias_tol=params.alias_tol,
     )
+    if params.selection == "free_run":
+        selections, summary = simulation_selection(
+            reg.df, meta, selections, chunk_rows=params.chunk_rows, refine=params.refine,
+            episode=meta.get("episode", "episode"), max_terms=params.max_terms, min_improvement=params.min_improvement,
+        )
+        ctx.metric("simulation.one_step_error", summary["one_step_error"])
+        ctx.metric("simulation.free_run_error", summary["free_run_error"])
+        ctx.metric("simulation.free_runs", summary["free_runs"])
     models = []
     for s in selections:
         for w in s.warnings:
@@ -158,8 +196,10 @@ def run_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
         models.append(
             Model(s.output, tuple(s.terms), s.coefficients, s.std_errors, s.err, meta=s.meta())
         )
-    shared = {k: meta[k] for k in ("inputs", "input_lags", "output_lags", "degree", "constant") if k in meta}
+    shared = {k: meta[k] for k in ("inputs", "input_lags", "output_lags", "degree", "constant", "functions",
+                                   "function_lags") if k in meta}
     shared.update(criterion=params.criterion, prune=params.prune,
+                  **({"selection": "free_run", "refine": params.refine} if params.selection == "free_run" else {}),
                   **({"err_tol": params.err_tol} if params.criterion == "err_tol" else {}),
                   **({"n_terms_param": params.n_terms} if params.criterion == "n_terms" else {}),
                   max_terms=params.max_terms, n_candidates=len(meta["candidates"]))
@@ -193,13 +233,15 @@ class EpisodeSplit(Params):
 class ValidateParams(Params):
     """Parameters of ``narmax.validate``."""
 
-    mode: Literal["one_step", "free_run", "both"] = Field(
+    mode: Literal["one_step", "free_run", "both", "k_step"] = Field(
         "both",
         description=(
             "one_step: every regressor from the data; free_run: the models fed their own past outputs, "
-            "reset from real data at the start of each episode; both."
+            "reset from real data at the start of each episode; both; k_step: each sample predicted by a free "
+            "run started k steps before it."
         ),
     )
+    k: int = Field(5, ge=1, description="For mode k_step: the prediction horizon in steps.")
     episodes: list[int | str] | EpisodeSplit | None = Field(
         None,
         description=(
@@ -262,6 +304,7 @@ def run_validate(inputs: dict[str, Any], params: ValidateParams, ctx: StageConte
             correlation_tests=params.correlation_tests,
             max_lag=params.max_lag,
             position=_POSITION,
+            k=params.k,
         )
     except ValueError as exc:  # a model set that cannot be simulated, a bad reference
         raise DataError(str(exc), source="models") from None
