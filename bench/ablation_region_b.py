@@ -6,7 +6,10 @@ region-B starts. This script changes one thing at a time and prints a table:
 
 * coarse coding: the statistic (mean, min, median) and how no-return beams are
   coded (saturated at range_max = 4 m as in the paper, or left out);
-* term selection: criterion (bic, aic), backward pruning, degree 1;
+* term selection: criterion (bic, aic), backward pruning, degree 1, and a NARX
+  model with omega(k-1) selected on one-step or on free-run (simulation) error
+  (the static model's free run is its one-step prediction);
+* the input: field of view, sector count, mirror images of the training rows;
 * training coverage, still region A only: more starts (60), a noisy
   demonstrator (Gaussian command noise on the hard-wired controller, so the
   runs visit and recover from off-nominal poses) and both.
@@ -61,6 +64,8 @@ class Setup:
     fov: tuple[float, float] | None = None
     mirror: bool = False
     sectors: int = 11
+    output_lags: int = 0
+    selection: str = "one_step"
 
     @property
     def inputs(self) -> list[str]:
@@ -83,6 +88,8 @@ SETUPS = [
     replace(PAPER, name="degree 1", degree=1),
     replace(PAPER, name="fov [-90, 90] deg", fov=(-90.0, 90.0)),
     replace(PAPER, name="mirror-image rows added", mirror=True),
+    replace(PAPER, name="NARX omega(k-1), one-step", output_lags=1),
+    replace(PAPER, name="NARX omega(k-1), free-run selection", output_lags=1, selection="free_run"),
     replace(PAPER, name="7 sectors", sectors=7),
     replace(PAPER, name="22 sectors", sectors=22),
     replace(PAPER, name="coverage: 60 starts", episodes=60),
@@ -111,8 +118,9 @@ def _sim(tmp: Path, tag: str, pool, models=None, **kw) -> dict[str, Table]:
 
 
 def _sectors(logs: Table, coding: dict) -> Table:
-    scans = ingest_mcap({"files": logs}, IngestMcapParams(), SimpleContext())
-    df = scans.df.collect() if hasattr(scans.df, "collect") else scans.df
+    with tempfile.TemporaryDirectory() as scratch:  # ingest spills Arrow files here
+        scans = ingest_mcap({"files": logs}, IngestMcapParams(), SimpleContext(scratch_dir=Path(scratch)))
+        df = scans.df.collect() if hasattr(scans.df, "collect") else scans.df
     scans = Table(df, scans.meta)
     return coarse_code_stage({"scans": scans}, CoarseCodeParams(**coding, drop_ranges=True), SimpleContext())
 
@@ -131,9 +139,9 @@ def _fit(sectors: Table, s: Setup) -> Table:
     if s.mirror:
         sectors = _mirrored(sectors, s.inputs)
     reg = run_regressors(
-        {"data": sectors}, RegressorsParams(inputs=s.inputs, output="omega", degree=s.degree), SimpleContext()
+        {"data": sectors}, RegressorsParams(inputs=s.inputs, output="omega", degree=s.degree, output_lags=s.output_lags), SimpleContext()
     )
-    out = run_ope({"regressors": reg}, OpeParams(criterion=s.criterion, prune=s.prune, max_terms=78), SimpleContext())
+    out = run_ope({"regressors": reg}, OpeParams(criterion=s.criterion, prune=s.prune, selection=s.selection, max_terms=78), SimpleContext())
     return out["model"]
 
 
@@ -142,7 +150,9 @@ def _evidence(model: Table, train: Table, test: Table, U: list[str]) -> tuple[fl
     m = models_from_table(model)["omega"]
     xt, xs = train.df.select(U).to_numpy(), test.df.select(U).to_numpy()
     outside = ((xs < xt.min(axis=0)) | (xs > xt.max(axis=0))).any(axis=1).mean()
-    pred = m.evaluate({(u, 0): test.df[u].to_numpy() for u in U})
+    lagged = test.df.select(pl.col("omega").shift(1).over("episode").fill_null(0.0))["omega"]
+    values = {(u, 0): test.df[u].to_numpy() for u in U} | {("omega", 1): lagged.to_numpy()}
+    pred = m.evaluate(values)
     w = test.df["omega"].to_numpy()
     moving = np.abs(w) > 0.05
     return float(outside), float(np.sqrt(np.mean((pred - w) ** 2))), float(np.mean(np.sign(pred[moving]) == np.sign(w[moving])))
