@@ -5,7 +5,7 @@ the BIC, 23 hard-wired region-A runs) drives in closed loop from region-A and
 region-B starts. This script changes one thing at a time and prints a table:
 
 * coarse coding: the statistic (mean, min, median) and how no-return beams are
-  coded (saturated at range_max = 4 m as in the paper, or left out);
+  coded (saturated at range_max = 4 m as in the paper, at 3 m, or left out);
 * term selection: criterion (bic, aic), backward pruning, degree 1, and a NARX
   model with omega(k-1) selected on one-step or on free-run (simulation) error
   (the static model's free run is its one-step prediction);
@@ -64,6 +64,7 @@ class Setup:
     fov: tuple[float, float] | None = None
     mirror: bool = False
     sectors: int = 11
+    saturation: float | None = None  # None: the scan's range_max (4 m)
     output_lags: int = 0
     selection: str = "one_step"
 
@@ -72,7 +73,13 @@ class Setup:
         return [f"u{k}" for k in range(1, self.sectors + 1)]
 
     def coding(self) -> dict:
-        return {"sectors": self.sectors, "statistic": self.statistic, "no_return": self.no_return, "fov": self.fov}
+        return {
+            "sectors": self.sectors,
+            "statistic": self.statistic,
+            "no_return": self.no_return,
+            "fov": self.fov,
+            "range_max": self.saturation,
+        }
 
 
 PAPER = Setup("paper setup (mean, sat. 4 m, bic)")
@@ -81,6 +88,7 @@ SETUPS = [
     replace(PAPER, name="statistic min", statistic="min"),
     replace(PAPER, name="no-return ignored", no_return="ignore"),
     replace(PAPER, name="coverage: noisy demonstrator", command_noise=(0.05, 0.3)),
+    replace(PAPER, name="saturation at 3 m", saturation=3.0),
     replace(PAPER, name="statistic median", statistic="median"),
     replace(PAPER, name="min, no-return ignored", statistic="min", no_return="ignore"),
     replace(PAPER, name="criterion aic", criterion="aic"),
@@ -96,7 +104,10 @@ SETUPS = [
     replace(PAPER, name="coverage: 60 starts, noisy", episodes=60, command_noise=(0.05, 0.3)),
     replace(PAPER, name="min + noisy demonstrator", statistic="min", command_noise=(0.05, 0.3)),
     replace(
-        PAPER, name="min + noisy + 60 starts", statistic="min", episodes=60,
+        PAPER,
+        name="min + noisy + 60 starts",
+        statistic="min",
+        episodes=60,
         command_noise=(0.05, 0.3),
     ),  # fmt: skip
 ]
@@ -108,7 +119,11 @@ class _Ctx(SimpleContext):
 
     def map(self, fn, items, desc: str = ""):
         items = list(items)
-        return list(self.pool.map(fn, items)) if self.pool and len(items) > 1 else super().map(fn, items)
+        return (
+            list(self.pool.map(fn, items))
+            if self.pool and len(items) > 1
+            else super().map(fn, items)
+        )
 
 
 def _sim(tmp: Path, tag: str, pool, models=None, **kw) -> dict[str, Table]:
@@ -119,10 +134,14 @@ def _sim(tmp: Path, tag: str, pool, models=None, **kw) -> dict[str, Table]:
 
 def _sectors(logs: Table, coding: dict) -> Table:
     with tempfile.TemporaryDirectory() as scratch:  # ingest spills Arrow files here
-        scans = ingest_mcap({"files": logs}, IngestMcapParams(), SimpleContext(scratch_dir=Path(scratch)))
+        scans = ingest_mcap(
+            {"files": logs}, IngestMcapParams(), SimpleContext(scratch_dir=Path(scratch))
+        )
         df = scans.df.collect() if hasattr(scans.df, "collect") else scans.df
     scans = Table(df, scans.meta)
-    return coarse_code_stage({"scans": scans}, CoarseCodeParams(**coding, drop_ranges=True), SimpleContext())
+    return coarse_code_stage(
+        {"scans": scans}, CoarseCodeParams(**coding, drop_ranges=True), SimpleContext()
+    )
 
 
 def _mirrored(sectors: Table, U: list[str]) -> Table:
@@ -139,9 +158,17 @@ def _fit(sectors: Table, s: Setup) -> Table:
     if s.mirror:
         sectors = _mirrored(sectors, s.inputs)
     reg = run_regressors(
-        {"data": sectors}, RegressorsParams(inputs=s.inputs, output="omega", degree=s.degree, output_lags=s.output_lags), SimpleContext()
+        {"data": sectors},
+        RegressorsParams(
+            inputs=s.inputs, output="omega", degree=s.degree, output_lags=s.output_lags
+        ),
+        SimpleContext(),
     )
-    out = run_ope({"regressors": reg}, OpeParams(criterion=s.criterion, prune=s.prune, selection=s.selection, max_terms=78), SimpleContext())
+    out = run_ope(
+        {"regressors": reg},
+        OpeParams(criterion=s.criterion, prune=s.prune, selection=s.selection, max_terms=78),
+        SimpleContext(),
+    )
     return out["model"]
 
 
@@ -155,7 +182,11 @@ def _evidence(model: Table, train: Table, test: Table, U: list[str]) -> tuple[fl
     pred = m.evaluate(values)
     w = test.df["omega"].to_numpy()
     moving = np.abs(w) > 0.05
-    return float(outside), float(np.sqrt(np.mean((pred - w) ** 2))), float(np.mean(np.sign(pred[moving]) == np.sign(w[moving])))
+    return (
+        float(outside),
+        float(np.sqrt(np.mean((pred - w) ** 2))),
+        float(np.mean(np.sign(pred[moving]) == np.sign(w[moving]))),
+    )
 
 
 def run(setups: list[Setup], jobs: int) -> list[dict]:
@@ -203,7 +234,9 @@ def evidence(jobs: int) -> None:
     with tempfile.TemporaryDirectory() as tmpdir, ProcessPoolExecutor(jobs) as pool:
         tmp = Path(tmpdir)
         train = _sim(tmp, "trainA", pool, region="A", episodes=23, seed=1)
-        hw_b = _sim(tmp, "hwB", pool, region="B", episodes=16, seed=8)["ticks"].df.drop_nulls("alpha")
+        hw_b = _sim(tmp, "hwB", pool, region="B", episodes=16, seed=8)["ticks"].df.drop_nulls(
+            "alpha"
+        )
         tr = train["ticks"].df.drop_nulls("alpha")
         print("distance  train max|alpha|  region-B scans beyond it (hard-wired runs)")
         for d in (1.0, 1.5, 2.0, 2.5):
@@ -213,13 +246,19 @@ def evidence(jobs: int) -> None:
         model = _fit(_sectors(train["logs"], PAPER.coding()), PAPER)
         loop = dict(controller="model", coarse_code=PAPER.coding())
         out = _sim(tmp, "modelB", pool, [model], region="B", episodes=16, seed=8, **loop)
-        first = out["ticks"].df.filter(pl.col("k") == 0).join(out["episodes"].df.select("episode", "success"), on="episode")
+        first = (
+            out["ticks"]
+            .df.filter(pl.col("k") == 0)
+            .join(out["episodes"].df.select("episode", "success"), on="episode")
+        )
         hw = first["beta"] / 2 - first["alpha"] / 4
         wrong = (first["omega"].sign() != hw.sign()) & (hw.abs() > 0.05)
         failed = ~first["success"]
-        print(f"paper model, region B: {int(failed.sum())} of 16 fail; first command turns away from "
-              f"the door (sign opposite to the hard-wired law's) in {int((wrong & failed).sum())} of "
-              f"the failures and {int((wrong & ~failed).sum())} of the {int((~failed).sum())} successes")
+        print(
+            f"paper model, region B: {int(failed.sum())} of 16 fail; first command turns away from "
+            f"the door (sign opposite to the hard-wired law's) in {int((wrong & failed).sum())} of "
+            f"the failures and {int((wrong & ~failed).sum())} of the {int((~failed).sum())} successes"
+        )
 
 
 def rule(row: dict) -> tuple:
@@ -240,8 +279,10 @@ def main() -> None:
     print(HEADER, flush=True)
     rows = run(SETUPS[:4] if args.quick else SETUPS, args.jobs)
     best = min(rows, key=rule)
-    print(f"chosen by the rule (most held-out region-A successes, then smallest held-out median "
-          f"deviation, then fewest terms): {best['setup']}")
+    print(
+        f"chosen by the rule (most held-out region-A successes, then smallest held-out median "
+        f"deviation, then fewest terms): {best['setup']}"
+    )
 
 
 if __name__ == "__main__":
