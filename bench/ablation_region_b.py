@@ -12,7 +12,8 @@ region-B starts. This script changes one thing at a time and prints a table:
 * the input: field of view, sector count, mirror images of the training rows;
 * training coverage, still region A only: more starts (60), a noisy
   demonstrator (Gaussian command noise on the hard-wired controller, so the
-  runs visit and recover from off-nominal poses) and both.
+  runs visit and recover from off-nominal poses), both, and DAgger (the model
+  drives from the training starts, the hard-wired law labels what it sees).
 
 Columns: terms; ``selA``: closed-loop successes from 20 *held-out region-A*
 starts (seed 3: training data, the rule that may choose a setup);
@@ -43,7 +44,12 @@ import polars as pl
 
 from pipeline import SimpleContext, Table
 from plugins.ingest.stages import IngestMcapParams, ingest_mcap
-from plugins.laser.stages import CoarseCodeParams, coarse_code_stage
+from plugins.laser.stages import (
+    CoarseCodeParams,
+    DoorFeaturesParams,
+    coarse_code_stage,
+    door_features_stage,
+)
 from plugins.narmax.model import models_from_table
 from plugins.narmax.stages import OpeParams, RegressorsParams, run_ope, run_regressors
 from plugins.scitos.stages import SimulateParams, simulate
@@ -65,6 +71,7 @@ class Setup:
     mirror: bool = False
     sectors: int = 11
     saturation: float | None = None  # None: the scan's range_max (4 m)
+    dagger: int = 0  # rounds of the learner driving from the training starts, the expert relabelling
     output_lags: int = 0
     selection: str = "one_step"
 
@@ -101,6 +108,7 @@ SETUPS = [
     replace(PAPER, name="7 sectors", sectors=7),
     replace(PAPER, name="22 sectors", sectors=22),
     replace(PAPER, name="coverage: 60 starts", episodes=60),
+    replace(PAPER, name="coverage: DAgger, 2 rounds", dagger=2),
     replace(PAPER, name="coverage: 60 starts, noisy", episodes=60, command_noise=(0.05, 0.3)),
     replace(PAPER, name="min + noisy demonstrator", statistic="min", command_noise=(0.05, 0.3)),
     replace(
@@ -128,7 +136,7 @@ class _Ctx(SimpleContext):
 
 def _sim(tmp: Path, tag: str, pool, models=None, **kw) -> dict[str, Table]:
     ctx = _Ctx(files_dir=tmp / tag, pool=pool)
-    params = SimulateParams(scenario="door", plot=False, log=models is None, **kw)
+    params = SimulateParams(scenario="door", plot=False, **{"log": models is None, **kw})
     return simulate({"models": models or []}, params, ctx)
 
 
@@ -172,6 +180,36 @@ def _fit(sectors: Table, s: Setup) -> Table:
     return out["model"]
 
 
+def _dagger(model: Table, train: Table, s: Setup, tmp: Path, pool) -> Table:
+    """DAgger on the training starts: the model drives, the hard-wired law labels what it saw.
+
+    Each round runs the current model from the training starts (region A, seed 1), labels
+    every scan with a detected door by the expert's omega = beta/2 - alpha/4 (clipped to the
+    robot's 1.5 rad/s), adds those rows to the training set and refits.
+    """
+    data = train
+    for i in range(s.dagger):
+        loop = dict(controller="model", coarse_code=s.coding())
+        logs = _sim(
+            tmp, f"dagger{i}", pool, [model], region="A", episodes=s.episodes, seed=1, log=True, **loop
+        )
+        with tempfile.TemporaryDirectory() as scratch:
+            ctx = SimpleContext(scratch_dir=Path(scratch))
+            scans = ingest_mcap({"files": logs["logs"]}, IngestMcapParams(), ctx)
+            df = scans.df.collect() if hasattr(scans.df, "collect") else scans.df
+        feats = door_features_stage({"scans": Table(df, scans.meta)}, DoorFeaturesParams(), ctx).df
+        label = (pl.col("beta") / 2 - pl.col("alpha") / 4).clip(-1.5, 1.5)
+        feats = feats.filter(pl.col("detected")).with_columns(omega=label)
+        coded = coarse_code_stage(
+            {"scans": Table(feats)}, CoarseCodeParams(**s.coding(), drop_ranges=True), ctx
+        ).df.with_columns(pl.col("episode").cast(pl.String) + f"_dagger{i}")
+        base = data.df.with_columns(pl.col("episode").cast(pl.String))
+        cols = ["episode", *s.inputs, "omega"]
+        data = Table(pl.concat([base.select(cols), coded.select(cols)]), train.meta)
+        model = _fit(data, s)
+    return model
+
+
 def _evidence(model: Table, train: Table, test: Table, U: list[str]) -> tuple[float, float, float]:
     """Fraction of test scans outside the training box, omega RMSE and sign agreement there."""
     m = models_from_table(model)["omega"]
@@ -205,6 +243,8 @@ def run(setups: list[Setup], jobs: int) -> list[dict]:
                 )["logs"]  # fmt: skip
             train = _sectors(train_logs[key], s.coding())
             model = _fit(train, s)
+            if s.dagger:
+                model = _dagger(model, train, s, tmp, pool)
             outside, rmse, sign = _evidence(model, train, _sectors(hw_b, s.coding()), s.inputs)
             loop = dict(controller="model", coarse_code=s.coding())
             res = {}
