@@ -25,7 +25,9 @@ hard-wired omega there (one-step, not used to choose anything).
 
     .venv/bin/python bench/ablation_region_b.py [--quick] [--jobs 2]
 
-``--quick`` runs the first four rows only. The selection rule in
+Rows marked NOT ADMISSIBLE also train on 16 region-B starts (seed 2, not the
+test seed 8): evidence of whether region-B data would fix the model, never a
+candidate of the rule. ``--quick`` runs the first four rows only. The selection rule in
 configs/door_raw.yaml (``*_plus`` stages) is the one stated in
 docs/results.md; this table is the evidence, not the chooser.
 """
@@ -71,7 +73,13 @@ class Setup:
     mirror: bool = False
     sectors: int = 11
     saturation: float | None = None  # None: the scan's range_max (4 m)
-    dagger: int = 0  # rounds of the learner driving from the training starts, the expert relabelling
+    extra_b: int = (
+        0  # NOT admissible, evidence only: also train on this many region-B starts (seed 2)
+    )
+    max_terms: int = 78
+    dagger: int = (
+        0  # rounds of the learner driving from the training starts, the expert relabelling
+    )
     output_lags: int = 0
     selection: str = "one_step"
 
@@ -109,6 +117,11 @@ SETUPS = [
     replace(PAPER, name="22 sectors", sectors=22),
     replace(PAPER, name="coverage: 60 starts", episodes=60),
     replace(PAPER, name="coverage: DAgger, 2 rounds", dagger=2),
+    replace(PAPER, name="NOT ADMISSIBLE: + 16 region-B starts", extra_b=16),
+    replace(PAPER, name="NOT ADMISSIBLE: + B starts, aic", extra_b=16, criterion="aic"),
+    replace(
+        PAPER, name="NOT ADMISSIBLE: + B starts, degree 3", extra_b=16, degree=3, max_terms=150
+    ),
     replace(PAPER, name="coverage: 60 starts, noisy", episodes=60, command_noise=(0.05, 0.3)),
     replace(PAPER, name="min + noisy demonstrator", statistic="min", command_noise=(0.05, 0.3)),
     replace(
@@ -174,7 +187,9 @@ def _fit(sectors: Table, s: Setup) -> Table:
     )
     out = run_ope(
         {"regressors": reg},
-        OpeParams(criterion=s.criterion, prune=s.prune, selection=s.selection, max_terms=78),
+        OpeParams(
+            criterion=s.criterion, prune=s.prune, selection=s.selection, max_terms=s.max_terms
+        ),
         SimpleContext(),
     )
     return out["model"]
@@ -191,7 +206,15 @@ def _dagger(model: Table, train: Table, s: Setup, tmp: Path, pool) -> Table:
     for i in range(s.dagger):
         loop = dict(controller="model", coarse_code=s.coding())
         logs = _sim(
-            tmp, f"dagger{i}", pool, [model], region="A", episodes=s.episodes, seed=1, log=True, **loop
+            tmp,
+            f"dagger{i}",
+            pool,
+            [model],
+            region="A",
+            episodes=s.episodes,
+            seed=1,
+            log=True,
+            **loop,
         )
         with tempfile.TemporaryDirectory() as scratch:
             ctx = SimpleContext(scratch_dir=Path(scratch))
@@ -235,12 +258,23 @@ def run(setups: list[Setup], jobs: int) -> list[dict]:
         hw_b = _sim(tmp, "hwB", pool, region="B", episodes=16, seed=8)["logs"]
         for s in setups:
             t0 = time.perf_counter()
-            key = (s.episodes, s.command_noise)
+            key = (s.episodes, s.command_noise, s.extra_b)
             if key not in train_logs:
                 train_logs[key] = _sim(
                     tmp, f"train{len(train_logs)}", pool, region="A", episodes=s.episodes, seed=1,
                     command_noise=s.command_noise,
                 )["logs"]  # fmt: skip
+                if s.extra_b:
+                    b = _sim(
+                        tmp,
+                        f"trainB{len(train_logs)}",
+                        pool,
+                        region="B",
+                        episodes=s.extra_b,
+                        seed=2,
+                    )
+                    df = pl.concat([train_logs[key].df, b["logs"].df])
+                    train_logs[key] = Table(df, train_logs[key].meta, files=("path",))
             train = _sectors(train_logs[key], s.coding())
             model = _fit(train, s)
             if s.dagger:
@@ -253,7 +287,7 @@ def run(setups: list[Setup], jobs: int) -> list[dict]:
                 res[name] = int(out["episodes"].df["success"].sum())
                 if name == "selA":
                     res["devA"] = float(out["summary"].df["median_deviation_cm"][0])
-            rows.append({"setup": s.name, "terms": model.df.height, **res, "outside": outside,
+            rows.append({"setup": s.name, "admissible": not s.extra_b, "terms": model.df.height, **res, "outside": outside,
                          "rmseB": rmse, "signB": sign, "s": time.perf_counter() - t0})  # fmt: skip
             print(_fmt(rows[-1]), flush=True)
     return rows
@@ -318,7 +352,7 @@ def main() -> None:
         return
     print(HEADER, flush=True)
     rows = run(SETUPS[:4] if args.quick else SETUPS, args.jobs)
-    best = min(rows, key=rule)
+    best = min((r for r in rows if r["admissible"]), key=rule)
     print(
         f"chosen by the rule (most held-out region-A successes, then smallest held-out median "
         f"deviation, then fewest terms): {best['setup']}"

@@ -177,7 +177,10 @@ stages:
             the door far away and far off-axis, poses that region-A runs never visit (at d > 1.5 m
             68% of region-B scans have a larger |alpha| than any training scan), and the paper's
             model turns away from the door on its first command in every failed region-B start.
-            No setup of the ablation passes more than 6 of 16 region-B starts; see docs/results.md.
+            No setup of the ablation passes more than 6 of 16 region-B starts, and even a model
+            also trained on 16 region-B runs (not admissible, evidence only) passes 5: the first,
+            most off-axis commands decide, and once the door leaves the detector's view the
+            controller drives straight on. See docs/results.md.
           tables: [select_A.summary, select_A_plus.summary, model_A_plus.summary, model_B_plus.summary]
           equations: [omega_model_plus.model]
           figures: [model_B.plot, model_B_plus.plot, model_A_plus.plot]
