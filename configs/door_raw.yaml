@@ -179,8 +179,8 @@ stages:
             model turns away from the door on its first command in every failed region-B start.
             No setup of the ablation passes more than 6 of 16 region-B starts, and even a model
             also trained on 16 region-B runs (not admissible, evidence only) passes 5: the first,
-            most off-axis commands decide, and once the door leaves the detector's view the
-            controller drives straight on. See docs/results.md.
+            most off-axis commands decide, and a least-squares fit over whole runs weighs those
+            few scans little. See docs/results.md.
           tables: [select_A.summary, select_A_plus.summary, model_A_plus.summary, model_B_plus.summary]
           equations: [omega_model_plus.model]
           figures: [model_B.plot, model_B_plus.plot, model_A_plus.plot]
