@@ -53,7 +53,7 @@ def test_dag_shows_every_stage_and_a_click_opens_its_page(server, browser, tmp_p
     shot = tmp_path / "pipeline.png"
     assert browser.save_screenshot(str(shot)) and shot.stat().st_size > 10_000
     next(n for n in nodes if n.get_attribute("data-stage") == "model").find_element(By.TAG_NAME, "rect").click()
-    assert browser.current_url.endswith("/p/uitest/stage/model")
+    _wait_for_url(browser, "/p/uitest/stage/model")
     assert browser.find_element(By.TAG_NAME, "h1").text.startswith("model")
     assert "v(n) = 0.100 + 0.025*d(n)" in browser.find_element(By.TAG_NAME, "main").text
 
@@ -66,7 +66,7 @@ def test_figures_load_and_runs_compare(server, browser):
     for box in browser.find_elements(By.CSS_SELECTOR, "input[name=run]"):
         box.click()
     browser.find_element(By.CSS_SELECTOR, "button[type=submit]").click()
-    assert "/p/uitest/compare?" in browser.current_url
+    _wait_for_url(browser, "/p/uitest/compare?")
     assert browser.find_elements(By.CSS_SELECTOR, "svg.plot polyline")
     browser.get(server + "/p/uitest/report")
     assert browser.find_element(By.TAG_NAME, "h1").text == "UI test report"
@@ -80,3 +80,11 @@ def _loaded_width(browser, img) -> int:
 
     WebDriverWait(browser, 30).until(lambda b: b.execute_script("return arguments[0].complete", img))
     return browser.execute_script("return arguments[0].naturalWidth", img)
+
+
+def _wait_for_url(browser, part: str) -> None:
+    """Wait for a click's navigation (a click returns before the next page has loaded)."""
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    WebDriverWait(browser, 30).until(lambda b: part in b.current_url and b.execute_script(
+        "return document.readyState") == "complete")
