@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import polars as pl
 
+from plugins.laser.coarse import CoarseCoding
 from plugins.narmax.model import models_from_table
 from plugins.scitos.controllers import COMMANDS, FEATURES, ModelController
 from plugins.scitos.episode import EpisodeLog, EpisodeSettings, run_episode
@@ -40,6 +41,7 @@ class ControllerSpec:
     kind: str = "hardwired"  # hardwired | model | blind
     models: tuple[Any, ...] = ()  # pipeline.Table model tables
     v_equilibrium: float | None = None
+    coding: CoarseCoding = CoarseCoding()  # how the simulator codes u1..uN for the models
 
     def build(self, laser: LaserSpec) -> ModelController:
         """The controller object for one process."""
@@ -47,7 +49,7 @@ class ControllerSpec:
         perception: dict[str, Any] = {}
         if self.kind != "hardwired":
             for table in self.models:
-                for out, m in models_from_table(table).items():
+                for out, m in ((o, m.process()) for o, m in models_from_table(table).items()):  # no noise part
                     if out in COMMANDS:
                         controller_models[out] = m
                     elif out in FEATURES:
@@ -63,6 +65,7 @@ class ControllerSpec:
             perception=perception if self.kind == "blind" else {},
             blind=self.kind == "blind",
             v_equilibrium=self.v_equilibrium,
+            coding=self.coding,
         )
 
 
@@ -160,6 +163,7 @@ def simulate_episode(job: EpisodeJob) -> EpisodeResult:
     if job.mcap_path is not None:
         write_episode_mcap(Path(job.mcap_path), log, job.laser, job.settings.dt, job.episode)
     log.ranges = np.empty((0, 0))  # the scans live in the MCAP file; do not ship them back
+    log.scans = None
     return EpisodeResult(job.episode, log, job.mcap_path)
 
 
