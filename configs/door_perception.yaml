@@ -99,7 +99,7 @@ stages:
   - id: blind_plus
     uses: scitos.simulate
     inputs: {models: [controller, perception_plus]}
-    with: {scenario: door, region: A, episodes: 23, controller: blind, seed: 3}
+    with: {scenario: door, region: A, episodes: 23, controller: blind, seed: 3, blind_door_passed: true}
   - id: sighted_runs
     uses: scitos.simulate
     inputs: {models: [controller]}
@@ -191,5 +191,10 @@ stages:
           tables: [validate_plus.metrics]
           figures: [validate_plus.plot]
         - title: "Blind traversal with the improved models (Figure 17, improved setup)"
+          text: >
+            What changed besides the models: blind_door_passed. A predicted d <= 0 puts the robot at or past
+            the door centre, where the polar features are singular (1/d); there the blind robot drives on
+            straight, as the sighted one does when its laser loses the door, instead of steering on
+            predictions that blow up. The paper's blind_runs keep steering to the end, as before.
           tables: [blind_plus.summary]
           figures: [blind_plus.plot]

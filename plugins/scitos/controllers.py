@@ -78,6 +78,9 @@ class ModelController:
         Perception models for ``d``, ``alpha``, ``beta`` (used when ``blind``).
     blind : bool
         Replace perception by the perception models after the first scan.
+    blind_door_passed : bool
+        In blind mode, a predicted ``d <= 0`` counts as the door lost (drive on
+        straight, as when a sighted robot's laser loses the door).
     v_equilibrium : float or None
         Lower bound on ``v`` (the paper's equilibrium option).
     coding : CoarseCoding
@@ -91,6 +94,7 @@ class ModelController:
     blind: bool = False
     v_equilibrium: float | None = None
     coding: CoarseCoding = field(default_factory=CoarseCoding)
+    blind_door_passed: bool = False
     _history: dict[str, list[float]] = field(default_factory=dict, init=False, repr=False)
     _current: set[str] = field(default_factory=set, init=False, repr=False)
     _needs_u: bool = field(default=False, init=False, repr=False)
@@ -175,7 +179,9 @@ class ModelController:
             for m in self.perception.values():
                 self._functions.fill(past, m.regressors)
             feats = {f: float(self.perception[f].evaluate(past)) for f in FEATURES}
-            detected = True
+            # A predicted d <= 0 puts the robot at or past the door centre, where (d, alpha, beta)
+            # are singular: with blind_door_passed it counts as the door lost, as a sighted robot's.
+            detected = not (self.blind_door_passed and not feats["d"] > 0)
         else:
             det = detect_doors(
                 ranges,

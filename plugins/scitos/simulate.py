@@ -42,6 +42,7 @@ class ControllerSpec:
     models: tuple[Any, ...] = ()  # pipeline.Table model tables
     v_equilibrium: float | None = None
     coding: CoarseCoding = CoarseCoding()  # how the simulator codes u1..uN for the models
+    blind_door_passed: bool = False  # blind: a predicted d <= 0 counts as the door lost
 
     def build(self, laser: LaserSpec) -> ModelController:
         """The controller object for one process."""
@@ -66,6 +67,7 @@ class ControllerSpec:
             blind=self.kind == "blind",
             v_equilibrium=self.v_equilibrium,
             coding=self.coding,
+            blind_door_passed=self.blind_door_passed,
         )
 
 

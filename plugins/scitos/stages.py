@@ -117,6 +117,12 @@ class SimulateParams(Params):
         description="Raise v to this value (m/s) when the model's v falls below it, "
         "so a controller with v = 0 at the door centre passes the door (the paper uses 0.1).",
     )
+    blind_door_passed: bool = Field(
+        False,
+        description="With controller blind: a predicted d <= 0 (at or past the door centre, where d, alpha and "
+        "beta are singular) counts as the door lost, and the robot drives on straight as a sighted one does "
+        "when its laser loses the door. Off: the paper's blind runs, which steer on the prediction to the end.",
+    )
     coarse_code: SectorCodingParams = Field(
         default_factory=SectorCodingParams,
         description="How a model's u1..uN are coded from the simulated scan: set it as in the "
@@ -191,7 +197,8 @@ def simulate(inputs: dict, params: SimulateParams, ctx) -> dict:
         command_noise=tuple(params.command_noise),
     )
     spec = ControllerSpec(
-        params.controller, tuple(models), params.v_equilibrium, params.coarse_code.coding()
+        params.controller, tuple(models), params.v_equilibrium, params.coarse_code.coding(),
+        blind_door_passed=params.blind_door_passed,
     )
     try:
         spec.build(laser)  # fail here, once, with the model problem named

@@ -41,3 +41,19 @@ def test_functions_of_unknown_signals_are_refused():
     with pytest.raises(ValueError, match="candidate function 'z' reads"):
         ModelController(LaserSpec(), perception={"d": m, "alpha": unicycle()["alpha"], "beta": unicycle()["beta"]},
                         blind=True)
+
+
+@pytest.mark.parametrize("rule", [False, True])
+def test_blind_door_passed_drives_straight_once_the_predicted_d_is_not_positive(rule):
+    laser = LaserSpec()
+    ranges = scan(load_world("door").segments, (0.3, -1.8, 1.4), laser, None)
+    models = unicycle()
+    models["d"] = Model("d", ("d(k-1)", "1"), [1.0, -5.0])  # predicts d <= 0 from the second step on
+    ctl = ModelController(laser, perception=models, blind=True, blind_door_passed=rule)
+    first = ctl.command(ranges, 0)
+    ctl.commit(first.v, first.omega)
+    second = ctl.command(ranges, 1)
+    assert second.features["d"] <= 0
+    assert second.detected is (not rule)  # the rule: the door counts as lost, as for a sighted robot
+    if rule:
+        assert second.omega == 0.0 and second.v == first.v
