@@ -7,6 +7,13 @@ Layout under the cache folder::
                           files/...       files listed by the tables' file columns
     tmp/                                  staging folders, renamed into objects/ when complete
     locks/<key>.lock                      one writer per key at a time
+    quarantine/<key>.<time>.<id>/         damaged entries, moved aside (never deleted) with
+                                          QUARANTINE.json saying what was wrong
+
+The manifest lists every file of the entry with its size and content hash
+and carries a digest of itself (``pipeline/integrity.py``); :meth:`Cache.verify`
+checks an entry against it and :meth:`Cache.quarantine` moves a damaged one
+aside, so that the key is free to be built again.
 
 An entry is built in ``tmp/`` and moved into place with one ``rename``, so a
 run killed at any moment never leaves an entry a later run trusts, and two
@@ -32,6 +39,7 @@ from typing import Any
 import polars as pl
 import pyarrow.parquet as pq
 
+from pipeline import integrity, parquet
 from pipeline.errors import DataError
 from pipeline.table import Table
 
@@ -131,6 +139,7 @@ class Cache:
             staging.files_dir.rmdir()
         manifest = {**manifest, "key": staging.key, "rows": rows, "outputs": list(outputs),
                     "created": time.time()}
+        manifest = integrity.seal(manifest, staging.dir)
         with open(staging.dir / "manifest.json", "w") as fh:
             json.dump(manifest, fh, indent=1, sort_keys=True, default=str)
             fh.flush()
@@ -156,13 +165,9 @@ class Cache:
             df = df.with_columns(pl.col(col).cast(pl.String).str.strip_prefix(files_prefix).alias(col))
         meta = json.dumps({"meta": dict(table.meta), "files": list(table.files)}, default=str)
         target = staging.dir / f"{name}.parquet"
-        if isinstance(df, pl.LazyFrame):
-            df.sink_parquet(target, metadata={META_KEY: meta})
-            return pq.read_metadata(target).num_rows
-        if table.files:
+        if isinstance(df, pl.DataFrame) and table.files:
             self._check_files(df, table.files, staging, name)
-        df.write_parquet(target, metadata={META_KEY: meta})
-        return df.height
+        return parquet.write(df, target, {META_KEY: meta})
 
     @staticmethod
     def _check_files(df: pl.DataFrame, columns: tuple[str, ...], staging: Staging, name: str) -> None:
@@ -176,12 +181,26 @@ class Cache:
                     )
 
     # -- reading ----------------------------------------------------------
-    def load(self, key: str, output: str) -> Table:
+    def load(self, key: str, output: str, *, verify: bool = True) -> Table:
+        """One output of an entry; ``verify`` checks its content hash and page checksums first.
+
+        A damaged file raises :class:`DamagedEntry` (a ``DataError``) naming the
+        entry, its stage and the file. The runner passes ``verify=False`` for
+        entries it verified or wrote during the same run.
+        """
         d = self.entry_dir(key)
         path = d / f"{output}.parquet"
+        if verify:
+            name = path.name
+            problems = self.verify(key, only=lambda rel: rel == name)
+            if problems:
+                raise DamagedEntry(self, key, problems)
         try:
-            df = pl.read_parquet(path)
-            kv = pq.read_metadata(path).metadata or {}
+            if verify:
+                df, kv = parquet.read(path)
+            else:
+                df = pl.read_parquet(path)
+                kv = pq.read_metadata(path).metadata or {}
         except Exception as exc:
             raise DataError(f"failed while loading cached output {output!r}: {exc}", source=str(path)) from exc
         extra = json.loads(kv.get(META_KEY.encode(), b"{}"))
@@ -190,6 +209,44 @@ class Cache:
         for col in files:
             df = df.with_columns((pl.lit(base) + pl.col(col)).alias(col))
         return Table(df, extra.get("meta", {}), files)
+
+    # -- integrity --------------------------------------------------------
+    def verify(self, key: str, only=None) -> list[tuple[str, str]]:
+        """The damage of entry ``key`` as ``(file, problem)`` pairs; empty when it is intact."""
+        return integrity.check(self.entry_dir(key), only=only)
+
+    def keys(self) -> list[str]:
+        """Every entry folder's key, readable manifest or not (for ``pipe cache verify``)."""
+        objects = self.root / "objects"
+        return sorted(p.name for p in objects.glob("*/*") if p.is_dir()) if objects.is_dir() else []
+
+    def describe(self, key: str) -> str:
+        """``entry 3fa2c1d0e9ab (stage features, door.features)``, or less when the manifest is unreadable."""
+        try:
+            m = json.loads((self.entry_dir(key) / "manifest.json").read_text())
+            return f"entry {key[:12]} (stage {m.get('stage_id')}, {m.get('type')})"
+        except (OSError, ValueError, AttributeError):
+            return f"entry {key[:12]}"
+
+    def quarantine(self, key: str, problems: list[tuple[str, str]]) -> Path | None:
+        """Move entry ``key`` to ``quarantine/`` with a note of its problems; None if it was gone.
+
+        One ``rename``, so readers see the entry or nothing; the next run builds
+        the key again. Nothing is deleted: the folder stays for inspection
+        until ``pipe cache clear`` (or a user) removes it.
+        """
+        d = self.entry_dir(key)
+        stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+        target = self.root / "quarantine" / f"{key}.{stamp}.{uuid.uuid4().hex[:6]}"
+        target.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            os.rename(d, target)
+        except FileNotFoundError:
+            return None  # another run moved it first
+        note = {"key": key, "when": stamp, "problems": [{"file": f, "problem": p} for f, p in problems]}
+        with contextlib.suppress(OSError):
+            (target / "QUARANTINE.json").write_text(json.dumps(note, indent=1))
+        return target
 
     # -- housekeeping -----------------------------------------------------
     def clean_stale(self, older_than: float = 0.0) -> int:
@@ -218,6 +275,21 @@ class Cache:
             trash.parent.mkdir(parents=True, exist_ok=True)
             os.rename(d, trash)  # atomic: readers see the entry or nothing
             shutil.rmtree(trash, ignore_errors=True)
+
+
+class DamagedEntry(DataError):
+    """A cache entry whose files or manifest do not match what was written."""
+
+    def __init__(self, cache: Cache, key: str, problems: list[tuple[str, str]]):
+        self.key = key
+        self.problems = problems
+        self.description = cache.describe(key)
+        super().__init__(damage_message(self.description, problems), source=str(cache.entry_dir(key)))
+
+
+def damage_message(description: str, problems: list[tuple[str, str]]) -> str:
+    """``cache entry 3fa2c1d0e9ab (stage features, door.features) is damaged: file x.parquet is missing``."""
+    return f"cache {description} is damaged: " + "; ".join(f"file {f} {p}" for f, p in problems)
 
 
 def _alive(pid: int) -> bool:

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pipeline.cache import Cache, Staging
+from pipeline.cache import Cache, Staging, damage_message
 from pipeline.codehash import code_hash
 from pipeline.config import Pipeline, Ref, StageNode
 from pipeline.errors import ConfigError, PipeError, Problem, StageError
@@ -33,7 +33,7 @@ from pipeline.plugins import PluginManager
 from pipeline.progress import Progress
 from pipeline.table import Table, as_table
 
-CACHE_FORMAT = "1"  # bump when the cache layout or key recipe changes
+CACHE_FORMAT = "2"  # bump when the cache layout or key recipe changes (2: content hashes, page checksums)
 
 
 @dataclass
@@ -109,6 +109,7 @@ class Runner:
         self.progress_ui = Progress(enabled=progress)
         self._tables: dict[tuple[str, str], Table] = {}
         self._keys: dict[str, str] = {}  # stage id -> cache key, fixed when a run is planned
+        self._trusted: set[str] = set()  # keys verified or written during this run: loaded unchecked
         self._lock = threading.Lock()
         problems = []
         for sid in self.force - {"*"}:
@@ -265,7 +266,8 @@ class Runner:
         k = (ref.stage, ref.output)
         with self._lock:
             if k not in self._tables:
-                loaded = self.cache.load(keys[ref.stage], ref.output)
+                key = keys[ref.stage]
+                loaded = self.cache.load(key, ref.output, verify=key not in self._trusted)
                 self._tables[k] = dataclasses.replace(loaded, source=str(ref))
             return self._tables[k]
 
@@ -274,6 +276,8 @@ class Runner:
         keys = self._keys
         t0 = time.perf_counter()
         cached = p.cached and not p.forced
+        damage = self._check_hit(p) if cached else None
+        cached = cached and damage is None
         self.pm.hook.pipe_before_stage(stage_id=p.stage_id, stage_type=p.stage_type, params=node.params,
                                        cached=cached)
         if not cached:
@@ -282,6 +286,7 @@ class Runner:
                     cached = True  # a concurrent run built it while we waited
                 else:
                     self._execute(node, p, keys, executor)
+        self._trusted.add(p.key)
         entry = self.cache.entry(p.key)
         result = {
             "id": p.stage_id,
@@ -294,12 +299,28 @@ class Runner:
                 for name in entry.manifest["outputs"]
             },
             "metrics": entry.manifest.get("metrics", {}),
-            "warnings": entry.manifest.get("warnings", []),
+            "warnings": [*([damage] if damage else []), *entry.manifest.get("warnings", [])],
         }
         if cached:
             result["run_seconds"] = entry.manifest.get("seconds")
         self.pm.hook.pipe_after_stage(stage_id=p.stage_id, stage_type=p.stage_type, result=result)
         return result
+
+    def _check_hit(self, p: PlannedStage) -> str | None:
+        """Verify a cache hit's entry (every file's content hash); a damaged one is quarantined.
+
+        Returns None for an intact entry, else the warning to report; the stage
+        then runs again as a miss. Checked under the key's lock, so two runs
+        never quarantine each other's fresh rebuild.
+        """
+        with self.cache.lock(p.key):
+            problems = self.cache.verify(p.key)
+            if not problems:
+                return None
+            where = self.cache.quarantine(p.key, problems)
+        moved = f"moved to {where}" if where else "already moved aside by another run"
+        what = f"entry {p.key[:12]} (stage {p.stage_id}, {p.stage_type})"
+        return f"{damage_message(what, problems)}; {moved}; recomputed"
 
     def _execute(self, node: StageNode, p: PlannedStage, keys: dict[str, str], executor) -> None:
         inputs: dict[str, Table | list[Table]] = {}
