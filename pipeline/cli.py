@@ -18,10 +18,11 @@ import typer
 from rich.console import Console
 from rich.table import Table as RichTable
 
-from pipeline.cache import Cache
+from pipeline.cache import Cache, damage_message
 from pipeline.config import load_pipeline, project_root
 from pipeline.errors import ConfigError, PipeError
 from pipeline.executors import default_jobs
+from pipeline.integrity import MANIFEST, NO_HASHES
 from pipeline.plugins import get_plugin_manager
 from pipeline.runner import Runner
 
@@ -289,6 +290,50 @@ def cache_clear(
         _fail(exc)
         return
     out.print(f"removed {len(doomed)} entries from {root}; kept {len(keep_keys)}")
+
+
+@cache_app.command("verify")
+def cache_verify(
+    config: Annotated[Path | None, typer.Argument(help="Only the entries this pipeline uses now.")] = None,
+    cache: Annotated[Path | None, typer.Option(help="Cache folder.")] = None,
+    repair: Annotated[bool, typer.Option("--repair", help="Move damaged entries to quarantine/ (the next "
+                                         "run rebuilds them).")] = False,
+    as_json: Annotated[bool, typer.Option("--json")] = False,
+) -> None:
+    """Check every entry's files against the content hashes of its manifest; exit 1 if any is damaged."""
+    try:
+        if config is not None:
+            pm, pipeline = _load(config, cache)
+            store = Cache(cache or pipeline.cache_dir)
+            keys = [p.key for p in Runner(pipeline, pm).plan() if p.cached]
+        else:
+            store = Cache(_cache_root(None, cache))
+            keys = store.keys()
+        report = [{"key": k, "entry": store.describe(k), "problems": store.verify(k)} for k in keys]
+    except PipeError as exc:
+        _fail(exc)
+        return
+    # entries without hashes predate them (format 1 keys, never looked up now); in a config's plan
+    # (format 2 keys) a manifest without hashes was edited, which is damage
+    legacy = [r for r in report if config is None and r["problems"] == [(MANIFEST, NO_HASHES)]]
+    damaged = [r for r in report if r["problems"] and r not in legacy]
+    for r in damaged if repair else ():
+        r["quarantined"] = str(store.quarantine(r["key"], r["problems"]))
+    if as_json:
+        print(json.dumps({"root": str(store.root), "checked": len(report), "damaged": damaged,
+                          "unverifiable": [r["key"] for r in legacy]}, indent=1))
+    else:
+        for r in damaged:
+            err.print(damage_message(r["entry"], r["problems"]), markup=False, highlight=False)
+            if "quarantined" in r:
+                err.print(f"  moved to {r['quarantined']}", markup=False, highlight=False)
+        for r in legacy:
+            err.print(f"unverifiable: {r['entry']} {NO_HASHES}; no run of this version uses it "
+                      "(`pipe cache clear --keep CONFIG` removes it)", markup=False, highlight=False)
+        out.print(f"checked {len(report)} entries in {store.root}: {len(damaged)} damaged"
+                  + (", moved to quarantine" if repair and damaged else ""), highlight=False)
+    if damaged:
+        raise typer.Exit(1)
 
 
 def normalise_argv(argv: list[str]) -> list[str]:

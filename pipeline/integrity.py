@@ -31,6 +31,7 @@ ALGORITHMS: dict[str, Callable[[], Any]] = {
     "sha256": hashlib.sha256,
 }
 MANIFEST = "manifest.json"
+NO_HASHES = "records no content hashes (written before they existed, or edited)"
 _CHUNK = 1 << 20
 
 
@@ -92,8 +93,10 @@ def check(folder: Path, manifest: Mapping[str, Any] | None = None, *,
         return [(MANIFEST, "is not a JSON object")]
     digest = manifest.get("digest")
     listing = manifest.get("content")
+    if digest is None and listing is None:
+        return [(MANIFEST, NO_HASHES)]
     if not isinstance(digest, str) or not isinstance(listing, Mapping):
-        return [(MANIFEST, "records no content hashes (written before they existed, or edited)")]
+        return [(MANIFEST, "its digest or its listing of files is missing or malformed (edited)")]
     algorithm = digest.partition(":")[0]
     if algorithm not in ALGORITHMS:
         return [(MANIFEST, f"names an unknown hash algorithm {algorithm!r}")]
