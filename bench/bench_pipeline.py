@@ -1,6 +1,7 @@
 """The main job end to end: cold (empty cache) and warm (every stage a cache hit).
 
-Prints wall times and, as a same-run baseline, the cost of starting the CLI
+Prints wall times, the share of the warm rerun spent verifying content
+hashes (each hit checks its entry), and, as a same-run baseline, the cost of starting the CLI
 and importing every built-in plugin (``pipe stages``), which bounds what a
 warm rerun can cost. Targets on a 2-core machine: cold < 60 s, warm < 3 s.
 
@@ -28,6 +29,19 @@ def timed(cmd: list[str]) -> float:
     return time.perf_counter() - t0
 
 
+def timed_verify(cache: Path) -> float:
+    """Seconds to check every entry of ``cache`` against its manifest, as each cache hit does."""
+    sys.path.insert(0, str(ROOT))
+    from pipeline.cache import Cache
+
+    store = Cache(cache)
+    t0 = time.perf_counter()
+    damaged = [k for k in store.entry_keys() if store.verify(k)]
+    if damaged:
+        sys.exit(f"damaged entries after a clean run: {damaged}")
+    return time.perf_counter() - t0
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--config", default="configs/door_simplified.yaml")
@@ -41,6 +55,7 @@ def main() -> None:
         cold = timed([*pipe, "run", args.config, "--cache", str(cache), "--jobs", str(args.jobs)])
         warm = sorted(timed([*pipe, "run", args.config, "--cache", str(cache)]) for _ in range(args.repeat))
         warm_median = warm[len(warm) // 2]
+        verify = min(timed_verify(cache) for _ in range(3))
     finally:
         shutil.rmtree(cache, ignore_errors=True)
     print(f"config: {args.config}  jobs: {args.jobs}")
@@ -50,6 +65,9 @@ def main() -> None:
     print(f"warm rerun (all cache hits, median of {args.repeat}):     {warm_median:6.2f} s   target < 3 s    "
           f"{warm_median / startup:5.1f}x baseline")
     print(f"warm / cold: {warm_median / cold:.3f}")
+    print(f"verifying every entry's content hashes (done by the warm rerun): {verify:6.3f} s   "
+          f"{verify / warm_median:.1%} of the warm rerun (warm rerun without it: "
+          f"{warm_median / (warm_median - verify):.2f}x faster)")
 
 
 if __name__ == "__main__":

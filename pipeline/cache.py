@@ -215,7 +215,7 @@ class Cache:
         """The damage of entry ``key`` as ``(file, problem)`` pairs; empty when it is intact."""
         return integrity.check(self.entry_dir(key), only=only)
 
-    def keys(self) -> list[str]:
+    def entry_keys(self) -> list[str]:
         """Every entry folder's key, readable manifest or not (for ``pipe cache verify``)."""
         objects = self.root / "objects"
         return sorted(p.name for p in objects.glob("*/*") if p.is_dir()) if objects.is_dir() else []

@@ -308,7 +308,7 @@ def cache_verify(
             keys = [p.key for p in Runner(pipeline, pm).plan() if p.cached]
         else:
             store = Cache(_cache_root(None, cache))
-            keys = store.keys()
+            keys = store.entry_keys()
         report = [{"key": k, "entry": store.describe(k), "problems": store.verify(k)} for k in keys]
     except PipeError as exc:
         _fail(exc)

@@ -75,7 +75,7 @@ def compile_arb(exprs: Sequence[sp.Expr], args: Sequence[sp.Symbol]) -> Callable
     def int_powers(e: sp.Expr) -> sp.Expr:
         return e.replace(lambda z: z.is_Pow and z.exp.is_Integer, lambda z: ipow(z.base, z.exp))
 
-    swapped = [int_powers(swap(sp.sympify(e))) for e in exprs]
+    swapped = [int_powers(swap(sp.sympify(e, strict=True))) for e in exprs]  # strict: never parses a string
     qsyms = list(consts.values())
     qvals = [flint.arb(int(r.p)) / int(r.q) for r in consts]
     fn = sp.lambdify([*args, *qsyms], swapped, modules=[_FUNCS], cse=True)

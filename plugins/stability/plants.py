@@ -20,13 +20,12 @@ free parameters (such as ``K``). Substituting gives the closed loop ``x' = f(x)`
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from tokenize import TokenError
 
 import sympy as sp
-from sympy.parsing.sympy_parser import convert_xor, standard_transformations
 
+from plugins.expressions import ExpressionError, parse
 from plugins.stability.presets import INPUT_NAMES, PLANT_PRESETS, STATE_NAMES
 from plugins.stability.presets import PAPER_CONTROLLER as PAPER_CONTROLLER  # re-exported
 
@@ -37,24 +36,22 @@ def symbol(name: str) -> sp.Symbol:
 
 
 STATES: tuple[sp.Symbol, ...] = tuple(symbol(n) for n in STATE_NAMES)
-_TRANSFORMS = (*standard_transformations, convert_xor)
 
 
-def parse_expr(text: str | float | int, what: str) -> sp.Expr:
-    """Parse ``text`` with sympy, every free name a real symbol.
+def parse_expr(text: str | float | int, what: str, symbols: Iterable[str] | None = None) -> sp.Expr:
+    """Parse ``text`` by the grammar of :mod:`plugins.expressions`, every name a real symbol.
 
-    Raises ``ValueError`` naming ``what`` when the text is not an expression.
+    ``symbols`` limits the names (None: any name; the stage's parameters
+    declare them before anything runs). Raises ``ValueError`` naming ``what``
+    when the text is not an expression of the grammar; nothing is evaluated.
     """
     if isinstance(text, int | float):
         return sp.Float(text) if isinstance(text, float) else sp.Integer(text)
-    names = {n: symbol(n) for n in (*STATE_NAMES, *INPUT_NAMES, "K")}
     try:
-        expr = sp.parse_expr(str(text), local_dict=names, transformations=_TRANSFORMS)
-    except (sp.SympifyError, SyntaxError, TypeError, TokenError) as exc:
-        raise ValueError(f"{what}: cannot parse {text!r} as an expression ({exc})") from None
-    if not isinstance(expr, sp.Expr):
-        raise ValueError(f"{what}: {text!r} is not an expression")
-    return expr.subs({s: symbol(s.name) for s in expr.free_symbols}, simultaneous=True)
+        expr = parse(str(text), symbols)
+    except ExpressionError as exc:
+        raise ValueError(f"{what}: {exc}") from None
+    return expr.to_sympy({n: symbol(n) for n in expr.names})
 
 
 @dataclass(frozen=True)

@@ -9,12 +9,14 @@ from __future__ import annotations
 from typing import Any, Literal
 
 import polars as pl
-from pydantic import Field, field_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
+from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from pipeline import DataError, Params, Table, data_errors
 from plugins.errors import InputError
 from plugins.narmax.model import Model, models_from_table
 from plugins.narmax.stages import models_to_table
+from plugins.stability.formulas import formula_problems, free_name_problems
 from plugins.stability.presets import PAPER_CONTROLLER, PLANT_PRESETS
 
 
@@ -84,6 +86,20 @@ class LyapunovParams(Params):
         if v["d"][0] < 0 or any(hi <= lo for lo, hi in v.values()):
             raise ValueError("domain: each [lo, hi] needs hi > lo, and d >= 0")
         return v
+
+    @model_validator(mode="after")
+    def _formulas(self):
+        """Parse every formula with the names it may use; each problem positioned at its field."""
+        free = {**{k: ("sweep", k) for k in self.sweep}, **{k: ("values", k) for k in self.values}}
+        problems = free_name_problems(free) + formula_problems(
+            self.plant, self.controller, self.candidate, free,
+            controller_names="controller" in self.model_fields_set)
+        if problems:
+            raise ValidationError.from_exception_data(type(self).__name__, [
+                InitErrorDetails(type=PydanticCustomError("expression", "{reason}", {"reason": msg}),
+                                 loc=loc, input=text)
+                for loc, msg, text in problems])
+        return self
 
 
 def _controller_from_models(tables: list[Table], restructure: str) -> tuple[dict[str, Any], dict]:
