@@ -21,11 +21,11 @@ CANDIDATE_KEYWORDS: tuple[str, ...] = ("paper", "quadratic", "linearised")
 Problem = tuple[tuple, str, str]  # (location in the params, message, the text at fault)
 
 
-def _check(text: str, symbols: Iterable[str] | None, loc: tuple, what: str) -> list[Problem]:
+def _check(text: str, symbols: Iterable[str] | None, loc: tuple, what: str = "") -> list[Problem]:
     try:
         parse(text, symbols)
     except ExpressionError as exc:
-        return [(loc, f"{what}: {exc}", text)]
+        return [(loc, f"{what}: {exc}" if what else str(exc), text)]
     return []
 
 
@@ -60,14 +60,14 @@ def formula_problems(
     if not isinstance(plant, str):
         plant_names = (*STATE_NAMES, *INPUT_NAMES, *free)
         for state, text in plant.items():
-            problems += _check(text, plant_names, ("plant", state), f"plant equation for {state}'")
+            problems += _check(text, plant_names, ("plant", state))
     elif plant in PLANT_PRESETS:
         for state, text in PLANT_PRESETS[plant].items():
             problems += _check(text, (*STATE_NAMES, *INPUT_NAMES), ("plant",), f"preset {plant!r}, {state}'")
     controller_symbols = (*STATE_NAMES, *free) if controller_names else None
     for key, text in controller.items():
-        problems += _check(text, controller_symbols, ("controller", key), f"controller {key}")
+        problems += _check(text, controller_symbols, ("controller", key))
     if candidate not in CANDIDATE_KEYWORDS:
         problems += _check(candidate, (*STATE_NAMES, *free), ("candidate",),
-                           f"candidate (an expression, or one of {', '.join(CANDIDATE_KEYWORDS)})")
+                           f"not one of {', '.join(CANDIDATE_KEYWORDS)}, nor an expression")
     return problems

@@ -1,0 +1,70 @@
+"""Formulas in stability.lyapunov's params are mathematics: bad ones are config errors, none runs code."""
+
+from __future__ import annotations
+
+import pytest
+import sympy as sp
+
+from pipeline.config import load_pipeline
+from pipeline.errors import ConfigError
+from plugins.stability.plants import closed_loop, parse_expr, plant_from_spec, symbol
+from plugins.stability.stages import LyapunovParams
+from tests.robustness.helpers import builtin_pm
+
+PWNED = "__import__('os').system('touch pwned') or d/K"
+
+
+def load(tmp_path, with_: str) -> ConfigError:
+    (tmp_path / "pyproject.toml").touch()
+    cfg = tmp_path / "s.yaml"
+    cfg.write_text("name: s\nstages:\n  - id: lyap\n    uses: stability.lyapunov\n"
+                   f"    with:\n{with_}")
+    with pytest.raises(ConfigError) as info:
+        load_pipeline(cfg, builtin_pm())
+    return info.value
+
+
+def test_the_issues_payload_is_a_positioned_config_error_and_creates_nothing(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    err = load(tmp_path, f'      controller: {{v: "{PWNED}", omega: "beta/2 - alpha/4"}}\n')
+    text = str(err)
+    assert "s.yaml:6:23: [stage 'lyap'] parameter 'controller.v'" in text
+    assert "'__import__' is not an allowed function" in text and "at column 1" in text
+    assert not (tmp_path / "pwned").exists()
+
+
+@pytest.mark.parametrize(("with_", "at", "says"), [
+    ('      candidate: "d**2 + K.__class__"\n', '"d**2', "unexpected character '.' at column 9"),
+    ('      candidate: "d**2 + x"\n', '"d**2', "unknown name 'x' (declared: K, alpha, beta, d) at column 8"),
+    ("      plant: {d: -v*cos(alpha), alpha: 'omega[0]', beta: -v*sin(alpha)/d}\n", "'omega",
+     "unexpected character '[' at column 6"),
+    ("      plant: {d: -v*cos(alpha), alpha: omega + L, beta: -v*sin(alpha)/d}\n", "omega +",
+     "unknown name 'L' (declared: K, alpha, beta, d, omega, v) at column 9"),
+    ("      controller: {v: d/K, omega: 'lambda: 1'}\n", "'lambda", "unexpected character ':' at column 7"),
+    ("      controller: {v: d/K, omega: eval(beta)}\n", "eval", "'eval' is not an allowed function"),
+    ("      controller: {v: d/K, omega: (beta for x in y)}\n", "(beta", "expected ')', found 'for' at column 7"),
+    ("      sweep: {'K; x': [1, 2, 1]}\n", "[1", "'K; x' is not a symbol name"),
+])
+def test_bad_formulas_name_file_line_column_and_the_column_inside(tmp_path, with_, at, says):
+    text = str(load(tmp_path, with_))
+    assert f"s.yaml:6:{with_.index(at) + 1}: [stage 'lyap']" in text and says in text, text
+
+
+def test_declared_free_parameters_are_accepted_everywhere():
+    params = LyapunovParams(plant={"d": "-v*cos(alpha)", "alpha": "omega + L*v", "beta": "-v*sin(alpha)/d"},
+                            controller={"v": "d/K", "omega": "beta/2 - G*alpha"}, candidate="d^2 + G*alpha^2",
+                            values={"L": 0.0, "G": 0.25})
+    assert params.values == {"L": 0.0, "G": 0.25}
+    # the default controller (replaced by upstream models) names K; a sweep over another name is fine
+    LyapunovParams(sweep={"G": [0.1, 0.5, 0.1]}, values={"K": 1.0})
+    LyapunovParams(sweep={"G": [0.1, 0.5, 0.1]}, candidate="quadratic")
+
+
+def test_parsed_formulas_equal_the_sympy_expressions_they_denote():
+    d, alpha, beta, v, k = (symbol(n) for n in ("d", "alpha", "beta", "v", "K"))
+    assert parse_expr("-v*sin(alpha)/d", "x") == -v * sp.sin(alpha) / d
+    assert parse_expr("beta/2 - alpha/4 + d^2/K", "x") == beta / 2 - alpha / 4 + d**2 / k
+    loop = closed_loop(plant_from_spec("paper"), {"v": "d/K", "omega": "beta/2 - alpha/4"})
+    assert loop.params == (k,)
+    with pytest.raises(ValueError, match="controller v: unexpected character"):
+        closed_loop(plant_from_spec("paper"), {"v": "d/K; 1", "omega": "0"})
