@@ -38,6 +38,9 @@ import numpy as np
 #: Longest accepted expression and deepest nesting: a formula, not a program.
 MAX_LENGTH = 10_000
 MAX_DEPTH = 100
+#: Largest constant exponent: ``(d + alpha)^100`` is a formula; ``3^3^3^3`` (3^7.6e12, which sympy
+#: would try to compute exactly) is a way to stall a machine.
+MAX_EXPONENT = 100
 
 CONSTANTS: Mapping[str, float] = {"pi": math.pi}
 
@@ -101,8 +104,8 @@ def _shown(text: str) -> str:
 
 _TOKEN = re.compile(
     r"""
-    (?P<space>[ \t]+)
-  | (?P<number>(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)
+    (?P<space>[ \t\r\n]+)
+  | (?P<number>(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?)
   | (?P<name>[A-Za-z_][A-Za-z0-9_]*)
   | (?P<op>\*\*|[-+*/^(),])
     """,
@@ -219,13 +222,30 @@ class _Parser:
             self.nest(tok)
             exponent = self.unary()
             self.depth -= 1
+            self.check_power(base, exponent, tok)
             return ("^", base, exponent)
         return base
+
+    def check_power(self, base: Node, exponent: Node, tok: _Token) -> None:
+        """Constant exponents up to MAX_EXPONENT; a constant power must stay within the float range."""
+        if _names(exponent):
+            return
+        with np.errstate(all="ignore"):
+            e = float(_evaluate(exponent, {}, self.functions))
+            if abs(e) > MAX_EXPONENT:
+                raise self.fail(f"exponent {e:g} is larger than {MAX_EXPONENT} in magnitude", tok)
+            if not _names(base):
+                value = np.power(float(_evaluate(base, {}, self.functions)), e)
+                if np.isinf(value):
+                    raise self.fail("the power overflows the float range", tok)
 
     def atom(self) -> Node:
         tok = self.take()
         if tok.kind == "number":
-            return ("num", float(tok.text), tok.text)
+            value = float(tok.text)
+            if not math.isfinite(value):
+                raise self.fail(f"number {tok.text[:20]!r} is too large", tok)
+            return ("num", value, tok.text)
         if tok.kind == "name":
             if self.peek().kind == "op" and self.peek().text == "(":
                 return self.call(tok)
@@ -348,19 +368,35 @@ def parse(
     return Expr(text=text, tree=tree, names=frozenset(parser.names), functions=functions)
 
 
-def _evaluate(node: Node, env: Mapping[str, Any], functions: Mapping[str, Function]) -> Any:
-    kind = node[0]
-    if kind == "num":
-        return node[1]
-    if kind == "name":
-        value = env[node[1]]
-        return np.asarray(value, dtype=float) if not isinstance(value, float | int) else float(value)
-    if kind == "neg":
-        return -_evaluate(node[1], env, functions)
-    if kind == "call":
-        args = [_evaluate(a, env, functions) for a in node[2]]
-        return functions[node[1]].numpy(*args)
-    left, right = _evaluate(node[1], env, functions), _evaluate(node[2], env, functions)
+_CHAIN = ("+", "-", "*", "/")  # left-associative: a long sum is a deep left spine, walked in a loop
+
+
+def _spine(node: Node) -> tuple[Node, list[Node]]:
+    """The leftmost non-chain node under ``node`` and the chain nodes above it, innermost first."""
+    chain = []
+    while node[0] in _CHAIN:
+        chain.append(node)
+        node = node[1]
+    return node, chain[::-1]
+
+
+def _names(node: Node) -> bool:
+    """Whether ``node`` uses any name (else it is a constant)."""
+    stack = [node]
+    while stack:
+        n = stack.pop()
+        if n[0] == "name":
+            return True
+        if n[0] == "call":
+            stack.extend(n[2])
+        elif n[0] == "neg":
+            stack.append(n[1])
+        elif n[0] != "num":
+            stack.extend(n[1:3])
+    return False
+
+
+def _binary(kind: str, left: Any, right: Any) -> Any:
     if kind == "+":
         return left + right
     if kind == "-":
@@ -372,33 +408,54 @@ def _evaluate(node: Node, env: Mapping[str, Any], functions: Mapping[str, Functi
     return np.power(left, right)
 
 
+def _evaluate(node: Node, env: Mapping[str, Any], functions: Mapping[str, Function]) -> Any:
+    node, chain = _spine(node)
+    kind = node[0]
+    if kind == "num":
+        out = node[1]
+    elif kind == "name":
+        value = env[node[1]]
+        out = np.asarray(value, dtype=float) if not isinstance(value, float | int) else float(value)
+    elif kind == "neg":
+        out = -_evaluate(node[1], env, functions)
+    elif kind == "call":
+        out = functions[node[1]].numpy(*[_evaluate(a, env, functions) for a in node[2]])
+    else:
+        out = np.power(_evaluate(node[1], env, functions), _evaluate(node[2], env, functions))
+    for op in chain:
+        out = _binary(op[0], out, _evaluate(op[2], env, functions))
+    return out
+
+
 def _to_sympy(node: Node, table: Mapping[str, Any], rational: bool, sp: Any, functions: Mapping[str, Function]) -> Any:
+    node, chain = _spine(node)
     kind = node[0]
     if kind == "num":
         literal = node[2]
         if literal in CONSTANTS:
-            return sp.pi if literal == "pi" else sp.Float(node[1])
-        if re.fullmatch(r"\d+", literal):
-            return sp.Integer(int(literal))
-        return sp.Rational(literal) if rational else sp.Float(literal)
-    if kind == "name":
-        return table[node[1]]
-    if kind == "neg":
-        return -_to_sympy(node[1], table, rational, sp, functions)
-    if kind == "call":
+            out = sp.pi if literal == "pi" else sp.Float(node[1])
+        elif re.fullmatch(r"[0-9]+", literal):
+            out = sp.Integer(int(literal))
+        else:
+            out = sp.Rational(literal) if rational else sp.Float(literal)
+    elif kind == "name":
+        out = table[node[1]]
+    elif kind == "neg":
+        out = -_to_sympy(node[1], table, rational, sp, functions)
+    elif kind == "call":
         fn = getattr(sp, functions[node[1]].sympy)
-        return fn(*[_to_sympy(a, table, rational, sp, functions) for a in node[2]])
-    left = _to_sympy(node[1], table, rational, sp, functions)
-    right = _to_sympy(node[2], table, rational, sp, functions)
-    if kind == "+":
-        return left + right
-    if kind == "-":
-        return left - right
-    if kind == "*":
-        return left * right
-    if kind == "/":
-        return left / right
-    return left**right
+        out = fn(*[_to_sympy(a, table, rational, sp, functions) for a in node[2]])
+    else:
+        out = _to_sympy(node[1], table, rational, sp, functions) ** _to_sympy(node[2], table, rational, sp, functions)
+    terms = [out]  # a chain of + and - is summed at once: sympy's Add of n terms, not n nested Adds
+    for op in chain:
+        right = _to_sympy(op[2], table, rational, sp, functions)
+        if op[0] in "+-":
+            terms.append(right if op[0] == "+" else -right)
+            continue
+        acc = sp.Add(*terms) if len(terms) > 1 else terms[0]
+        terms = [acc * right if op[0] == "*" else acc / right]
+    return sp.Add(*terms) if len(terms) > 1 else terms[0]
 
 
 __all__ = ["CONSTANTS", "FUNCTIONS", "Expr", "ExpressionError", "Function", "parse"]
