@@ -205,7 +205,8 @@ class Model:
         }
         expr = sympy.Integer(0)
         for term, c in zip(self._factors, self.coefficients, strict=True):
-            coef = sympy.nsimplify(repr(float(c)), rational=True) if rational else sympy.Float(float(c))
+            exact = rational and np.isfinite(c)  # Rational of the decimal repr: parsed as a number, never sympified
+            coef = sympy.Rational(repr(float(c))) if exact else sympy.Float(float(c))
             mono = sympy.Integer(1)
             for f in term:
                 mono *= syms[(f.name, f.lag)] ** f.power
@@ -320,6 +321,7 @@ def models_from_table(table: TableLike) -> dict[str, Model]:
     meta = dict(table.meta)
     per_output = meta.pop("per_output", {}) or {}
     shared = {k: v for k, v in meta.items() if k not in ("kind", "outputs")}
+    _check_rows(df, table.source or "model table")
     outputs = list(dict.fromkeys(df["output"].to_list()))
     models: dict[str, Model] = {}
     for out in outputs:
@@ -331,15 +333,41 @@ def models_from_table(table: TableLike) -> dict[str, Model]:
             if name not in rows.columns or rows[name].null_count() == rows.height
             else rows[name].cast(pl.Float64).fill_null(np.nan).to_numpy()
         )
-        models[out] = Model(
-            output=out,
-            terms=tuple(rows["term"].to_list()),
-            coefficients=rows["coefficient"].cast(pl.Float64).to_numpy(),
-            std_errors=col("std_error"),
-            errs=col("err"),
-            meta={**shared, **per_output.get(out, {})},
-        )
+        try:
+            models[out] = Model(
+                output=out,
+                terms=tuple(rows["term"].to_list()),
+                coefficients=rows["coefficient"].cast(pl.Float64).to_numpy(),
+                std_errors=col("std_error"),
+                errs=col("err"),
+                meta={**shared, **per_output.get(out, {})},
+            )
+        except (ValueError, pl.exceptions.PolarsError) as exc:
+            raise InputError(str(exc), source=table.source or "model table") from None
     return models
+
+
+#: Highest power of one factor read from a table: a model, not a way to make compiled code explode.
+MAX_TABLE_POWER = 100
+
+
+def _check_rows(df: pl.DataFrame, source: str) -> None:
+    """Term names of a table read from a file are data: parsed by the term grammar, never evaluated.
+
+    Raises ``InputError`` (a ``DataError`` once out of the stage) naming the table and the row (0-based) of the first
+    term outside the grammar, and of a non-numeric coefficient column.
+    """
+    if not df.schema["coefficient"].is_numeric():
+        raise InputError(f"column 'coefficient' must be numeric, got {df.schema['coefficient']}", source=source)
+    for i, (out, term) in enumerate(zip(df["output"].to_list(), df["term"].to_list(), strict=True)):
+        if not isinstance(out, str) or not isinstance(term, str):
+            raise InputError(f"output {out!r} and term {term!r} must both be strings", source=source, where=f"row {i}")
+        try:
+            factors = parse_term(term)
+        except ValueError as exc:
+            raise InputError(str(exc), source=source, where=f"row {i}") from None
+        if any(f.power > MAX_TABLE_POWER for f in factors):
+            raise InputError(f"term {term!r} has a power above {MAX_TABLE_POWER}", source=source, where=f"row {i}")
 
 
 def models_to_frame(
