@@ -233,7 +233,7 @@ class Cache:
 
         One ``rename``, so readers see the entry or nothing; the next run builds
         the key again. Nothing is deleted: the folder stays for inspection
-        until ``pipe cache clear`` (or a user) removes it.
+        until a user removes it (no command does).
         """
         d = self.entry_dir(key)
         stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
