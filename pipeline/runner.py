@@ -309,11 +309,14 @@ class Runner:
     def _check_hit(self, p: PlannedStage) -> str | None:
         """Verify a cache hit's entry (every file's content hash); a damaged one is quarantined.
 
-        Returns None for an intact entry, else the warning to report; the stage
-        then runs again as a miss. Checked under the key's lock, so two runs
-        never quarantine each other's fresh rebuild.
+        Returns None for an intact entry, else the warning to report ("" when a
+        concurrent run moved it aside first); the stage then runs as a miss.
+        Checked under the key's lock, so two runs never quarantine each other's
+        fresh rebuild.
         """
         with self.cache.lock(p.key):
+            if not self.cache.has(p.key):
+                return ""
             problems = self.cache.verify(p.key)
             if not problems:
                 return None

@@ -212,3 +212,32 @@ def test_parquet_page_checksums_catch_a_flip_without_the_manifest(pm, write_conf
     flip(0.3)(table)
     with pytest.raises(OSError, match="CRC checksum verification failed"):
         parquet.read(table)
+
+
+def test_two_runs_at_once_on_a_damaged_entry_both_succeed_and_agree(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from tests.pipeline.conftest import TOY
+
+    root = tmp_path / "both"
+    cfg = project(root)
+    shutil.copy(TOY, root / "toy_plugin.py")
+    cfg.write_text(CONFIG.replace("name: integrity\n", "name: integrity\nplugins: [toy_plugin.py]\n")
+                   .replace("{n: 50}", "{n: 50, sleep: 0.002}"))
+    env = {**os.environ, "PIPE_NO_BUILTINS": "1"}
+    cmd = [sys.executable, "-m", "pipeline", "run", str(cfg), "--json"]
+    subprocess.run(cmd, cwd=root, env=env, check=True, capture_output=True)
+    clean_digests = output_digests(cache_of(cfg))
+    store = Cache(cache_of(cfg))
+    (key,) = [k for k in store.entry_keys() if store.entry(k).manifest["stage_id"] == "nums"]
+    flip(0.5)(store.entry_dir(key) / "out.parquet")
+    procs = [subprocess.Popen(cmd, cwd=root, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+             for _ in range(2)]
+    summaries = [json.loads(p.communicate(timeout=120)[0]) for p in procs]
+    assert all(p.returncode == 0 for p in procs)
+    warned = [s for summary in summaries for s in summary["stages"] if s["warnings"] and s["id"] == "nums"]
+    assert len(warned) == 1 and key[:12] in warned[0]["warnings"][0]  # one run found it, the other waited
+    assert len(list((store.root / "quarantine").iterdir())) == 1
+    assert output_digests(store.root) == clean_digests
