@@ -396,16 +396,10 @@ def _names(node: Node) -> bool:
     return False
 
 
-def _binary(kind: str, left: Any, right: Any) -> Any:
-    if kind == "+":
-        return left + right
-    if kind == "-":
-        return left - right
-    if kind == "*":
-        return left * right
-    if kind == "/":
-        return np.divide(left, right)
-    return np.power(left, right)
+# numpy's ufuncs, not Python's operators: 1/0 on floats is inf (as on arrays), not ZeroDivisionError.
+_NUMPY_OPS: Mapping[str, Callable[[Any, Any], Any]] = {
+    "+": np.add, "-": np.subtract, "*": np.multiply, "/": np.divide, "^": np.power,
+}
 
 
 def _evaluate(node: Node, env: Mapping[str, Any], functions: Mapping[str, Function]) -> Any:
@@ -423,7 +417,7 @@ def _evaluate(node: Node, env: Mapping[str, Any], functions: Mapping[str, Functi
     else:
         out = np.power(_evaluate(node[1], env, functions), _evaluate(node[2], env, functions))
     for op in chain:
-        out = _binary(op[0], out, _evaluate(op[2], env, functions))
+        out = _NUMPY_OPS[op[0]](out, _evaluate(op[2], env, functions))
     return out
 
 
