@@ -5,7 +5,7 @@ hashes (each hit checks its entry), and, as a same-run baseline, the cost of sta
 and importing every built-in plugin (``pipe stages``), which bounds what a
 warm rerun can cost. Targets on a 2-core machine: cold < 60 s, warm < 3 s.
 
-    python bench/bench_pipeline.py [--config configs/door_simplified.yaml] [--jobs 2]
+    python bench/bench_pipeline.py [--config configs/door_simplified.yaml] [--jobs 2] [--against main]
 """
 
 from __future__ import annotations
@@ -21,9 +21,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def timed(cmd: list[str]) -> float:
+def timed(cmd: list[str], cwd: Path = ROOT) -> float:
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
     if proc.returncode != 0:
         sys.exit(f"{' '.join(cmd)} failed:\n{proc.stderr}")
     return time.perf_counter() - t0
@@ -42,11 +42,39 @@ def timed_verify(cache: Path) -> float:
     return time.perf_counter() - t0
 
 
+def export(ref: str) -> Path:
+    """The tree of git ``ref`` in a temporary folder (``git archive``: no checkout, no git state)."""
+    tree = Path(tempfile.mkdtemp(prefix="bench-ref-"))
+    archive = subprocess.run(["git", "archive", ref], cwd=ROOT, capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
+    return tree
+
+
+def against(ref: str, config: str, cache: Path, repeat: int) -> None:
+    """Warm reruns of this tree and of ``ref``'s, alternated so that both see the same machine load."""
+    tree = export(ref)
+    other = Path(tempfile.mkdtemp(prefix="bench-cache-ref-"))
+    pipe = [sys.executable, "-m", "pipeline", "run", config]
+    try:
+        timed([*pipe, "--cache", str(other)], cwd=tree)
+        ours, theirs = [], []
+        for _ in range(repeat):
+            ours.append(timed([*pipe, "--cache", str(cache)]))
+            theirs.append(timed([*pipe, "--cache", str(other)], cwd=tree))
+    finally:
+        shutil.rmtree(tree, ignore_errors=True)
+        shutil.rmtree(other, ignore_errors=True)
+    mine, base = sorted(ours)[repeat // 2], sorted(theirs)[repeat // 2]
+    print(f"warm rerun, this tree vs {ref} (alternated, medians of {repeat}): {mine:6.2f} s vs {base:6.2f} s   "
+          f"{mine / base:.2f}x")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--config", default="configs/door_simplified.yaml")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--repeat", type=int, default=3, help="warm reruns (the median is printed)")
+    ap.add_argument("--against", metavar="REF", help="also time warm reruns of git REF's tree (e.g. main)")
     args = ap.parse_args()
     cache = Path(tempfile.mkdtemp(prefix="bench-cache-"))
     pipe = [sys.executable, "-m", "pipeline"]
@@ -56,6 +84,8 @@ def main() -> None:
         warm = sorted(timed([*pipe, "run", args.config, "--cache", str(cache)]) for _ in range(args.repeat))
         warm_median = warm[len(warm) // 2]
         verify = min(timed_verify(cache) for _ in range(3))
+        if args.against:
+            against(args.against, args.config, cache, args.repeat)
     finally:
         shutil.rmtree(cache, ignore_errors=True)
     print(f"config: {args.config}  jobs: {args.jobs}")
