@@ -50,13 +50,17 @@ def export(ref: str) -> Path:
     return tree
 
 
-def against(ref: str, config: str, cache: Path, repeat: int) -> None:
-    """Warm reruns of this tree and of ``ref``'s, alternated so that both see the same machine load."""
+def against(ref: str, config: str, cache: Path, repeat: int, cold: float) -> None:
+    """Warm reruns of this tree and of ``ref``'s, alternated so that both see the same machine load.
+
+    ``ref``'s cold run follows this tree's (``cold`` seconds) and is printed beside it; cold runs
+    are minutes apart, so their ratio is noisier than that of the alternated warm reruns.
+    """
     tree = export(ref)
     other = Path(tempfile.mkdtemp(prefix="bench-cache-ref-"))
     pipe = [sys.executable, "-m", "pipeline", "run", config]
     try:
-        timed([*pipe, "--cache", str(other)], cwd=tree)
+        ref_cold = timed([*pipe, "--cache", str(other)], cwd=tree)
         ours, theirs = [], []
         for _ in range(repeat):
             ours.append(timed([*pipe, "--cache", str(cache)]))
@@ -65,6 +69,7 @@ def against(ref: str, config: str, cache: Path, repeat: int) -> None:
         shutil.rmtree(tree, ignore_errors=True)
         shutil.rmtree(other, ignore_errors=True)
     mine, base = sorted(ours)[repeat // 2], sorted(theirs)[repeat // 2]
+    print(f"cold run, this tree vs {ref}: {cold:6.2f} s vs {ref_cold:6.2f} s   {cold / ref_cold:.2f}x")
     print(f"warm rerun, this tree vs {ref} (alternated, medians of {repeat}): {mine:6.2f} s vs {base:6.2f} s   "
           f"{mine / base:.2f}x")
 
@@ -85,7 +90,7 @@ def main() -> None:
         warm_median = warm[len(warm) // 2]
         verify = min(timed_verify(cache) for _ in range(3))
         if args.against:
-            against(args.against, args.config, cache, args.repeat)
+            against(args.against, args.config, cache, args.repeat, cold)
     finally:
         shutil.rmtree(cache, ignore_errors=True)
     print(f"config: {args.config}  jobs: {args.jobs}")
