@@ -23,7 +23,7 @@ import numpy as np
 import scipy.linalg
 import sympy as sp
 
-from plugins.stability.plants import STATES, ClosedLoop, parse_expr, symbol
+from plugins.stability.plants import STATES, ClosedLoop, parse_formula, symbol
 
 CANDIDATE_PRESETS: tuple[str, ...] = ("paper", "quadratic", "linearised")
 
@@ -95,7 +95,7 @@ def make_candidate(
             return {uniq[k]: float(p[i, j]) for k, (i, j) in enumerate((i, j) for i in range(3) for j in range(i, 3))}
 
         return Candidate("linearised", sp.expand((x.T * pmat * x)[0, 0]), uniq, aux_values)
-    expr = parse_expr(spec, "candidate")
+    expr = parse_formula(spec, "candidate")
     extra = {s.name for s in expr.free_symbols} - {s.name for s in (*STATES, *loop.params)}
     if extra:
         raise ValueError(f"candidate {spec!r} uses {sorted(extra)}, which are neither states nor parameters")

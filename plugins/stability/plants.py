@@ -38,7 +38,7 @@ def symbol(name: str) -> sp.Symbol:
 STATES: tuple[sp.Symbol, ...] = tuple(symbol(n) for n in STATE_NAMES)
 
 
-def parse_expr(text: str | float | int, what: str, symbols: Iterable[str] | None = None) -> sp.Expr:
+def parse_formula(text: str | float | int, what: str, symbols: Iterable[str] | None = None) -> sp.Expr:
     """Parse ``text`` by the grammar of :mod:`plugins.expressions`, every name a real symbol.
 
     ``symbols`` limits the names (None: any name; the stage's parameters
@@ -72,7 +72,7 @@ def plant_from_spec(spec: str | Mapping[str, str]) -> Plant:
         name, mapping = "custom", dict(spec)
     if set(mapping) != set(STATE_NAMES):
         raise ValueError(f"plant must give an equation for exactly the states {list(STATE_NAMES)}, got {sorted(mapping)}")
-    rhs = tuple(parse_expr(mapping[n], f"plant equation for {n}'") for n in STATE_NAMES)
+    rhs = tuple(parse_formula(mapping[n], f"plant equation for {n}'") for n in STATE_NAMES)
     return Plant(name=name, rhs=rhs)
 
 
@@ -122,7 +122,7 @@ def closed_loop(plant: Plant, controller: Mapping[str, sp.Expr | str]) -> Closed
     Raises ``ValueError`` when the controller lacks an input the plant uses.
     """
     ctrl = {
-        k: (parse_expr(e, f"controller {k}") if not isinstance(e, sp.Expr) else e)
+        k: (parse_formula(e, f"controller {k}") if not isinstance(e, sp.Expr) else e)
         for k, e in controller.items()
     }
     unknown = set(ctrl) - set(INPUT_NAMES)

@@ -7,7 +7,7 @@ import sympy as sp
 
 from pipeline.config import load_pipeline
 from pipeline.errors import ConfigError
-from plugins.stability.plants import closed_loop, parse_expr, plant_from_spec, symbol
+from plugins.stability.plants import closed_loop, parse_formula, plant_from_spec, symbol
 from plugins.stability.stages import LyapunovParams
 from tests.robustness.helpers import builtin_pm
 
@@ -62,8 +62,8 @@ def test_declared_free_parameters_are_accepted_everywhere():
 
 def test_parsed_formulas_equal_the_sympy_expressions_they_denote():
     d, alpha, beta, v, k = (symbol(n) for n in ("d", "alpha", "beta", "v", "K"))
-    assert parse_expr("-v*sin(alpha)/d", "x") == -v * sp.sin(alpha) / d
-    assert parse_expr("beta/2 - alpha/4 + d^2/K", "x") == beta / 2 - alpha / 4 + d**2 / k
+    assert parse_formula("-v*sin(alpha)/d", "x") == -v * sp.sin(alpha) / d
+    assert parse_formula("beta/2 - alpha/4 + d^2/K", "x") == beta / 2 - alpha / 4 + d**2 / k
     loop = closed_loop(plant_from_spec("paper"), {"v": "d/K", "omega": "beta/2 - alpha/4"})
     assert loop.params == (k,)
     with pytest.raises(ValueError, match="controller v: unexpected character"):
