@@ -134,3 +134,18 @@ def test_limits_against_denial_of_service():
     assert str(parse(long_sum, ["x"]).to_sympy()) == "3001*x"
     assert parse("x" + "*x" * 2000, ["x"]).evaluate({"x": 1.0}) == 1.0
     assert parse("x^100", ["x"]).evaluate({"x": 1.0}) == 1.0
+
+
+GRAMMAR_CHARS = set("0123456789.eE+-*/^(), \t\r\n_") | set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ")
+_python_chars = "xyz0123456789.eE+-*/^(),_ \t\n[]'\"@%:;=<>!~&|{}#\\$`?"
+
+
+@given(st.text(max_size=40) | st.text(alphabet=_python_chars, max_size=40))
+@fuzz_settings(400)
+def test_any_text_parses_or_fails_with_a_column_inside_it(text):
+    try:
+        expr = parse(text, SYMBOLS)
+    except ExpressionError as exc:  # never another exception type
+        assert 1 <= exc.column <= len(text) + 1
+        return
+    assert set(text) <= GRAMMAR_CHARS and expr.names <= set(SYMBOLS)
