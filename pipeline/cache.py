@@ -31,7 +31,7 @@ import os
 import shutil
 import time
 import uuid
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -211,8 +211,11 @@ class Cache:
         return Table(df, extra.get("meta", {}), files)
 
     # -- integrity --------------------------------------------------------
-    def verify(self, key: str, only=None) -> list[tuple[str, str]]:
-        """The damage of entry ``key`` as ``(file, problem)`` pairs; empty when it is intact."""
+    def verify(self, key: str, only: Callable[[str], bool] | None = None) -> list[tuple[str, str]]:
+        """The damage of entry ``key`` as ``(file, problem)`` pairs; empty when it is intact.
+
+        ``only`` limits the hashing to the files (relative paths) it accepts.
+        """
         return integrity.check(self.entry_dir(key), only=only)
 
     def entry_keys(self) -> list[str]:
