@@ -182,11 +182,14 @@ class Cache:
 
     # -- reading ----------------------------------------------------------
     def load(self, key: str, output: str, *, verify: bool = True) -> Table:
-        """One output of an entry; ``verify`` checks its content hash and page checksums first.
+        """One output of an entry; ``verify`` checks the file's content hash first.
 
         A damaged file raises :class:`DamagedEntry` (a ``DataError``) naming the
         entry, its stage and the file. The runner passes ``verify=False`` for
-        entries it verified or wrote during the same run.
+        entries it verified or wrote during the same run. The Parquet page
+        checksums are not checked again here: the content hash covers every
+        byte they cover, and pyarrow's checked read costs 2.6x polars' read
+        (``bench/bench_cache.py``); they protect copies taken out of the cache.
         """
         d = self.entry_dir(key)
         path = d / f"{output}.parquet"
@@ -196,11 +199,8 @@ class Cache:
             if problems:
                 raise DamagedEntry(self, key, problems)
         try:
-            if verify:
-                df, kv = parquet.read(path)
-            else:
-                df = pl.read_parquet(path)
-                kv = pq.read_metadata(path).metadata or {}
+            df = pl.read_parquet(path)
+            kv = pq.read_metadata(path).metadata or {}
         except Exception as exc:
             raise DataError(f"failed while loading cached output {output!r}: {exc}", source=str(path)) from exc
         extra = json.loads(kv.get(META_KEY.encode(), b"{}"))

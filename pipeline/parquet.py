@@ -6,8 +6,10 @@ tables go through pyarrow (``write_page_checksum=True`` and
 without copying most columns. The cache's content hashes already cover
 every file; the checksums inside the file also protect copies taken out of
 the cache (``pipe export``, a colleague's ``cp``), and a reader that finds a
-bad page names it. ``bench/bench_cache.py`` measures both paths against
-polars' native ones.
+bad page names it. The cache itself reads with polars after checking the
+content hash, which covers the same bytes at a fraction of the cost of a
+checked read; :func:`read` is for files whose hash is not known.
+``bench/bench_cache.py`` measures both paths against polars' native ones.
 """
 
 from __future__ import annotations
