@@ -1,12 +1,18 @@
-"""Built-in plugin: the ingest.mcap and ingest.csv stages."""
+"""Built-in plugin: the ingest.mcap, ingest.rosbag, ingest.topics and ingest.csv stages."""
 
 from pipeline import Input, StageSpec, hookimpl
 from plugins.ingest.stages import (
     IngestCsvParams,
     IngestMcapParams,
+    IngestRosbagParams,
+    IngestTopicsParams,
     files_fingerprint,
     ingest_csv,
     ingest_mcap,
+    ingest_rosbag,
+    ingest_topics,
+    rosbag_fingerprint,
+    topics_fingerprint,
 )
 
 
@@ -24,6 +30,33 @@ def pipe_register_stages(register):
             version="1",
             doc="Read ROS 2 MCAP logs into one row per scan: episode, t, ranges, v, omega, x, y, theta.",
             fingerprint=files_fingerprint,
+        )
+    )
+    register(
+        StageSpec(
+            name="ingest.rosbag",
+            func=ingest_rosbag,
+            params=IngestRosbagParams,
+            inputs=(
+                Input("files", optional=True, doc="a table with a `path` column of bags"),
+            ),
+            outputs=("scans",),
+            version="1",
+            doc="Read ROS 1 bags, ROS 2 bags (sqlite3 or MCAP) and MCAP files into one row per "
+            "scan: episode, t, ranges, v, omega, x, y, theta.",
+            fingerprint=rosbag_fingerprint,
+        )
+    )
+    register(
+        StageSpec(
+            name="ingest.topics",
+            func=ingest_topics,
+            params=IngestTopicsParams,
+            outputs=("table",),
+            version="1",
+            doc="Read any fields of any topics of bags into columns, on the messages of a clock "
+            "topic or a fixed-rate grid (latest, nearest or linear; nulls counted).",
+            fingerprint=topics_fingerprint,
         )
     )
     register(

@@ -30,17 +30,22 @@ from plugins.errors import InputError
 from plugins.narmax.correlation import residual_tests
 from plugins.narmax.free_run import (
     Segments,
+    data_variables,
     free_run,
+    k_step,
     one_step,
     segments_from_frame,
     set_max_lag,
-    variables,
+    with_functions,
 )
 from plugins.narmax.metrics import metrics_frame
 from plugins.narmax.model import Model
+from plugins.narmax.noise import one_step_noise
+from plugins.narmax.terms import NOISE
 
-Mode = Literal["one_step", "free_run"]
-MODES: tuple[Mode, ...] = ("one_step", "free_run")
+Mode = Literal["one_step", "free_run", "k_step"]
+MODES: tuple[Mode, ...] = ("one_step", "free_run")  # the default pair ("both")
+ALL_MODES: tuple[Mode, ...] = ("one_step", "free_run", "k_step")
 
 
 @dataclass(frozen=True)
@@ -149,6 +154,7 @@ def validate(
     max_lag: int = 20,
     position: str | None = None,
     source: str = "data",
+    k: int = 5,
 ) -> ValidationResult:
     """Predict with a model set on a table and measure how well it does.
 
@@ -159,7 +165,9 @@ def validate(
     df : polars.DataFrame
         Validation rows (see :func:`select_validation`), in time order per episode, with
         a column for every variable the models use.
-    modes : sequence of {"one_step", "free_run"}
+    modes : sequence of {"one_step", "free_run", "k_step"}
+        ``k_step``: each sample predicted by a free run started ``k`` steps before it
+        (:func:`plugins.narmax.free_run.k_step`).
     episode : str or None
         The episode column; None treats the table as one episode.
     reference : mapping of str to str, optional
@@ -182,13 +190,15 @@ def validate(
     ValidationResult
     """
     reference = dict(reference or {})
+    narmax = {o: m for o, m in models.items() if m.has_noise}  # noise parts: one-step prediction only
+    models = {o: m.process() for o, m in models.items()}
     bad_ref = [o for o in reference if o not in models]
     if bad_ref:
         raise ValueError(f"reference names output(s) {', '.join(bad_ref)} that no model predicts; outputs: {', '.join(models)}")
-    bad_modes = [m for m in modes if m not in MODES]
+    bad_modes = [m for m in modes if m not in ALL_MODES]
     if bad_modes or not modes:
-        raise ValueError(f"modes must be a non-empty subset of {MODES}. Got {list(modes)}")
-    columns = list(dict.fromkeys([*variables(models), *reference.values()]))
+        raise ValueError(f"modes must be a non-empty subset of {ALL_MODES}. Got {list(modes)}")
+    columns = list(dict.fromkeys([*data_variables(models), *reference.values()]))
     missing = [c for c in columns if c not in df.columns]
     if missing:
         raise InputError(
@@ -198,8 +208,14 @@ def validate(
     non_numeric = [c for c in columns if not df.schema[c].is_numeric()]
     if non_numeric:
         raise InputError(f"column(s) {', '.join(non_numeric)} are not numeric", source=source)
+    noise_reads = [v for m in narmax.values() for v, _ in m.noise().regressors if v != NOISE and v not in columns]
+    absent = [v for v in noise_reads if v not in df.columns]
+    if absent:
+        raise InputError(f"missing column(s) {', '.join(absent)} that the noise models use", source=source)
+    columns = [*columns, *noise_reads]  # the noise parts' process factors (u in u(k-1)*e(k-2))
 
     seg, dropped = segments_from_frame(df, columns, episode, position)
+    seg = with_functions(models, seg)  # function columns from their arguments (the residual tests read them)
     lag = set_max_lag(models)
     notes: list[str] = []
     if dropped:
@@ -215,6 +231,8 @@ def validate(
     predicted: dict[Mode, dict[str, np.ndarray]] = {}
     if need_one_step:
         predicted["one_step"] = one_step(models, seg)
+        for o, m in narmax.items():
+            predicted["one_step"][o] = one_step_noise(m.noise(), seg.data[o], predicted["one_step"][o], seg.data, lag)
     if "free_run" in modes:
         predicted["free_run"] = free_run(models, seg)
         mask = _predicted_mask(seg, lag)
@@ -222,6 +240,8 @@ def validate(
             count = int(np.sum(np.any(~np.isfinite(p) & mask, axis=0)))
             if count:
                 notes.append(f"the free run of {o!r} diverged (inf or NaN) in {count} of {seg.n} segments")
+    if "k_step" in modes:
+        predicted["k_step"] = k_step(models, seg, k)
 
     ep_dtype = df.schema[episode] if episode is not None else pl.Int64()
     frames = [

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 from typing import Any, Literal
@@ -10,7 +11,7 @@ import polars as pl
 from pydantic import Field
 
 from pipeline import DataError, Params, Table
-from plugins.narmax.model import MODEL_KIND, models_from_table
+from plugins.narmax.model import MODEL_KIND, function_definitions, models_from_table
 from plugins.report.markdown import (
     Comparison,
     ReportInputError,
@@ -54,6 +55,20 @@ class ReportParams(Params):
     max_rows: int = Field(30, ge=1, description="Rows printed per table.")
 
 
+_VARIANT = re.compile(r"\[[^\]]*\]")
+
+
+def table_references(params: ReportParams) -> list[tuple[str, tuple]]:
+    """Every input table the parameters name, with its place in them: checked when the config loads."""
+    refs: list[tuple[str, tuple]] = []
+    for i, section in enumerate(params.sections):
+        for key in ("tables", "equations", "figures"):
+            refs += [(ref, ("sections", i, key, j)) for j, ref in enumerate(getattr(section, key))]
+        refs += [(ref, ("sections", i, "columns", ref)) for ref in section.columns]
+    refs += [(row.value.table, ("compare", i, "value", "table")) for i, row in enumerate(params.compare)]
+    return refs
+
+
 def _resolve(tables: dict[str, Table], ref: str) -> Table:
     if ref in tables:
         return tables[ref]
@@ -68,11 +83,16 @@ def _equations(table: Table) -> list[str]:
     if table.meta.get("kind") != MODEL_KIND:
         raise DataError(f"{table.source} is not a model table (kind {table.meta.get('kind')!r})",
                         source="report.markdown")
-    return [m.equation(precision=4) for m in models_from_table(table).values()]
+    return [m.equation(precision=4) for m in models_from_table(table).values()] + function_definitions(table)
 
 
 def report(inputs: dict[str, Any], params: ReportParams, ctx) -> dict[str, Table]:
     tables = {t.source: t for t in inputs["tables"]}
+    # downstream of a sweep (matrix:) the report runs once per variant and its inputs come from
+    # variant stages, 'controller[criterion=aic].model': the config's names are the stage ids in the file
+    bases = [_VARIANT.sub("", name, count=1) for name in tables]
+    tables.update({b: t for b, t in zip(bases, list(tables.values()), strict=True)
+                   if b not in tables and bases.count(b) == 1})
     out_dir = Path(ctx.files_dir)
     files: list[str] = []
     lines = [f"# {params.title}", ""]
