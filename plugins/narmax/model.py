@@ -365,7 +365,8 @@ def models_from_table(table: TableLike) -> dict[str, Model]:
     meta = dict(table.meta)
     per_output = meta.pop("per_output", {}) or {}
     shared = {k: v for k, v in meta.items() if k not in ("kind", "outputs")}
-    _check_rows(df, table.source or "model table")
+    source = getattr(table, "source", "") or "model table"
+    _check_rows(df, source)
     outputs = list(dict.fromkeys(df["output"].to_list()))
     models: dict[str, Model] = {}
     for out in outputs:
@@ -388,7 +389,7 @@ def models_from_table(table: TableLike) -> dict[str, Model]:
                 kinds=_kinds(rows, out),
             )
         except (ValueError, pl.exceptions.PolarsError) as exc:
-            raise InputError(str(exc), source=table.source or "model table") from None
+            raise InputError(str(exc), source=source) from None
     return models
 
 
