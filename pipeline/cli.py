@@ -365,14 +365,16 @@ def cache_verify(
     legacy = [r for r in report if config is None and r["problems"] == [(MANIFEST, NO_HASHES)]]
     damaged = [r for r in report if r["problems"] and r not in legacy]
     for r in damaged if repair else ():
-        r["quarantined"] = str(store.quarantine(r["key"], r["problems"]))
+        with store.lock(r["key"]):  # as a run does: never move aside an entry a run just rebuilt
+            where = store.quarantine(r["key"], r["problems"]) if store.verify(r["key"]) else None
+        r["quarantined"] = str(where) if where else None
     if as_json:
         print(json.dumps({"root": str(store.root), "checked": len(report), "damaged": damaged,
                           "unverifiable": [r["key"] for r in legacy]}, indent=1))
     else:
         for r in damaged:
             err.print(damage_message(r["entry"], r["problems"]), markup=False, highlight=False)
-            if "quarantined" in r:
+            if r.get("quarantined"):
                 err.print(f"  moved to {r['quarantined']}", markup=False, highlight=False)
         for r in legacy:
             err.print(f"unverifiable: {r['entry']} {NO_HASHES}; no run of this version uses it "
