@@ -63,14 +63,19 @@ def run(
     until: Annotated[str | None, typer.Option("--until", help="Run only STAGE and what it depends on.")] = None,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Print the plan: what runs, what hits the cache.")] = False,
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="Worker processes (0: one per core).")] = 1,
-    executor: Annotated[str, typer.Option(help="Executor for per-item work.")] = "process",
+    executor: Annotated[str | None, typer.Option(help="Executor for per-item work: process (default), "
+                                                 "serial, dask.")] = None,
+    scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address (tcp://host:8786); "
+                                                  "implies --executor dask.")] = None,
     cache: Annotated[Path | None, typer.Option(help="Cache folder (overrides the config).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a machine-readable run summary.")] = False,
 ) -> None:
     """Run a pipeline, reusing every cached stage whose code, params and inputs are unchanged."""
     try:
         pm, pipeline = _load(config, cache)
-        runner = Runner(pipeline, pm, jobs=jobs or default_jobs(), executor=executor,
+        runner = Runner(pipeline, pm, jobs=jobs or default_jobs(),
+                        executor=executor or ("dask" if scheduler else None),
+                        executor_options={"scheduler": scheduler} if scheduler else None,
                         force=[("*" if f == "*" else f) for f in (force or [])], until=until,
                         progress=(not as_json) and sys.stderr.isatty())
         if dry_run:

@@ -38,7 +38,7 @@ from pipeline.plugins import PluginManager
 from pipeline.stage import Params, StageSpec
 from pipeline.yamlpos import Marks, load_yaml
 
-TOP_KEYS = ("name", "description", "cache", "output", "plugins", "vars", "stages")
+TOP_KEYS = ("name", "description", "cache", "output", "plugins", "vars", "executor", "stages")
 STAGE_KEYS = ("id", "uses", "inputs", "with", "description")
 ID_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 VAR_RE = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}")
@@ -87,6 +87,7 @@ class Pipeline:
     order: list[str]
     plugins: list[str] = field(default_factory=list)
     description: str = ""
+    executor: dict[str, Any] = field(default_factory=dict)  # the config's ``executor:`` (kind + options)
 
     def downstream(self, stage_id: str) -> set[str]:
         """Every stage that depends on ``stage_id``, directly or not."""
@@ -350,7 +351,22 @@ def load_pipeline(path: str | Path, pm: PluginManager, *, cache_dir: str | Path 
         cache = cache if cache.is_absolute() else root / cache
     output = Path(doc["output"]) if isinstance(doc.get("output"), str) else Path("datasets/runs") / name
     output = output if output.is_absolute() else root / output
-    return Pipeline(name, path, cache, output, nodes, order, loaded, str(doc.get("description") or ""))
+    return Pipeline(name, path, cache, output, nodes, order, loaded, str(doc.get("description") or ""),
+                    _executor(doc, c))
+
+
+def _executor(doc: dict, c: _Collector) -> dict[str, Any]:
+    """The ``executor:`` mapping (``{kind: dask, scheduler: tcp://...}``), checked for shape only."""
+    raw = doc.get("executor")
+    if raw is None:
+        return {}
+    if isinstance(raw, str):
+        raw = {"kind": raw}
+    if not isinstance(raw, dict) or not isinstance(raw.get("kind"), str):
+        c.add(f"'executor' must be a mapping with a 'kind' (serial, process, dask), got {_type_name(raw)}",
+              ("executor",))
+        raise ConfigError(c.problems)
+    return dict(raw)
 
 
 def _bind_inputs(node: StageNode, raw: Any, ipath: tuple, nodes: dict[str, StageNode], known_ids: list[str],

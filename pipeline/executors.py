@@ -2,8 +2,11 @@
 
 An executor has ``map(fn, items, on_done=None) -> list`` (results in item
 order; ``on_done`` is called once per finished item, for progress) and
-``close()``. Plugins can add executors (a Ray or Dask cluster) through the
-``pipe_register_executors`` hook; these two are registered the same way.
+``close()``, and optionally ``prepare(cache_root)`` (a start-up check the
+runner calls before any stage runs). Plugins add executors through the
+``pipe_register_executors`` hook; the built-ins are registered the same way:
+``serial``, ``process`` (a local process pool) and ``dask``
+(``pipeline.dask_executor``, imported only when chosen).
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 from typing import Any
 
 from pipeline import hookimpl
+from pipeline.errors import ConfigError
 
 
 class SerialExecutor:
@@ -89,7 +93,33 @@ def default_jobs() -> int:
     return max(1, min(os.cpu_count() or 1, 8))
 
 
+def _no_options(kind: str, options: dict[str, Any]) -> None:
+    if options:
+        raise ConfigError(f"executor {kind!r} takes no options, got {', '.join(sorted(options))}")
+
+
+def serial_executor(jobs: int, **options: Any) -> SerialExecutor:
+    _no_options("serial", options)
+    return SerialExecutor()
+
+
+def process_executor(jobs: int, **options: Any) -> ProcessExecutor | SerialExecutor:
+    _no_options("process", options)
+    return ProcessExecutor(jobs) if jobs > 1 else SerialExecutor()
+
+
+def dask_executor(jobs: int, scheduler: str | None = None, **options: Any):
+    """A ``DaskExecutor``: ``jobs`` local workers, or the cluster behind ``scheduler``."""
+    try:
+        from pipeline.dask_executor import DaskExecutor
+    except ImportError as exc:
+        raise ConfigError("the dask executor needs dask and distributed: "
+                          "pip install 'narmax-pipe[dask]'") from exc
+    return DaskExecutor(jobs, scheduler=scheduler, **options)
+
+
 @hookimpl
 def pipe_register_executors(register: Any) -> None:
-    register("serial", lambda jobs: SerialExecutor())
-    register("process", lambda jobs: ProcessExecutor(jobs) if jobs > 1 else SerialExecutor())
+    register("serial", serial_executor)
+    register("process", process_executor)
+    register("dask", dask_executor)

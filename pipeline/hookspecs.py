@@ -42,9 +42,15 @@ def pipe_register_executors(register: Any) -> None:
 
     Called once, when the runner picks the executor named by ``--executor``.
 
-    :param register: call ``register(name, factory)``, where ``factory(jobs)``
-        returns an object with ``map(fn, items) -> list`` (results in item
-        order) and ``close()``. Built-ins: ``serial`` and ``process``.
+    :param register: call ``register(name, factory)``, where
+        ``factory(jobs, **options)`` returns an object with
+        ``map(fn, items, on_done=None) -> list`` (results in item order;
+        ``on_done()`` once per finished item) and ``close()``, and optionally
+        ``prepare(cache_root)``, called once before any stage runs (e.g. to
+        check that remote workers see the cache). ``options`` are the keys of
+        the config's ``executor:`` mapping besides ``kind`` (and
+        ``--scheduler``); a factory rejects options it does not know.
+        Built-ins: ``serial``, ``process`` and ``dask``.
 
     Return nothing.
     """

@@ -94,7 +94,8 @@ class Runner:
         pm: PluginManager,
         *,
         jobs: int = 1,
-        executor: str = "process",
+        executor: str | None = None,
+        executor_options: dict[str, Any] | None = None,
         force: Iterable[str] | None = None,
         until: str | None = None,
         progress: bool = False,
@@ -103,7 +104,13 @@ class Runner:
         self.pm = pm
         self.cache = Cache(pipeline.cache_dir)
         self.jobs = max(1, jobs)
-        self.executor_name = executor
+        # --executor / --scheduler win over the config's ``executor:`` mapping
+        configured = dict(getattr(pipeline, "executor", None) or {})
+        kind = configured.pop("kind", "process")
+        if executor is not None and executor != kind:
+            configured = {}
+        self.executor_name = executor or kind
+        self.executor_options = {**configured, **(executor_options or {})}
         self.force = set(force or ())
         self.until = until
         self.progress_ui = Progress(enabled=progress)
@@ -186,9 +193,11 @@ class Runner:
         factory = self.pm.executors().get(self.executor_name)
         if factory is None:
             raise ConfigError(f"unknown executor {self.executor_name!r}; known: {', '.join(self.pm.executors())}")
-        executor = factory(self.jobs)
+        executor = factory(self.jobs, **self.executor_options)
         error: BaseException | None = None
         try:
+            if hasattr(executor, "prepare"):
+                executor.prepare(self.cache.root)
             with self.progress_ui:
                 error = self._schedule(plan, by_id, results, executor)
         finally:

@@ -1,0 +1,150 @@
+"""Per-item work on a Dask cluster: a ``distributed.LocalCluster`` or an existing scheduler.
+
+Registered as the ``dask`` executor (``pipe run CONFIG --executor dask``) by
+``pipeline.executors``, which imports this module only when that executor is
+built, so a warm rerun never imports dask.
+
+- ``DaskExecutor(jobs)`` starts a local cluster of ``jobs`` worker processes,
+  one thread each (stage items are numpy/polars work that wants a core, and
+  one thread per process keeps BLAS and polars pools from oversubscribing).
+- ``DaskExecutor(jobs, scheduler="tcp://host:8786")`` connects to a running
+  scheduler; its workers must be able to import ``pipeline`` and ``plugins``
+  (the same environment) and must see the cache folder (a shared filesystem).
+  :meth:`prepare` checks the latter at start-up and names the workers that
+  cannot.
+
+Faults: when a worker dies, the scheduler moves its items to the others
+(and a ``LocalCluster``'s nanny starts a replacement); an item whose worker
+died more than ``allowed_failures`` times fails the stage with
+``KilledWorker``. Items are pure functions of their arguments, so a rerun
+item gives the same bytes. Results are gathered in item order, so a stage
+sees exactly what ``--jobs 1`` would give it.
+"""
+
+from __future__ import annotations
+
+import os
+import uuid
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from distributed import Client, LocalCluster, as_completed
+from distributed.diagnostics.plugin import WorkerPlugin
+
+from pipeline.errors import ConfigError, PipeError
+
+
+class DaskExecutor:
+    """The executor interface (``map``, ``close``, ``prepare``) over a ``distributed.Client``."""
+
+    def __init__(self, jobs: int, scheduler: str | None = None, retries: int = 2,
+                 allowed_failures: int = 3):
+        self.jobs = max(1, jobs)
+        self.scheduler = scheduler
+        self.retries = retries
+        self.allowed_failures = allowed_failures
+        self._client = None
+        self._cluster = None
+
+    # -- lifecycle --------------------------------------------------------
+    @property
+    def client(self):
+        if self._client is None:
+            self._start()
+        return self._client
+
+    def _start(self) -> None:
+        import dask
+
+        from pipeline.plugins import PATH_PLUGINS
+
+        dask.config.set({"distributed.scheduler.allowed-failures": self.allowed_failures})
+        if self.scheduler:
+            try:
+                self._client = Client(self.scheduler, timeout="20s")
+            except OSError as exc:
+                raise ConfigError(f"cannot reach the Dask scheduler {self.scheduler}: {exc}") from exc
+        else:
+            self._cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
+                                         dashboard_address=None, silence_logs=40)
+            self._client = Client(self._cluster)
+        if PATH_PLUGINS:
+            self._client.register_plugin(PathPlugins(dict(PATH_PLUGINS)), name="narmax-pipe-path-plugins")
+
+    def prepare(self, cache_root: Path) -> None:
+        """Check that every worker sees the cache folder (the same files, not a namesake)."""
+        root = Path(cache_root).resolve()
+        probe_dir = root / "tmp"
+        probe_dir.mkdir(parents=True, exist_ok=True)
+        token = uuid.uuid4().hex
+        probe = probe_dir / f"dask-probe.{os.getpid()}.{token[:8]}"
+        probe.write_text(token)
+        try:
+            seen = self.client.run(_sees_token, str(probe), token)
+        finally:
+            probe.unlink(missing_ok=True)
+        blind = sorted(addr for addr, ok in seen.items() if not ok)
+        if not seen:
+            raise ConfigError(f"the Dask cluster at {self.scheduler or 'localhost'} has no workers")
+        if blind:
+            raise ConfigError(
+                f"Dask workers {', '.join(blind)} cannot see the cache folder {root}; put the cache on "
+                "storage every worker mounts at the same path (a shared filesystem), or pass --cache")
+
+    def close(self) -> None:
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+    # -- work -------------------------------------------------------------
+    def map(self, fn: Callable, items: Sequence, on_done: Callable[[], None] | None = None) -> list:
+        items = list(items)
+        if not items:
+            return []
+        client = self.client
+        batch = uuid.uuid4().hex[:12]
+        name = getattr(fn, "__name__", "item")
+        futures = [
+            client.submit(fn, item, key=f"{name}-{batch}-{i}", pure=False, retries=self.retries)
+            for i, item in enumerate(items)
+        ]
+        try:
+            for fut in as_completed(futures):
+                if fut.status == "error":
+                    raise _unwrap(fut)
+                if on_done:
+                    on_done()
+            return client.gather(futures)
+        finally:
+            client.cancel([f for f in futures if not f.done()])
+
+
+def _unwrap(fut) -> BaseException:
+    """The item's own exception (a ``DataError`` stays one), not a wrapper."""
+    exc = fut.exception()
+    return exc if isinstance(exc, BaseException) else PipeError(str(exc))
+
+
+def _sees_token(path: str, token: str) -> bool:
+    try:
+        return Path(path).read_text() == token
+    except OSError:
+        return False
+
+
+class PathPlugins(WorkerPlugin):
+    """A worker plugin that loads the run's path plugins in every worker, replacements included."""
+
+    name = "narmax-pipe-path-plugins"
+
+    def __init__(self, plugins: dict[str, str]):
+        self.plugins = plugins
+
+    def setup(self, worker=None) -> None:
+        from pipeline.plugins import load_path_plugins
+
+        load_path_plugins(self.plugins)
