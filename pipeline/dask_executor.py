@@ -16,7 +16,8 @@ built, so a warm rerun never imports dask.
 Faults: when a worker dies, the scheduler moves its items to the others
 (and a ``LocalCluster``'s nanny starts a replacement); an item whose worker
 died more than ``allowed_failures`` times fails the stage with
-``KilledWorker``. Items are pure functions of their arguments, so a rerun
+``KilledWorker``. An item that raises is not retried by default
+(``retries``): stage items are deterministic, so it would raise again. Items are pure functions of their arguments, so a rerun
 item gives the same bytes. Results are gathered in item order, so a stage
 sees exactly what ``--jobs 1`` would give it.
 """
@@ -27,7 +28,6 @@ import os
 import uuid
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
 
 from distributed import Client, LocalCluster, as_completed
 from distributed.diagnostics.plugin import WorkerPlugin
@@ -38,7 +38,7 @@ from pipeline.errors import ConfigError, PipeError
 class DaskExecutor:
     """The executor interface (``map``, ``close``, ``prepare``) over a ``distributed.Client``."""
 
-    def __init__(self, jobs: int, scheduler: str | None = None, retries: int = 2,
+    def __init__(self, jobs: int, scheduler: str | None = None, retries: int = 0,
                  allowed_failures: int = 3):
         self.jobs = max(1, jobs)
         self.scheduler = scheduler

@@ -193,7 +193,10 @@ class Runner:
         factory = self.pm.executors().get(self.executor_name)
         if factory is None:
             raise ConfigError(f"unknown executor {self.executor_name!r}; known: {', '.join(self.pm.executors())}")
-        executor = factory(self.jobs, **self.executor_options)
+        if any(p.action == "run" for p in plan):
+            executor = factory(self.jobs, **self.executor_options)
+        else:  # all cached: no pool, no cluster, no imports of either
+            executor = self.pm.executors()["serial"](1)
         error: BaseException | None = None
         try:
             if hasattr(executor, "prepare"):
