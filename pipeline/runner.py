@@ -15,6 +15,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import resource
 import shutil
 import threading
 import time
@@ -210,6 +211,7 @@ class Runner:
                                             "key": p.key})
         summary["stages"] = [results[p.stage_id] for p in plan]
         summary["seconds"] = round(time.perf_counter() - started, 3)
+        summary["peak_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
         summary["ok"] = error is None
         if error is not None:
             summary["error"] = str(error)
