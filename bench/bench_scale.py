@@ -19,6 +19,7 @@ which the run summary reports as ``peak_rss_mb``. Ratios printed, all from this 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import shutil
@@ -68,10 +69,8 @@ class Sampler(threading.Thread):
             except psutil.NoSuchProcess:
                 return
             for p in procs:
-                try:
+                with contextlib.suppress(psutil.NoSuchProcess):
                     self.peaks[p.pid] = max(self.peaks.get(p.pid, 0), p.memory_info().rss)
-                except psutil.NoSuchProcess:
-                    pass
             time.sleep(self.period)
 
 

@@ -8,6 +8,7 @@ A plugin needs nothing from the engine but what this module exports::
 import pluggy
 
 from pipeline.errors import ConfigError, DataError, PipeError, StageError, data_errors
+from pipeline.parts import Partitioned, Parts
 from pipeline.stage import Input, NoParams, Params, SimpleContext, StageContext, StageSpec
 from pipeline.table import Table
 
@@ -19,6 +20,8 @@ __all__ = [
     "Input",
     "NoParams",
     "Params",
+    "Partitioned",
+    "Parts",
     "PipeError",
     "SimpleContext",
     "StageContext",

@@ -36,6 +36,7 @@ from pipeline.errors import DataError
 from pipeline.table import Table
 
 META_KEY = "narmax_pipe"
+ROW_GROUP_ROWS = 16_384  # rows per Parquet row group of a stored table
 
 
 @dataclass
@@ -156,12 +157,13 @@ class Cache:
             df = df.with_columns(pl.col(col).cast(pl.String).str.strip_prefix(files_prefix).alias(col))
         meta = json.dumps({"meta": dict(table.meta), "files": list(table.files)}, default=str)
         target = staging.dir / f"{name}.parquet"
+        # bounded row groups: a partition reads its slice, not a whole table-sized group
         if isinstance(df, pl.LazyFrame):
-            df.sink_parquet(target, metadata={META_KEY: meta})
+            df.sink_parquet(target, metadata={META_KEY: meta}, row_group_size=ROW_GROUP_ROWS)
             return pq.read_metadata(target).num_rows
         if table.files:
             self._check_files(df, table.files, staging, name)
-        df.write_parquet(target, metadata={META_KEY: meta})
+        df.write_parquet(target, metadata={META_KEY: meta}, row_group_size=ROW_GROUP_ROWS)
         return df.height
 
     @staticmethod
@@ -176,6 +178,22 @@ class Cache:
                     )
 
     # -- reading ----------------------------------------------------------
+    def scan(self, key: str, output: str) -> Table:
+        """A stored output as a lazy table (nothing read but the Parquet footer)."""
+        d = self.entry_dir(key)
+        path = d / f"{output}.parquet"
+        try:
+            kv = pq.read_metadata(path).metadata or {}
+        except Exception as exc:
+            raise DataError(f"failed while loading cached output {output!r}: {exc}", source=str(path)) from exc
+        extra = json.loads(kv.get(META_KEY.encode(), b"{}"))
+        files = tuple(extra.get("files", ()))
+        lf = pl.scan_parquet(path)
+        base = str((d / "files").resolve()) + os.sep
+        if files:
+            lf = lf.with_columns((pl.lit(base) + pl.col(col)).alias(col) for col in files)
+        return Table(lf, extra.get("meta", {}), files)
+
     def load(self, key: str, output: str) -> Table:
         d = self.entry_dir(key)
         path = d / f"{output}.parquet"

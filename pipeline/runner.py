@@ -30,6 +30,7 @@ from pipeline.cache import Cache, Staging
 from pipeline.codehash import code_hash
 from pipeline.config import Pipeline, Ref, StageNode
 from pipeline.errors import ConfigError, PipeError, Problem, StageError
+from pipeline.parts import Parts, map_parts, run_partitioned
 from pipeline.plugins import PluginManager
 from pipeline.progress import Progress
 from pipeline.table import Table, as_table
@@ -66,6 +67,9 @@ class RunContext:
         items = list(items)
         with self.progress_ui.task(desc or f"{self.stage_id}", total=len(items)) as advance:
             return self.executor.map(fn, items, on_done=advance)
+
+    def map_parts(self, fn: Callable, items: Sequence, desc: str = "") -> Parts:
+        return map_parts(self, fn, items, desc)
 
     def progress(self, items: Iterable, total: int | None = None, desc: str = "") -> Iterable:
         if total is None and hasattr(items, "__len__"):
@@ -275,7 +279,9 @@ class Runner:
         return {"id": p.stage_id, "type": p.stage_type, "status": "failed", "key": p.key,
                 "error": str(exc)}
 
-    def _load(self, ref: Ref, keys: dict[str, str]) -> Table:
+    def _load(self, ref: Ref, keys: dict[str, str], lazy: bool = False) -> Table:
+        if lazy:  # a scan of the stored file: cheap, not kept
+            return dataclasses.replace(self.cache.scan(keys[ref.stage], ref.output), source=str(ref))
         k = (ref.stage, ref.output)
         with self._lock:
             if k not in self._tables:
@@ -317,11 +323,13 @@ class Runner:
 
     def _execute(self, node: StageNode, p: PlannedStage, keys: dict[str, str], executor) -> None:
         inputs: dict[str, Table | list[Table]] = {}
+        partition = node.spec.partition
+        lazy = {i.name for i in node.spec.input_specs if i.lazy} | ({partition.input} if partition else set())
         for name, bound in node.inputs.items():
             if isinstance(bound, list):
-                inputs[name] = [self._load(r, keys) for r in bound]
+                inputs[name] = [self._load(r, keys, name in lazy) for r in bound]
             else:
-                inputs[name] = self._load(bound, keys)
+                inputs[name] = self._load(bound, keys, name in lazy)
         staging: Staging = self.cache.begin(p.key)
         ctx = RunContext(node.id, staging.files_dir.resolve(), staging.scratch_dir.resolve(), executor,
                          self.progress_ui)
@@ -329,7 +337,10 @@ class Runner:
         try:
             try:
                 with self.progress_ui.stage(node.id, node.type):
-                    returned = node.spec.func(inputs, node.params, ctx)
+                    if partition is not None:
+                        returned = run_partitioned(node, inputs, ctx)
+                    else:
+                        returned = node.spec.func(inputs, node.params, ctx)
                 outputs = self._normalise_outputs(node, returned)
             except PipeError as exc:
                 self.pm.hook.pipe_on_stage_error(stage_id=node.id, stage_type=node.type, error=exc)

@@ -47,12 +47,16 @@ class Input:
 
     ``many`` inputs take a list of upstream outputs and are handed to the
     function as a ``list[Table]``; ``optional`` inputs may be left unbound.
+    ``lazy`` inputs are handed as a ``Table`` over a ``polars.LazyFrame``
+    scanning the stored Parquet file (not read into memory): a stage slices
+    it and reads each slice in a worker (``ctx.map_parts``).
     """
 
     name: str
     optional: bool = False
     many: bool = False
     doc: str = ""
+    lazy: bool = False
 
 
 @dataclass(frozen=True)
@@ -78,6 +82,10 @@ class StageSpec:
     #: string that changes when that data changes (e.g. paths, sizes and mtimes). Evaluated when
     #: the run is planned and made part of the cache key, so new or edited files rerun the stage.
     fingerprint: Callable[[Any], str] | None = None
+    #: For stages that are row-local in one input (per scan, per episode): a
+    #: ``pipeline.parts.Partitioned`` lets the engine run the function slice by slice on the
+    #: executor and store the output in parts, so no process holds the whole input or output.
+    partition: Any = None
 
     @property
     def input_specs(self) -> tuple[Input, ...]:
@@ -100,6 +108,14 @@ class StageContext(Protocol):
         """Apply ``fn`` to every item on the run's executor, results in item order.
 
         ``fn`` must be a module-level function (it may run in another process).
+        """
+        ...
+
+    def map_parts(self, fn: Callable[[T, str], R], items: Sequence[T], desc: str = "") -> Any:
+        """Like ``map``, for items that write rows: ``fn(item, part_path)`` writes one Parquet file
+        at ``part_path`` (or none, for no rows) and returns small metadata. Returns a
+        ``pipeline.parts.Parts``; return ``Table(parts.scan(), meta)`` and the engine streams the
+        parts into the cache, never holding them all in memory.
         """
         ...
 
@@ -128,6 +144,11 @@ class SimpleContext:
 
     def map(self, fn, items, desc: str = ""):
         return [fn(item) for item in items]
+
+    def map_parts(self, fn, items, desc: str = ""):
+        from pipeline.parts import map_parts
+
+        return map_parts(self, fn, items, desc)
 
     def progress(self, items, total=None, desc: str = ""):
         return items

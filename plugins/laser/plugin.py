@@ -1,11 +1,12 @@
 """Built-in plugin: the laser.coarse_code and door.features stages."""
 
-from pipeline import Input, StageSpec, hookimpl
+from pipeline import Input, Partitioned, StageSpec, hookimpl
 from plugins.laser.stages import (
     CoarseCodeParams,
     DoorFeaturesParams,
     coarse_code_stage,
     door_features_stage,
+    merge_door_metrics,
 )
 
 SCANS = Input(
@@ -25,6 +26,7 @@ def pipe_register_stages(register):
             version="1",
             doc="Average consecutive beams into sectors: columns u1..u11 (u1 the rightmost).",
             code_modules=("plugins.laser.coarse", "plugins.laser.scans"),
+            partition=Partitioned("scans", rows=8192, sum_metrics=("scans",)),  # per scan
         )
     )
     register(
@@ -37,5 +39,6 @@ def pipe_register_stages(register):
             version="1",
             doc="Find the door jambs in each scan: d1, d2, id1, id2, d, alpha, beta, detected.",
             code_modules=("plugins.laser.door", "plugins.laser.scans"),
+            partition=Partitioned("scans", rows=8192, merge_metrics=merge_door_metrics),  # per scan
         )
     )

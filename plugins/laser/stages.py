@@ -202,3 +202,11 @@ def _report(ctx: StageContext, df: pl.DataFrame, detected: np.ndarray) -> None:
             f"no door detected in {n_missing} of {n} scans ({100 * n_missing / n:.1f}%): "
             f"detected = false, d/alpha/beta/d1/d2/id1/id2 null{where}"
         )
+
+
+def merge_door_metrics(per_slice: list[dict[str, Any]]) -> dict[str, Any]:
+    """door.features' metrics over the slices the engine ran it on (counts add up)."""
+    n = sum(m["scans"] for m in per_slice)
+    found = sum(m["detected"] for m in per_slice)
+    return {"scans": n, "detected": found, "undetected": n - found,
+            "detected_fraction": found / n if n else 0.0}

@@ -1,6 +1,6 @@
 """Built-in plugin: registers the narmax stages and prints model tables as equations."""
 
-from pipeline import Input, StageSpec, Table, hookimpl
+from pipeline import Input, Partitioned, StageSpec, Table, hookimpl
 from plugins.narmax.model import MODEL_KIND, format_models
 from plugins.narmax.stages import (
     OpeParams,
@@ -22,6 +22,9 @@ def pipe_register_stages(register):
             inputs=("data",),
             outputs=("regressors",),
             version="1",
+            # lags never cross an episode: slices of whole episodes give the same rows
+            partition=Partitioned("data", rows=20_000, by=lambda params: params.episode,
+                                  sum_metrics=("rows", "dropped_rows"), sum_meta=("dropped_rows",)),
             doc="Candidate polynomial NARX terms per row (lags within episodes; rows with missing values dropped).",
         )
     )

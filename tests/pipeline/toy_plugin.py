@@ -9,7 +9,7 @@ from pathlib import Path
 import polars as pl
 from pydantic import Field
 
-from pipeline import DataError, Input, Params, StageSpec, Table, hookimpl
+from pipeline import DataError, Input, Params, Partitioned, StageSpec, Table, hookimpl
 
 
 class NumbersParams(Params):
@@ -82,6 +82,39 @@ def lazy(inputs, params: NumbersParams, ctx):
     return pl.scan_parquet(parts)
 
 
+def _write_block(item: tuple[int, int], part_path: str) -> dict:
+    """A map_parts item: rows ``start .. start + n`` written as one part (none when n is 0)."""
+    start, n = item
+    if n:
+        pl.DataFrame({"i": list(range(start, start + n))}).write_parquet(part_path)
+    return {"rows": n, "pid": os.getpid()}
+
+
+def parts(inputs, params: NumbersParams, ctx):
+    """Blocks of 0, 1, 2, ... rows through ctx.map_parts: nothing concatenated in memory."""
+    sizes = list(range(params.n))
+    starts = [sum(sizes[:k]) for k in sizes]
+    written = ctx.map_parts(_write_block, list(zip(starts, sizes, strict=True)), desc="blocks")
+    ctx.metric("rows", sum(r["rows"] for r in written.results))
+    return Table(written.scan({"i": pl.Int64}), meta={"parts": len(written.paths)})
+
+
+def groups(inputs, params: NumbersParams, ctx):
+    """Runs of equal ``g`` of lengths 1, 2, ..., n; ``x`` counts rows."""
+    g = [k for k in range(params.n) for _ in range(k + 1)]
+    return pl.DataFrame({"g": g, "x": [float(i * i % 7) for i in range(len(g))]})
+
+
+def run_means(inputs, params, ctx):
+    """Per run of equal ``g``: its mean of ``x`` on every row (row-local in runs of ``g``)."""
+    df = inputs["data"].df
+    ctx.metric("rows", df.height)
+    ctx.metric("kind", "means")
+    if df.height:
+        ctx.warn(f"slice of {df.height} rows")
+    return Table(df.with_columns(pl.col("x").mean().over("g").alias("mean")), meta={"kind": "means"})
+
+
 @hookimpl
 def pipe_register_stages(register):
     register(StageSpec("toy.numbers", numbers, NumbersParams, outputs=("out",), doc="Rows 0..n-1."))
@@ -91,3 +124,7 @@ def pipe_register_stages(register):
     register(StageSpec("toy.read_files", read_files, inputs=("files",), doc="Read files."))
     register(StageSpec("toy.fail", fail, FailParams, inputs=(Input("data", optional=True),), doc="Fails."))
     register(StageSpec("toy.lazy", lazy, NumbersParams, doc="Lazy output over scratch parts."))
+    register(StageSpec("toy.parts", parts, NumbersParams, doc="Blocks written through ctx.map_parts."))
+    register(StageSpec("toy.groups", groups, NumbersParams, doc="Runs of g of lengths 1..n."))
+    register(StageSpec("toy.run_means", run_means, inputs=("data",), doc="Means per run of g, in slices.",
+                       partition=Partitioned("data", rows=5, by="g", sum_metrics=("rows",))))

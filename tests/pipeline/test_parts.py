@@ -1,0 +1,75 @@
+"""Outputs in parts: slice bounds, partitioned stages (the same rows as a whole run), ctx.map_parts."""
+
+from __future__ import annotations
+
+import polars as pl
+import pyarrow.parquet as pq
+import pytest
+
+from pipeline.config import load_pipeline
+from pipeline.parts import Partitioned, slice_bounds
+from pipeline.runner import Runner
+from pipeline.stage import SimpleContext
+
+GROUPED = """
+name: grouped
+stages:
+  - {id: groups, uses: toy.groups, with: {n: 7}}
+  - {id: means, uses: toy.run_means, inputs: [groups]}
+  - {id: parts, uses: toy.parts, with: {n: 6}}
+"""
+
+
+def stored(pm, path, stage, output="out", **kw):
+    summary = Runner(load_pipeline(path, pm), pm, **kw).run()
+    runner = Runner(load_pipeline(path, pm), pm)
+    key = {p.stage_id: p.key for p in runner.plan()}[stage]
+    entry = runner.cache.entry_dir(key) / f"{output}.parquet"
+    return summary, runner.cache.load(key, output), entry
+
+
+def test_slice_bounds_cover_the_table_and_never_split_a_run():
+    g = [k for k in range(7) for _ in range(k + 1)]  # runs of 1..7 rows, 28 rows
+    lf = pl.LazyFrame({"g": g})
+    bounds = slice_bounds(lf, 5, "g")
+    assert bounds == [(0, 3), (3, 3), (6, 4), (10, 5), (15, 6), (21, 7)]
+    for offset, _length in bounds:
+        assert g[offset] != g[offset - 1] or offset == 0  # a slice starts a run
+    assert slice_bounds(lf, 10) == [(0, 10), (10, 10), (20, 8)]
+    assert slice_bounds(lf.head(0), 10, "g") == [(0, 0)]
+    assert slice_bounds(pl.LazyFrame({"g": [1, 1, 2, 1, 1, 1]}), 2, "g") == [(0, 2), (2, 1), (3, 3)]
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_partitioned_stage_stores_the_rows_of_a_whole_run(pm, write_config, jobs):
+    path = write_config(GROUPED)
+    summary, table, entry = stored(pm, path, "means", jobs=jobs)
+    _, groups, _ = stored(pm, path, "groups")
+    whole = pm.stages["toy.run_means"].func({"data": groups}, None, SimpleContext())
+    assert table.df.equals(whole.df)  # runs cut between slices would change their means
+    assert table.meta == {"kind": "means"}
+    means = next(s for s in summary["stages"] if s["id"] == "means")
+    assert means["metrics"] == {"rows": 28, "kind": "means"}
+    assert means["warnings"] == [f"slice of {n} rows" for n in (3, 4, 5, 6, 7)]  # distinct, in order
+    assert pq.read_metadata(entry).num_rows == 28
+
+
+def test_map_parts_streams_parts_into_the_entry(pm, write_config):
+    path = write_config(GROUPED)
+    summary, table, entry = stored(pm, path, "parts", jobs=2)
+    assert table.df["i"].to_list() == list(range(15))  # parts in item order, the empty one absent
+    assert table.meta == {"parts": 5}
+    assert next(s for s in summary["stages"] if s["id"] == "parts")["metrics"] == {"rows": 15}
+
+
+def test_map_parts_outside_a_run_and_with_no_rows(tmp_path):
+    from tests.pipeline.toy_plugin import parts  # noqa: PLC0415
+
+    ctx = SimpleContext(scratch_dir=tmp_path)
+    empty = parts({}, type("P", (), {"n": 1})(), ctx)  # one block of 0 rows: no part written
+    assert empty.df.collect().schema == pl.Schema({"i": pl.Int64}) and empty.meta == {"parts": 0}
+
+
+def test_partitioned_declares_its_rules():
+    p = Partitioned("scans", rows=10, by=lambda params: params.episode)
+    assert p.by(type("P", (), {"episode": None})()) is None
