@@ -38,6 +38,7 @@ from plugins.narmax.criteria import CRITERIA, criterion_values
 from plugins.narmax.frols import ALIAS_TOL, forward_select, least_squares
 from plugins.narmax.pruning import backward_eliminate
 from plugins.narmax.tsqr import chunk_r, combine_r
+from plugins.narmax.tsqr_scan import lazy_r_factor
 
 STOPPING_RULES = ("err_tol", "n_terms", *CRITERIA)
 PRUNING = ("none", "backward")
@@ -460,10 +461,18 @@ def identify(
     :func:`select_model`.
     """
     candidates, outputs = list(candidates), list(outputs)
-    if df.height == 0:
+    lazy = isinstance(df, pl.LazyFrame)  # a scan of the stored table: TSQR reads it chunk by chunk
+    n_rows = df.select(pl.len()).collect().item() if lazy else df.height
+    if n_rows == 0:
         raise InputError("the regressor table has no rows", source="regressor table")
     m = len(candidates)
-    used = choose_algorithm(df.height, m, len(outputs), algorithm=algorithm, chunk_rows=chunk_rows, **rules)
+    used = choose_algorithm(n_rows, m, len(outputs), algorithm=algorithm, chunk_rows=chunk_rows, **rules)
+    if lazy and used == "tsqr":
+        R = lazy_r_factor(df, n_rows, [*candidates, *outputs], chunk_rows, _check_finite, map_fn, BATCH_CHUNKS)
+        pairs = [(R[:, :m], R[:, m + j]) for j in range(len(outputs))]
+        return [replace(select_model(A, b, candidates, n_rows, output=out, norms2=None, **rules), algorithm=used)
+                for (A, b), out in zip(pairs, outputs, strict=True)]
+    df = df.collect() if lazy else df
     if used == "direct":
         (X, norms2), (Y, _) = dense_columns(df, candidates), dense_columns(df, outputs)
         pairs = [(X, Y[:, j]) for j in range(len(outputs))]

@@ -33,7 +33,8 @@ def pipe_register_stages(register):
             name="narmax.ope",
             func=run_ope,
             params=OpeParams,
-            inputs=("regressors",),
+            inputs=(Input("regressors", lazy=True, doc="a narmax.regressors table (read chunk by chunk "
+                          "by TSQR; whole by the direct algorithm)"),),
             outputs=("model", "path", "aliases"),
             version="1",
             doc="Orthogonal parameter estimation (FROLS/ERR, on the data or a TSQR R factor): model table, criterion path, aliases.",
