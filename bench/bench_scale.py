@@ -1,9 +1,12 @@
 """The identification chain at three archive sizes: wall time and peak memory of driver and workers.
 
-simulate -> ingest.mcap -> laser.coarse_code -> narmax.regressors -> narmax.ope (TSQR), over
-200, 800 and 3,200 simulated episodes (``--quick``: 25, 100, 400), each run three ways:
-``--jobs 2`` (cold: it also simulates), serial and ``--executor dask`` with 2 workers (both
-``--force scans``: the simulated logs are reused, everything after them reruns).
+scitos.simulate -> ingest.mcap -> laser.coarse_code -> narmax.regressors -> narmax.ope (TSQR).
+The simulator runs once, for the smallest size (``--simulate``, default that size); the
+archives of 200, 800 and 3,200 episodes (``--quick``: 50, 200, 800) are folders of hard links
+to those MCAP logs under new names, cycled, so the chain from ingest on sees that many
+episodes without the machine simulating them all (its cost depends on the scans, not on
+their being distinct). Each archive is run three ways: ``--jobs 2`` (cold), serial and
+``--executor dask`` with 2 workers (both ``--force scans``: everything reruns).
 
 Memory is sampled every 20 ms with psutil over ``pipe run`` and all its descendants (pool
 workers, the Dask nanny and workers); the driver's exact peak is its own ``ru_maxrss``,
@@ -33,12 +36,16 @@ from pathlib import Path
 import psutil
 
 ROOT = Path(__file__).resolve().parents[1]
-CONFIG = """name: scale
-plugins: [plugins.scitos.plugin, plugins.ingest.plugin, plugins.laser.plugin, plugins.narmax.plugin]
+SIMULATE = """name: simulate
+plugins: [plugins.scitos.plugin]
 stages:
   - {{id: runs, uses: scitos.simulate,
      with: {{scenario: door, region: A, episodes: {episodes}, seed: 1, plot: false}}}}
-  - {{id: scans, uses: ingest.mcap, inputs: {{files: runs.logs}}}}
+"""
+CONFIG = """name: scale
+plugins: [plugins.ingest.plugin, plugins.laser.plugin, plugins.narmax.plugin]
+stages:
+  - {{id: scans, uses: ingest.mcap, with: {{path: {archive}}}}}
   - {{id: sectors, uses: laser.coarse_code, inputs: [scans],
      with: {{sectors: 11, range_max: 4.0, drop_ranges: true}}}}
   - {{id: terms, uses: narmax.regressors, inputs: [sectors],
@@ -51,6 +58,7 @@ MODES = {  # name -> extra arguments of `pipe run`; the first mode runs cold
     "dask2": ["--jobs", "2", "--executor", "dask", "--force", "scans"],
 }
 CHAIN = ("scans", "sectors", "terms", "model")
+
 
 
 class Sampler(threading.Thread):
@@ -93,7 +101,6 @@ def run_mode(cfg: Path, args: list[str]) -> dict:
     return {
         "wall": wall,
         "chain": sum(stages[s]["seconds"] for s in CHAIN),
-        "simulate": stages["runs"]["seconds"] if stages["runs"]["status"] == "run" else None,
         "scans": stages["scans"]["outputs"]["scans"]["rows"],
         "driver_mb": summary.get("peak_rss_mb") or sampler.peaks.get(proc.pid, 0) / 2**20,
         "workers_mb": sorted((w / 2**20 for w in workers), reverse=True),
@@ -101,31 +108,62 @@ def run_mode(cfg: Path, args: list[str]) -> dict:
     }
 
 
+def project(folder: Path, text: str) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "pyproject.toml").touch()
+    cfg = folder / "pipe.yaml"
+    cfg.write_text(text)
+    return cfg
+
+
+def simulate(folder: Path, episodes: int) -> list[Path]:
+    """Simulate ``episodes`` episodes once; the MCAP logs, in order."""
+    t0 = time.perf_counter()
+    cfg = project(folder, SIMULATE.format(episodes=episodes))
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "PIPE_NO_BUILTINS": "1"}
+    proc = subprocess.run([sys.executable, "-m", "pipeline", "run", str(cfg), "--jobs", "2", "--json"],
+                          cwd=folder, env=env, capture_output=True, text=True)
+    if proc.returncode != 0:
+        sys.exit(f"simulation failed:\n{proc.stderr[-2000:]}")
+    logs = sorted((folder / "datasets" / "cache" / "objects").rglob("*.mcap"))
+    print(f"simulated {episodes} episodes ({len(logs)} logs) in {time.perf_counter() - t0:.1f} s", flush=True)
+    return logs
+
+
+def make_archive(folder: Path, logs: list[Path], episodes: int) -> Path:
+    """``episodes`` MCAP files in ``folder``: hard links to ``logs``, cycled, under new names."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for i in range(episodes):
+        target = folder / f"episode-{i:06d}.mcap"
+        if not target.exists():
+            os.link(logs[i % len(logs)], target)
+    return folder
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="25, 100 and 400 episodes")
+    ap.add_argument("--quick", action="store_true", help="50, 200 and 800 episodes")
+    ap.add_argument("--simulate", type=int, help="episodes to simulate (default: the smallest size)")
     ap.add_argument("--sizes", type=int, nargs="+", help="episode counts (default 200 800 3200)")
     ap.add_argument("--modes", nargs="+", choices=list(MODES), default=list(MODES))
     ap.add_argument("--keep", type=Path, help="keep the projects (and caches) in this folder")
     args = ap.parse_args()
-    sizes = args.sizes or ([25, 100, 400] if args.quick else [200, 800, 3200])
+    sizes = args.sizes or ([50, 200, 800] if args.quick else [200, 800, 3200])
     base = args.keep or Path(tempfile.mkdtemp(prefix="bench-scale-"))
     modes = [m for m in MODES if m in args.modes]
     results: dict[tuple[int, str], dict] = {}
     try:
+        logs = simulate(base / "simulated", args.simulate or sizes[0])
         for n in sizes:
             folder = base / f"episodes-{n}"
-            folder.mkdir(parents=True, exist_ok=True)
-            (folder / "pyproject.toml").touch()
-            cfg = folder / "scale.yaml"
-            cfg.write_text(CONFIG.format(episodes=n))
+            archive = make_archive(folder / "archive", logs, n)
+            cfg = project(folder, CONFIG.format(archive=archive))
             for i, mode in enumerate(modes):
                 extra = [a for a in MODES[mode] if i > 0 or a not in ("--force", "scans")]
                 r = results[(n, mode)] = run_mode(cfg, extra)
                 top = ", ".join(f"{w:.0f}" for w in r["workers_mb"][:4])
-                sim = f"  (simulate {r['simulate']:.1f} s)" if r["simulate"] else ""
                 print(f"{n:6d} episodes {r['scans']:8d} scans  {mode:7s} wall {r['wall']:7.1f} s  "
-                      f"chain {r['chain']:7.2f} s  driver {r['driver_mb']:6.0f} MB  workers [{top}] MB{sim}",
+                      f"chain {r['chain']:7.2f} s  driver {r['driver_mb']:6.0f} MB  workers [{top}] MB",
                       flush=True)
                 print("        stages: " + ", ".join(f"{k} {v:.2f} s" for k, v in r["stage_s"].items()))
     finally:

@@ -36,7 +36,31 @@ from pipeline.errors import DataError
 from pipeline.table import Table
 
 META_KEY = "narmax_pipe"
-ROW_GROUP_ROWS = 16_384  # rows per Parquet row group of a stored table
+ROW_GROUP_BYTES = 4 << 20  # about this many bytes per Parquet row group of a stored table
+
+
+def row_group_rows(schema: Mapping[str, pl.DataType]) -> int:
+    """Rows per row group for a table of this schema: about ``ROW_GROUP_BYTES``, 1,024 to 65,536.
+
+    Small groups keep streaming writes (``sink_parquet`` buffers a group) and slice reads (a
+    partition decodes the groups it touches) in bounded memory: a group of 16,384 laser scans
+    of 682 beams is 45 MB, and writing 35,000 scans that way peaked at 270 MB against 110 MB
+    with groups of 1,536 (bench/bench_scale.py), flat as the table grows.
+    """
+    width = sum(_row_bytes(dtype) for dtype in schema.values())
+    return int(min(65_536, max(1_024, ROW_GROUP_BYTES // max(width, 1))))
+
+
+def _row_bytes(dtype: pl.DataType) -> int:
+    if isinstance(dtype, pl.Array):
+        return dtype.size * _row_bytes(dtype.inner)
+    if isinstance(dtype, pl.List):
+        return 16 * _row_bytes(dtype.inner)  # unknown length: a guess
+    if isinstance(dtype, pl.Struct):
+        return sum(_row_bytes(f.dtype) for f in dtype.fields)
+    if dtype in (pl.String, pl.Binary, pl.Categorical, pl.Object):
+        return 32
+    return 8
 
 
 @dataclass
@@ -157,13 +181,13 @@ class Cache:
             df = df.with_columns(pl.col(col).cast(pl.String).str.strip_prefix(files_prefix).alias(col))
         meta = json.dumps({"meta": dict(table.meta), "files": list(table.files)}, default=str)
         target = staging.dir / f"{name}.parquet"
-        # bounded row groups: a partition reads its slice, not a whole table-sized group
+        # bounded row groups: streaming writes and slice reads hold a group, not a table
         if isinstance(df, pl.LazyFrame):
-            df.sink_parquet(target, metadata={META_KEY: meta}, row_group_size=ROW_GROUP_ROWS)
+            df.sink_parquet(target, metadata={META_KEY: meta}, row_group_size=row_group_rows(df.collect_schema()))
             return pq.read_metadata(target).num_rows
         if table.files:
             self._check_files(df, table.files, staging, name)
-        df.write_parquet(target, metadata={META_KEY: meta}, row_group_size=ROW_GROUP_ROWS)
+        df.write_parquet(target, metadata={META_KEY: meta}, row_group_size=row_group_rows(df.schema))
         return df.height
 
     @staticmethod

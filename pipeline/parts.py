@@ -32,7 +32,7 @@ from typing import Any
 
 import polars as pl
 
-from pipeline.cache import ROW_GROUP_ROWS
+from pipeline.cache import row_group_rows
 from pipeline.errors import PipeError
 from pipeline.table import Table, as_table
 
@@ -194,9 +194,9 @@ def run_slice(job: SliceJob) -> SliceResult:
         table = as_table(returned[name])
         target = part_dir / f"{name}.parquet"
         if isinstance(table.df, pl.LazyFrame):
-            table.df.sink_parquet(target, row_group_size=ROW_GROUP_ROWS)
+            table.df.sink_parquet(target, row_group_size=row_group_rows(table.df.collect_schema()))
         else:
-            table.df.write_parquet(target, row_group_size=ROW_GROUP_ROWS)
+            table.df.write_parquet(target, row_group_size=row_group_rows(table.df.schema))
         meta[name], files[name] = dict(table.meta), tuple(table.files)
     return SliceResult(meta, files, ctx.metrics, ctx.warnings)
 
