@@ -112,8 +112,7 @@ def slice_bounds(lf: pl.LazyFrame, rows: int, by: str | None = None) -> list[tup
     if by is None:
         n = lf.select(pl.len()).collect().item()
         return [(o, min(rows, n - o)) for o in range(0, n, rows)] or [(0, 0)]
-    lengths = lf.select(pl.col(by).rle_id()).collect().to_series().value_counts(sort=False)
-    runs = lengths.sort(by).get_column("count").to_list()
+    runs = lf.select(pl.col(by).rle().struct.field("len")).collect().to_series().to_list()
     bounds, start, size = [], 0, 0
     for run in runs:
         if size and size + run > rows:
