@@ -25,6 +25,7 @@ is still committed with one rename after the parts are copied in.
 from __future__ import annotations
 
 import functools
+import uuid
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -61,16 +62,11 @@ def _write_part(fn: Callable[[Any, str], Any], job: tuple[Any, str]) -> tuple[An
 
 def map_parts(ctx: Any, fn: Callable[[Any, str], Any], items: Sequence, desc: str = "") -> Parts:
     """``ctx.map`` for items that each write one Parquet part (see the module docstring)."""
-    folder = Path(ctx.scratch_dir) / "parts" / f"{ctx.stage_id}-{_next_batch(ctx)}"
+    folder = Path(ctx.scratch_dir) / "parts" / f"{ctx.stage_id}-{uuid.uuid4().hex[:12]}"
     folder.mkdir(parents=True, exist_ok=True)
     paths = [str(folder / f"part-{i:06d}.parquet") for i in range(len(items))]
     out = ctx.map(functools.partial(_write_part, fn), list(zip(items, paths, strict=True)), desc=desc)
     return Parts([r for r, _ in out], [Path(p) for p, (_, wrote) in zip(paths, out, strict=True) if wrote])
-
-
-def _next_batch(ctx: Any) -> int:
-    folder = Path(ctx.scratch_dir) / "parts"
-    return len(list(folder.iterdir())) if folder.is_dir() else 0
 
 
 # ---------------------------------------------------------------------------
@@ -92,7 +88,8 @@ class Partitioned:
     is kept when all slices agree, else reported as the list of per-slice
     values. ``merge_metrics(per_slice) -> dict`` replaces that rule.
     ``sum_meta``: keys of the outputs' metadata summed over slices (counts);
-    all other metadata must be the same in every slice.
+    all other metadata must be the same in every slice. Files a slice writes
+    into ``ctx.files_dir`` need names unique across slices.
     """
 
     input: str
