@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import sys
 import traceback
 from pathlib import Path
@@ -16,6 +17,7 @@ from typing import Annotated, Any
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table as RichTable
 
 from pipeline.cache import Cache
@@ -25,7 +27,7 @@ from pipeline.executors import default_jobs
 from pipeline.plugins import get_plugin_manager
 from pipeline.runner import Runner
 
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+app = typer.Typer(add_completion=True, no_args_is_help=True, pretty_exceptions_enable=False,
                   help="narmax-pipe: transparent NARMAX controller models from robot logs.")
 cache_app = typer.Typer(no_args_is_help=True, help="Inspect and clean the cache.")
 app.add_typer(cache_app, name="cache")
@@ -45,9 +47,27 @@ def _fail(exc: BaseException) -> None:
     raise typer.Exit(code)
 
 
-def _load(config: Path, cache: Path | None = None):
+def _load(config: Path, cache: Path | None = None, overrides: list[str] | None = None):
     pm = get_plugin_manager()
-    return pm, load_pipeline(config, pm, cache_dir=cache)
+    return pm, load_pipeline(config, pm, cache_dir=cache, overrides=overrides)
+
+
+def complete_stage(ctx: typer.Context, incomplete: str) -> list[str]:
+    """Shell completion of STAGE arguments: the ids (and STAGE.OUTPUT names) of the config on the line."""
+    try:
+        config = ctx.params.get("config")
+        pipeline = load_pipeline(Path(config), get_plugin_manager())
+    except Exception:  # noqa: BLE001 - completion must never fail loudly
+        return []
+    names = list(pipeline.variants) + [
+        name for sid in pipeline.order
+        for name in (sid, *(f"{sid}.{o}" for o in pipeline.stages[sid].spec.outputs[1:]))
+    ]
+    return [n for n in names if n.startswith(incomplete)]
+
+
+SET_HELP = ("Override a parameter: STAGE.PARAM=VALUE (VALUE read as YAML; nested STAGE.A.B=...; "
+            "vars.NAME=...; sweep with STAGE.matrix.PARAM=[...]). Repeatable.")
 
 
 @app.callback()
@@ -60,7 +80,8 @@ def run(
     config: Annotated[Path, typer.Argument(help="Pipeline YAML file.")],
     force: Annotated[list[str] | None, typer.Option("--force", help="Rerun STAGE (and what depends on it) "
                                                     "even if cached; '--force' alone reruns every stage.")] = None,
-    until: Annotated[str | None, typer.Option("--until", help="Run only STAGE and what it depends on.")] = None,
+    until: Annotated[str | None, typer.Option("--until", help="Run only STAGE and what it depends on.",
+                                              autocompletion=complete_stage)] = None,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Print the plan: what runs, what hits the cache.")] = False,
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="Worker processes (0: one per core).")] = 1,
     executor: Annotated[str | None, typer.Option(help="Executor for per-item work: process (default), "
@@ -69,10 +90,11 @@ def run(
                                                   "implies --executor dask.")] = None,
     cache: Annotated[Path | None, typer.Option(help="Cache folder (overrides the config).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a machine-readable run summary.")] = False,
+    set_: Annotated[list[str] | None, typer.Option("--set", help=SET_HELP)] = None,
 ) -> None:
     """Run a pipeline, reusing every cached stage whose code, params and inputs are unchanged."""
     try:
-        pm, pipeline = _load(config, cache)
+        pm, pipeline = _load(config, cache, set_)
         runner = Runner(pipeline, pm, jobs=jobs or default_jobs(),
                         executor=executor or ("dask" if scheduler else None),
                         executor_options={"scheduler": scheduler} if scheduler else None,
@@ -81,14 +103,16 @@ def run(
         if dry_run:
             plan = runner.plan()
             if as_json:
-                print(json.dumps([{"id": p.stage_id, "type": p.stage_type, "action": p.action, "key": p.key}
-                                  for p in plan], indent=1))
+                print(json.dumps([{"id": p.stage_id, "type": p.stage_type, "action": p.action, "key": p.key,
+                                   "variant": pipeline.stages[p.stage_id].variant} for p in plan],
+                                 indent=1, default=str))
                 return
             table = RichTable("stage", "type", "action", "key", title=f"plan: {pipeline.name}")
             for p in plan:
-                table.add_row(p.stage_id, p.stage_type, "[green]cached[/]" if p.action == "hit" else
+                table.add_row(escape(p.stage_id), p.stage_type, "[green]cached[/]" if p.action == "hit" else
                               "[yellow]run[/]", p.key[:12])
             out.print(table)
+            _print_expansion(pipeline)
             return
         summary = runner.run()
     except PipeError as exc:
@@ -100,6 +124,16 @@ def run(
         print(json.dumps(summary, indent=1, default=str))
         return
     _print_summary(summary)
+    if summary.get("run_id"):
+        out.print(f"run {summary['run_id']} (pipe runs show {summary['run_id']})", highlight=False)
+
+
+def _print_expansion(pipeline) -> None:
+    """One line per swept stage (and the stages that expanded with it) and the overrides applied."""
+    for base, ids in pipeline.variants.items():
+        out.print(f"matrix: {base} -> {len(ids)} stages", highlight=False, markup=False)
+    for key, value in pipeline.overrides.items():
+        out.print(f"override: {key}={json.dumps(value, default=str)}", highlight=False, markup=False)
 
 
 def _print_summary(summary: dict[str, Any]) -> None:
@@ -107,11 +141,11 @@ def _print_summary(summary: dict[str, Any]) -> None:
     for s in summary["stages"]:
         rows = ", ".join(f"{k}={v['rows']}" for k, v in s.get("outputs", {}).items())
         status = {"hit": "[green]cached[/]", "run": "[yellow]ran[/]"}.get(s["status"], s["status"])
-        table.add_row(s["id"], s["type"], status, f"{s.get('seconds', 0):.2f}", rows)
+        table.add_row(escape(s["id"]), s["type"], status, f"{s.get('seconds', 0):.2f}", rows)
     out.print(table)
     for s in summary["stages"]:
         for w in s.get("warnings", []):
-            out.print(f"[yellow]warning[/] {s['id']}: {w}", highlight=False)
+            out.print(f"[yellow]warning[/] {escape(s['id'])}: {escape(str(w))}", highlight=False)
     out.print(f"done in {summary['seconds']:.2f} s; outputs in {summary['output']}")
 
 
@@ -127,7 +161,7 @@ def stages(
     except PipeError as exc:
         _fail(exc)
         return
-    from pipeline.docs import describe_stage, stages_markdown
+    from pipeline.docs import describe_stage, flatten_params, stages_markdown
 
     selected = [registry[name]] if name in registry else sorted(registry.values(), key=lambda s: s.name)
     if name and name not in registry:
@@ -146,38 +180,37 @@ def stages(
         ins = ", ".join(i["name"] + ("?" if i["optional"] else "") + ("*" if i["many"] else "")
                         for i in d["inputs"]) or "-"
         out.print(f"  inputs: {ins}   outputs: {', '.join(d['outputs'])}", highlight=False)
-        for p in d["params"]:
+        for p in flatten_params(d["params"]):
             default = "required" if p["required"] else f"default {p['default']!r}"
-            out.print(f"    [cyan]{p['name']}[/]: {p['type']} ({default}) {p['description']}", highlight=False)
+            indent = "  " * p["name"].count(".")
+            out.print(f"    {indent}[cyan]{escape(p['name'])}[/]: {escape(p['type'])} ({escape(default)}) "
+                      f"{escape(p['description'])}", highlight=False)
         out.print()
 
 
 @app.command()
 def show(
     config: Annotated[Path, typer.Argument(help="Pipeline YAML file.")],
-    stage: Annotated[str, typer.Argument(help="STAGE or STAGE.OUTPUT")],
+    stage: Annotated[str, typer.Argument(help="STAGE or STAGE.OUTPUT", autocompletion=complete_stage)],
     rows: Annotated[int, typer.Option("--rows", "-n", help="Rows to print.")] = 10,
     output: Annotated[Path | None, typer.Option("--output", "-o", help="Write the whole table (.parquet or .csv).")] = None,
     cache: Annotated[Path | None, typer.Option(help="Cache folder (overrides the config).")] = None,
+    set_: Annotated[list[str] | None, typer.Option("--set", help=SET_HELP)] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print schema, meta and rows as JSON.")] = False,
 ) -> None:
     """Schema, row count and head of a cached output (a model prints as its equation)."""
     try:
-        pm, pipeline = _load(config, cache)
-        sid, _, name = stage.partition(".")
-        if sid not in pipeline.stages:
-            raise ConfigError(f"no stage {sid!r} in {config}; stages: {', '.join(pipeline.order)}")
+        pm, pipeline = _load(config, cache, set_)
+        sid, name, table = _cached_output(pm, pipeline, config, stage, set_)
         node = pipeline.stages[sid]
-        name = name or node.spec.outputs[0]
-        if name not in node.spec.outputs:
-            raise ConfigError(f"stage {sid!r} has no output {name!r}; outputs: {', '.join(node.spec.outputs)}")
-        runner = Runner(pipeline, pm)
-        planned = {p.stage_id: p for p in runner.plan()}[sid]
-        if not planned.cached:
-            raise PipeError(f"stage {sid!r} has no cached output for the current config; run "
-                            f"'pipe run {config} --until {sid}' first")
-        table = runner.cache.load(planned.key, name)
     except PipeError as exc:
         _fail(exc)
+        return
+    if as_json:
+        df = table.df
+        print(json.dumps({"stage": sid, "output": name, "type": node.type, "rows": df.height,
+                          "schema": {k: str(v) for k, v in df.schema.items()}, "meta": dict(table.meta),
+                          "files": list(table.files), "head": df.head(rows).to_dicts()}, indent=1, default=str))
         return
     if output is not None:
         _export(table.df, output)
@@ -192,6 +225,20 @@ def show(
 
     with pl.Config(tbl_rows=rows, tbl_cols=12, fmt_str_lengths=60):
         out.print(str(table.df.head(rows)), highlight=False, markup=False)
+
+
+def _cached_output(pm, pipeline, config: Path, ref: str, overrides: list[str] | None):
+    """(stage id, output, Table) of ``STAGE[.OUTPUT]`` as cached for the current config, or a PipeError."""
+    from pipeline.api import resolve_output
+
+    sid, name = resolve_output(pipeline, ref)
+    runner = Runner(pipeline, pm)
+    planned = {p.stage_id: p for p in runner.plan()}[sid]
+    if not planned.cached:
+        command = shlex.join(["pipe", "run", str(config), *[a for o in overrides or [] for a in ("--set", o)],
+                              "--until", sid])
+        raise PipeError(f"stage {sid!r} has no cached output for the current config; run '{command}' first")
+    return sid, name, runner.cache.load(planned.key, name)
 
 
 def _export(df, path: Path) -> None:
@@ -294,6 +341,100 @@ def cache_clear(
         _fail(exc)
         return
     out.print(f"removed {len(doomed)} entries from {root}; kept {len(keep_keys)}")
+
+
+@app.command("export")
+def export_cmd(
+    config: Annotated[Path, typer.Argument(help="Pipeline YAML file.")],
+    stage: Annotated[str, typer.Argument(help="STAGE or STAGE.OUTPUT (a model table).",
+                                         autocompletion=complete_stage)],
+    format: Annotated[str, typer.Option("--format", "-f", help="python | json | latex | c (or a plugin's).")],
+    output: Annotated[Path | None, typer.Option("--output", "-o", help="File to write (default: stdout).")] = None,
+    cache: Annotated[Path | None, typer.Option(help="Cache folder (overrides the config).")] = None,
+    set_: Annotated[list[str] | None, typer.Option("--set", help=SET_HELP)] = None,
+) -> None:
+    """Export a cached output through the plugin that knows it: a model as code, JSON or equations."""
+    from pipeline.exporting import export_table
+
+    try:
+        pm, pipeline = _load(config, cache, set_)
+        sid, name, table = _cached_output(pm, pipeline, config, stage, set_)
+        result = export_table(pm, table, format, f"{sid}.{name}")
+    except PipeError as exc:
+        _fail(exc)
+        return
+    data = result.encode() if isinstance(result, str) else result
+    if output is None:
+        sys.stdout.buffer.write(data)
+        sys.stdout.flush()
+        return
+    tmp = output.with_name(f".{output.name}.{os.getpid()}.tmp")
+    tmp.write_bytes(data)
+    os.replace(tmp, output)
+    err.print(f"wrote {sid}.{name} as {format} to {output}", highlight=False)
+
+
+@app.command()
+def dag(
+    config: Annotated[Path, typer.Argument(help="Pipeline YAML file.")],
+    mermaid: Annotated[bool, typer.Option("--mermaid", help="Print a Mermaid flowchart.")] = False,
+    set_: Annotated[list[str] | None, typer.Option("--set", help=SET_HELP)] = None,
+) -> None:
+    """The pipeline's graph: every stage with its type and the outputs it reads (matrices expanded)."""
+    from pipeline.dag import dag_mermaid, dag_text
+
+    try:
+        _, pipeline = _load(config, None, set_)
+    except PipeError as exc:
+        _fail(exc)
+        return
+    print(dag_mermaid(pipeline) if mermaid else dag_text(pipeline))
+
+
+@app.command("runs")
+def runs_cmd(
+    args: Annotated[list[str] | None, typer.Argument(help="[CONFIG] | show ID | diff A B", show_default=False)] = None,
+    cache: Annotated[Path | None, typer.Option(help="Cache folder (default: the config's, else the project's).")] = None,
+    limit: Annotated[int, typer.Option(help="Show at most this many runs.")] = 50,
+    as_json: Annotated[bool, typer.Option("--json")] = False,
+) -> None:
+    """The run history: `pipe runs [CONFIG]` lists runs, `pipe runs show ID` one run, `pipe runs diff A B` changes."""
+    from pipeline.history_cli import diff_command, list_command, show_command
+
+    args = list(args or [])
+    try:
+        if args and args[0] in ("show", "diff"):
+            want = 2 if args[0] == "show" else 3
+            if len(args) != want:
+                raise ConfigError(f"usage: pipe runs {'show ID' if want == 2 else 'diff A B'}")
+            root = _cache_root(None, cache)
+            (show_command if want == 2 else diff_command)(root, args[1:], as_json, out)
+            return
+        if len(args) > 1:
+            raise ConfigError("usage: pipe runs [CONFIG] | pipe runs show ID | pipe runs diff A B")
+        config = Path(args[0]) if args else None
+        name = _load(config, cache)[1].name if config is not None else None
+        list_command(_cache_root(config, cache), name, limit, as_json, out)
+    except PipeError as exc:
+        _fail(exc)
+
+
+@app.command()
+def ui(
+    config: Annotated[list[Path] | None, typer.Argument(help="Pipeline YAML files to show (default: configs/*.yaml).")] = None,
+    port: Annotated[int, typer.Option(help="Port on 127.0.0.1.")] = 8765,
+    host: Annotated[str, typer.Option(help="Address to bind; other than loopback exposes the view to the network.")] = "127.0.0.1",
+) -> None:
+    """Serve a read-only local web view of pipelines, stages, cached outputs, run history and reports."""
+    from pipeline.ui.app import find_configs, serve
+
+    try:
+        configs = list(config or []) or find_configs(project_root(Path.cwd()))
+        if not configs:
+            raise ConfigError("no pipeline configs given and none found under configs/")
+        serve(configs, host=host, port=port, echo=out.print)
+    except PipeError as exc:
+        _fail(exc)
 
 
 def normalise_argv(argv: list[str]) -> list[str]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 from typing import Any, Literal
@@ -54,6 +55,20 @@ class ReportParams(Params):
     max_rows: int = Field(30, ge=1, description="Rows printed per table.")
 
 
+_VARIANT = re.compile(r"\[[^\]]*\]")
+
+
+def table_references(params: ReportParams) -> list[tuple[str, tuple]]:
+    """Every input table the parameters name, with its place in them: checked when the config loads."""
+    refs: list[tuple[str, tuple]] = []
+    for i, section in enumerate(params.sections):
+        for key in ("tables", "equations", "figures"):
+            refs += [(ref, ("sections", i, key, j)) for j, ref in enumerate(getattr(section, key))]
+        refs += [(ref, ("sections", i, "columns", ref)) for ref in section.columns]
+    refs += [(row.value.table, ("compare", i, "value", "table")) for i, row in enumerate(params.compare)]
+    return refs
+
+
 def _resolve(tables: dict[str, Table], ref: str) -> Table:
     if ref in tables:
         return tables[ref]
@@ -73,6 +88,11 @@ def _equations(table: Table) -> list[str]:
 
 def report(inputs: dict[str, Any], params: ReportParams, ctx) -> dict[str, Table]:
     tables = {t.source: t for t in inputs["tables"]}
+    # downstream of a sweep (matrix:) the report runs once per variant and its inputs come from
+    # variant stages, 'controller[criterion=aic].model': the config's names are the stage ids in the file
+    bases = [_VARIANT.sub("", name, count=1) for name in tables]
+    tables.update({b: t for b, t in zip(bases, list(tables.values()), strict=True)
+                   if b not in tables and bases.count(b) == 1})
     out_dir = Path(ctx.files_dir)
     files: list[str] = []
     lines = [f"# {params.title}", ""]
@@ -113,6 +133,8 @@ def report(inputs: dict[str, Any], params: ReportParams, ctx) -> dict[str, Table
                 shutil.copyfile(path, out_dir / name)
                 files.append(str(out_dir / name))
                 lines += [f"![{ref}]({name})", ""]
+    lines += ["---", "", "*The run that wrote this report: its `run_id` is in [summary.json](../summary.json) beside "
+              "this folder; `pipe runs show RUN_ID` prints it and `pipe ui` shows it beside the others.*", ""]
     report_path = out_dir / "report.md"
     report_path.write_text("\n".join(lines))
     ctx.metric("comparisons", len(rows))
