@@ -5,8 +5,8 @@ The simulator runs once, for the smallest size (``--simulate``, default that siz
 archives of 200, 800 and 3,200 episodes (``--quick``: 50, 200, 800) are folders of hard links
 to those MCAP logs under new names, cycled, so the chain from ingest on sees that many
 episodes without the machine simulating them all (its cost depends on the scans, not on
-their being distinct). Each archive is run three ways: ``--jobs 2`` (cold), serial and
-``--executor dask`` with 2 workers (both ``--force scans``: everything reruns).
+their being distinct). Each archive is run three ways, each ``--force scans`` (the whole
+chain reruns): ``--jobs 2``, serial and ``--executor dask`` with 2 workers.
 
 Memory is sampled every 20 ms with psutil over ``pipe run`` and all its descendants (pool
 workers, the Dask nanny and workers); the driver's exact peak is its own ``ru_maxrss``,
@@ -52,8 +52,8 @@ stages:
      with: {{inputs: [u1, u2, u3, u4, u5, u6, u7, u8, u9, u10, u11], output: omega, degree: 2}}}}
   - {{id: model, uses: narmax.ope, inputs: [terms], with: {{algorithm: tsqr, criterion: bic, max_terms: 78}}}}
 """
-MODES = {  # name -> extra arguments of `pipe run`; the first mode runs cold
-    "jobs2": ["--jobs", "2"],
+MODES = {  # name -> extra arguments of `pipe run`; all rerun the whole chain
+    "jobs2": ["--jobs", "2", "--force", "scans"],
     "serial": ["--jobs", "1", "--force", "scans"],
     "dask2": ["--jobs", "2", "--executor", "dask", "--force", "scans"],
 }
@@ -158,9 +158,8 @@ def main() -> None:
             folder = base / f"episodes-{n}"
             archive = make_archive(folder / "archive", logs, n)
             cfg = project(folder, CONFIG.format(archive=archive))
-            for i, mode in enumerate(modes):
-                extra = [a for a in MODES[mode] if i > 0 or a not in ("--force", "scans")]
-                r = results[(n, mode)] = run_mode(cfg, extra)
+            for mode in modes:
+                r = results[(n, mode)] = run_mode(cfg, MODES[mode])
                 top = ", ".join(f"{w:.0f}" for w in r["workers_mb"][:4])
                 print(f"{n:6d} episodes {r['scans']:8d} scans  {mode:7s} wall {r['wall']:7.1f} s  "
                       f"chain {r['chain']:7.2f} s  driver {r['driver_mb']:6.0f} MB  workers [{top}] MB",

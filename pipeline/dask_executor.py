@@ -28,6 +28,7 @@ import os
 import uuid
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from distributed import Client, LocalCluster, as_completed
 from distributed.diagnostics.plugin import WorkerPlugin
@@ -102,25 +103,43 @@ class DaskExecutor:
 
     # -- work -------------------------------------------------------------
     def map(self, fn: Callable, items: Sequence, on_done: Callable[[], None] | None = None) -> list:
+        """Results in item order; at most ``window`` items in flight, each released once gathered.
+
+        A bounded window keeps the scheduler (in this process for a LocalCluster) from holding
+        the task state and results of every item of a large stage at once.
+        """
         items = list(items)
-        if not items:
-            return []
         client = self.client
-        batch = uuid.uuid4().hex[:12]
-        name = getattr(fn, "__name__", "item")
-        futures = [
-            client.submit(fn, item, key=f"{name}-{batch}-{i}", pure=False, retries=self.retries)
-            for i, item in enumerate(items)
-        ]
+        batch, name = uuid.uuid4().hex[:12], getattr(fn, "__name__", "item")
+        window = max(32, 4 * len(client.scheduler_info().get("workers", {})))
+        results: list[Any] = [None] * len(items)
+        index: dict[str, int] = {}
+        pending = iter(enumerate(items))
+        running = as_completed()
+
+        def submit_next() -> None:
+            for i, item in pending:
+                fut = client.submit(fn, item, key=f"{name}-{batch}-{i}", pure=False, retries=self.retries)
+                index[fut.key] = i
+                running.add(fut)
+                return
+
+        for _ in range(window):
+            submit_next()
         try:
-            for fut in as_completed(futures):
+            for fut in running:
                 if fut.status == "error":
                     raise _unwrap(fut)
+                results[index.pop(fut.key)] = fut.result()
+                fut.release()
                 if on_done:
                     on_done()
-            return client.gather(futures)
+                submit_next()
+            return results
         finally:
-            client.cancel([f for f in futures if not f.done()])
+            leftover = list(running.futures)
+            if leftover:
+                client.cancel(leftover)
 
 
 def _unwrap(fut) -> BaseException:

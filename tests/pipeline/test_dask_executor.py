@@ -167,3 +167,14 @@ def test_a_warm_rerun_with_the_dask_executor_imports_no_dask(tmp_path):
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=root,
                          env={**os.environ, "PYTHONPATH": str(root)}, check=True).stdout
     assert out.split() == ["hit", "False", "False"]
+
+
+def test_map_keeps_item_order_beyond_its_window_and_reraises_the_items_error(cluster):
+    import math
+
+    done = []
+    assert cluster.map(math.sqrt, [float(i * i) for i in range(150)], lambda: done.append(1)) == \
+        [float(i) for i in range(150)]
+    assert len(done) == 150
+    with pytest.raises(ValueError, match="math domain error"):
+        cluster.map(math.sqrt, [1.0, -1.0, 4.0])
