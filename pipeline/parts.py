@@ -109,7 +109,7 @@ def slice_bounds(lf: pl.LazyFrame, rows: int, by: str | None = None) -> list[tup
     if by is None:
         n = lf.select(pl.len()).collect().item()
         return [(o, min(rows, n - o)) for o in range(0, n, rows)] or [(0, 0)]
-    runs = lf.select(pl.col(by).rle().struct.field("len")).collect().to_series().to_list()
+    runs = run_lengths(lf, by)
     bounds, start, size = [], 0, 0
     for run in runs:
         if size and size + run > rows:
@@ -119,6 +119,28 @@ def slice_bounds(lf: pl.LazyFrame, rows: int, by: str | None = None) -> list[tup
     if size or not bounds:
         bounds.append((start, size))
     return bounds
+
+
+def run_lengths(lf: pl.LazyFrame, column: str, chunk_rows: int = 1_000_000) -> list[int]:
+    """Lengths of the runs of equal values of ``column``, read ``chunk_rows`` rows at a time.
+
+    Only that column is read, a chunk at a time, and one number per run is kept, so the
+    driver's memory grows with the number of episodes, not of rows. A run that straddles a
+    chunk boundary is one run.
+    """
+    n = lf.select(pl.len()).collect().item()
+    lengths: list[int] = []
+    last: Any = None
+    for offset in range(0, n, chunk_rows):
+        rle = lf.slice(offset, chunk_rows).select(pl.col(column).rle()).collect().to_series().struct.unnest()
+        values, counts = rle.get_column("value").to_list(), rle.get_column("len").to_list()
+        if lengths and values and values[0] == last:
+            lengths[-1] += counts[0]
+            values, counts = values[1:], counts[1:]
+        lengths.extend(counts)
+        if values:
+            last = values[-1]
+    return lengths
 
 
 @dataclass

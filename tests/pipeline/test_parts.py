@@ -7,7 +7,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from pipeline.config import load_pipeline
-from pipeline.parts import Partitioned, slice_bounds
+from pipeline.parts import Partitioned, run_lengths, slice_bounds
 from pipeline.runner import Runner
 from pipeline.stage import SimpleContext
 
@@ -38,6 +38,13 @@ def test_slice_bounds_cover_the_table_and_never_split_a_run():
     assert slice_bounds(lf, 10) == [(0, 10), (10, 10), (20, 8)]
     assert slice_bounds(lf.head(0), 10, "g") == [(0, 0)]
     assert slice_bounds(pl.LazyFrame({"g": [1, 1, 2, 1, 1, 1]}), 2, "g") == [(0, 2), (2, 1), (3, 3)]
+
+
+def test_run_lengths_join_runs_across_read_chunks():
+    lf = pl.LazyFrame({"e": ["a", "a", "a", "b", "b", "a", "c", "c", "c", "c"]})
+    expected = [3, 2, 1, 4]
+    assert all(run_lengths(lf, "e", chunk_rows=k) == expected for k in (1, 2, 3, 4, 100))
+    assert run_lengths(lf.head(0), "e") == []
 
 
 @pytest.mark.parametrize("jobs", [1, 2])
