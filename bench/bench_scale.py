@@ -37,7 +37,7 @@ import psutil
 
 ROOT = Path(__file__).resolve().parents[1]
 SIMULATE = """name: simulate
-plugins: [plugins.scitos.plugin]
+plugins: [plugins.scitos.plugin, plugins.narmax.plugin]
 stages:
   - {{id: runs, uses: scitos.simulate,
      with: {{scenario: door, region: A, episodes: {episodes}, seed: 1, plot: false}}}}
