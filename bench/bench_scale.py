@@ -125,7 +125,8 @@ def simulate(folder: Path, episodes: int) -> list[Path]:
                           cwd=folder, env=env, capture_output=True, text=True)
     if proc.returncode != 0:
         sys.exit(f"simulation failed:\n{proc.stderr[-2000:]}")
-    logs = sorted((folder / "datasets" / "cache" / "objects").rglob("*.mcap"))
+    key = json.loads(proc.stdout)["stages"][0]["key"]
+    logs = sorted((folder / "datasets" / "cache" / "objects" / key[:2] / key).rglob("*.mcap"))
     print(f"simulated {episodes} episodes ({len(logs)} logs) in {time.perf_counter() - t0:.1f} s", flush=True)
     return logs
 
