@@ -35,6 +35,8 @@ from distributed.diagnostics.plugin import WorkerPlugin
 
 from pipeline.errors import ConfigError, PipeError
 
+TASKS_PER_WORKER = 16  # tasks a map is cut into per worker: balance against per-task overhead
+
 
 class DaskExecutor:
     """The executor interface (``map``, ``close``, ``prepare``) over a ``distributed.Client``."""
@@ -103,23 +105,30 @@ class DaskExecutor:
 
     # -- work -------------------------------------------------------------
     def map(self, fn: Callable, items: Sequence, on_done: Callable[[], None] | None = None) -> list:
-        """Results in item order; at most ``window`` items in flight, each released once gathered.
+        """Results in item order, from tasks of consecutive items.
 
-        A bounded window keeps the scheduler (in this process for a LocalCluster) from holding
-        the task state and results of every item of a large stage at once.
+        Items are grouped into about ``TASKS_PER_WORKER`` tasks per worker: a Dask task costs
+        milliseconds of scheduling, as much as one small item (an MCAP file of 90 scans), so
+        thousands of one-item tasks ran at half the speed of the process pool. At most
+        ``window`` tasks are in flight, each released once gathered, so the scheduler (in this
+        process for a LocalCluster) never holds the state of every item of a large stage.
         """
         items = list(items)
         client = self.client
+        workers = max(1, len(client.scheduler_info().get("workers", {})))
+        size = max(1, len(items) // (workers * TASKS_PER_WORKER))
+        tasks = [items[i : i + size] for i in range(0, len(items), size)]
         batch, name = uuid.uuid4().hex[:12], getattr(fn, "__name__", "item")
-        window = max(32, 4 * len(client.scheduler_info().get("workers", {})))
-        results: list[Any] = [None] * len(items)
+        window = max(32, 4 * workers)
+        results: list[Any] = [None] * len(tasks)
         index: dict[str, int] = {}
-        pending = iter(enumerate(items))
+        pending = iter(enumerate(tasks))
         running = as_completed()
 
         def submit_next() -> None:
-            for i, item in pending:
-                fut = client.submit(fn, item, key=f"{name}-{batch}-{i}", pure=False, retries=self.retries)
+            for i, task in pending:
+                fut = client.submit(_run_items, fn, task, key=f"{name}-{batch}-{i}", pure=False,
+                                    retries=self.retries)
                 index[fut.key] = i
                 running.add(fut)
                 return
@@ -130,16 +139,22 @@ class DaskExecutor:
             for fut in running:
                 if fut.status == "error":
                     raise _unwrap(fut)
-                results[index.pop(fut.key)] = fut.result()
+                i = index.pop(fut.key)
+                results[i] = fut.result()
                 fut.release()
-                if on_done:
+                for _ in tasks[i] if on_done else ():
                     on_done()
                 submit_next()
-            return results
+            return [r for part in results for r in part]
         finally:
             leftover = list(running.futures)
             if leftover:
                 client.cancel(leftover)
+
+
+def _run_items(fn: Callable, items: list) -> list:
+    """One task: ``fn`` over consecutive items, in order."""
+    return [fn(item) for item in items]
 
 
 def _unwrap(fut) -> BaseException:
