@@ -60,7 +60,8 @@ def run(config: str | Path | Mapping[str, Any], *, set: Overrides = None, until:
         or ``["terms.degree=3"]`` (values read as YAML), as ``pipe run --set``.
     until, force, jobs, executor:
         As ``pipe run``: run only ``until`` and what it needs; rerun the
-        named stages (``True``: all) and what depends on them.
+        named stages (``True``: all) and what depends on them; ``executor``
+        None takes the config's ``executor:`` (default ``process``).
     pm:
         A plugin manager (default: built-ins and installed plugins).
     """
@@ -72,7 +73,7 @@ def run(config: str | Path | Mapping[str, Any], *, set: Overrides = None, until:
         forced = [force]
     else:
         forced = list(force or ())
-    runner = Runner(pipe, pm, jobs=jobs, executor=executor or "process", force=forced, until=until,
+    runner = Runner(pipe, pm, jobs=jobs, executor=executor, force=forced, until=until,
                     progress=progress)
     return Run(pipe, runner.run(), runner.cache, pm)
 
