@@ -8,6 +8,7 @@ import dataclasses
 import pytest
 
 from pipeline.config import load_pipeline
+from pipeline.errors import StageError
 from pipeline.plugins import PluginManager
 from pipeline.runner import Runner
 from pipeline.stage import SimpleContext
@@ -58,3 +59,14 @@ def test_sliced_output_equals_the_whole_input_run(sliced, stage, upstream, name,
     assert got.df.equals(whole.df)
     assert got.meta == whole.meta
     assert {k: v for k, v in summary[stage]["metrics"].items()} == ctx.metrics
+
+
+def test_bad_input_in_a_slice_fails_the_stage_naming_the_input(sliced):
+    runner, _, _ = sliced
+    folder = runner.pipeline.path.parent
+    (folder / "bad.yaml").write_text(CHAIN.replace("sectors: 11", "sectors: 10"))
+    pm = PluginManager(load_defaults=False, load_entry_points=False)
+    with pytest.raises(StageError, match=r"sectors.*682 beams cannot be split into 10 equal sectors") as info:
+        Runner(load_pipeline(folder / "bad.yaml", pm), pm, jobs=2, until="sectors").run()
+    assert "scans" in str(info.value)  # the input it read
+    assert not list((runner.cache.root / "tmp").glob("*scratch*"))  # parts of the failed stage are gone
