@@ -33,20 +33,25 @@ from typing import Any
 from distributed import Client, LocalCluster, as_completed
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from pipeline.errors import ConfigError, PipeError
+from pipeline.errors import PipeError
 
 TASKS_PER_WORKER = 16  # tasks a map is cut into per worker: balance against per-task overhead
+
+
+class ExecutorError(PipeError):
+    """The cluster cannot run this pipeline (unreachable, no workers, workers blind to the cache)."""
 
 
 class DaskExecutor:
     """The executor interface (``map``, ``close``, ``prepare``) over a ``distributed.Client``."""
 
     def __init__(self, jobs: int, scheduler: str | None = None, retries: int = 0,
-                 allowed_failures: int = 3):
+                 allowed_failures: int = 3, connect_timeout: str = "20s"):
         self.jobs = max(1, jobs)
         self.scheduler = scheduler
         self.retries = retries
         self.allowed_failures = allowed_failures
+        self.connect_timeout = connect_timeout
         self._client = None
         self._cluster = None
 
@@ -65,9 +70,9 @@ class DaskExecutor:
         dask.config.set({"distributed.scheduler.allowed-failures": self.allowed_failures})
         if self.scheduler:
             try:
-                self._client = Client(self.scheduler, timeout="20s")
+                self._client = Client(self.scheduler, timeout=self.connect_timeout)
             except OSError as exc:
-                raise ConfigError(f"cannot reach the Dask scheduler {self.scheduler}: {exc}") from exc
+                raise ExecutorError(f"cannot reach the Dask scheduler {self.scheduler}: {exc}") from exc
         else:
             self._cluster = LocalCluster(n_workers=self.jobs, threads_per_worker=1, processes=True,
                                          dashboard_address=None, silence_logs=40)
@@ -77,6 +82,7 @@ class DaskExecutor:
 
     def prepare(self, cache_root: Path) -> None:
         """Check that every worker sees the cache folder (the same files, not a namesake)."""
+        client = self.client  # connect (or start) first: nothing is written for a cluster we cannot reach
         root = Path(cache_root).resolve()
         probe_dir = root / "tmp"
         probe_dir.mkdir(parents=True, exist_ok=True)
@@ -84,14 +90,14 @@ class DaskExecutor:
         probe = probe_dir / f"dask-probe.{os.getpid()}.{token[:8]}"
         probe.write_text(token)
         try:
-            seen = self.client.run(_sees_token, str(probe), token)
+            seen = client.run(_sees_token, str(probe), token)
         finally:
             probe.unlink(missing_ok=True)
         blind = sorted(addr for addr, ok in seen.items() if not ok)
         if not seen:
-            raise ConfigError(f"the Dask cluster at {self.scheduler or 'localhost'} has no workers")
+            raise ExecutorError(f"the Dask cluster at {self.scheduler or 'localhost'} has no workers")
         if blind:
-            raise ConfigError(
+            raise ExecutorError(
                 f"Dask workers {', '.join(blind)} cannot see the cache folder {root}; put the cache on "
                 "storage every worker mounts at the same path (a shared filesystem), or pass --cache")
 

@@ -20,7 +20,7 @@ from pipeline.runner import Runner
 
 pytest.importorskip("distributed")
 
-from pipeline.dask_executor import DaskExecutor  # noqa: E402
+from pipeline.dask_executor import DaskExecutor, ExecutorError  # noqa: E402
 
 # simulate -> ingest -> door features -> regressors -> ope, small sizes
 REAL = """name: dask
@@ -133,7 +133,7 @@ def test_workers_that_cannot_see_the_cache_are_named(tmp_path, cluster, monkeypa
         return {**seen, "tcp://10.0.0.9:4000": fn("/nonexistent/probe", "token")}
 
     monkeypatch.setattr(cluster.client, "run", one_blind)
-    with pytest.raises(ConfigError, match=r"tcp://10\.0\.0\.9:4000 cannot see the cache folder"):
+    with pytest.raises(ExecutorError, match=r"tcp://10\.0\.0\.9:4000 cannot see the cache folder"):
         cluster.prepare(tmp_path / "cache")
 
 
@@ -178,3 +178,11 @@ def test_map_keeps_item_order_beyond_its_window_and_reraises_the_items_error(clu
     assert len(done) == 150
     with pytest.raises(ValueError, match="math domain error"):
         cluster.map(math.sqrt, [1.0, -1.0, 4.0])
+
+
+def test_an_unreachable_scheduler_is_a_one_line_error(tmp_path):
+    ex = DaskExecutor(1, scheduler="tcp://127.0.0.1:1", connect_timeout="1s")
+    with pytest.raises(ExecutorError, match=r"cannot reach the Dask scheduler tcp://127\.0\.0\.1:1"):
+        ex.prepare(tmp_path / "cache")
+    assert not (tmp_path / "cache").exists()  # nothing written for a cluster we cannot reach
+    ex.close()
