@@ -12,7 +12,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any, Literal
 
 import polars as pl
-from pydantic import Field, model_validator
+from pydantic import Field, field_validator, model_validator
 
 from pipeline import DataError, Params, StageContext, Table, data_errors
 from plugins.errors import InputError
@@ -20,9 +20,12 @@ from plugins.narmax.compare import Candidate, Scores, compare
 from plugins.narmax.criteria import CRITERIA
 from plugins.narmax.export import FORMATS, export
 from plugins.narmax.frols import ALIAS_TOL
+from plugins.narmax.functions import CandidateFunctions
 from plugins.narmax.model import MODEL_KIND, Model, models_from_table, models_to_frame
+from plugins.narmax.noise import NoiseSettings, identify_with_noise
 from plugins.narmax.ope import ALIAS_SCHEMA, PATH_SCHEMA, identify
 from plugins.narmax.regressors import MAX_CANDIDATES, CandidateSpec, build_regressors
+from plugins.narmax.simerr import simulation_selection
 from plugins.narmax.validation import MODES, select_validation, validate
 from plugins.narmax.validation_plot import plot_validation
 
@@ -54,6 +57,22 @@ class RegressorsParams(Params):
     max_candidates: int = Field(
         MAX_CANDIDATES, ge=1, description="Refuse settings expanding to more candidate terms (C(n_base + degree, degree))."
     )
+    functions: dict[str, str] = Field(
+        default_factory=dict,
+        description="New variables from formulas over the table's columns, e.g. {s: 'v*sin(alpha)/d', inv_d: '1/d'} "
+        "(numbers, columns, + - * / ^, sin cos tan exp log sqrt abs tanh ...); lagged and multiplied like inputs.",
+    )
+    function_lags: int | list[int] | None = Field(
+        None,
+        description="Lags of the functions (as input_lags); null: output_lags for a function reading an output, "
+        "else input_lags.",
+    )
+
+    @field_validator("functions")
+    @classmethod
+    def _parse_functions(cls, value: dict[str, str]) -> dict[str, str]:
+        CandidateFunctions.parse(value)  # ValueError with the function's name and the column
+        return value
 
     @model_validator(mode="after")
     def _check(self) -> RegressorsParams:
@@ -63,7 +82,7 @@ class RegressorsParams(Params):
     def spec(self) -> CandidateSpec:
         return CandidateSpec.build(
             self.inputs, self.output, self.degree, self.input_lags, self.output_lags, self.constant,
-            max_candidates=self.max_candidates,
+            max_candidates=self.max_candidates, functions=self.functions, function_lags=self.function_lags,
         )
 
 
@@ -92,7 +111,8 @@ def run_regressors(inputs: dict, params: RegressorsParams, ctx) -> Table:
 
 class OpeParams(Params):
     criterion: Literal["err_tol", "n_terms", "aic", "bic", "fpe", "lilc"] = Field(
-        "aic", description="Stopping rule: err_tol, n_terms, or an information criterion (global minimum)."
+        "bic", description="Stopping rule: err_tol, n_terms, or an information criterion (global minimum). Default bic: "
+        "fewest spurious terms on correlated, coloured-noise and closed-loop data (docs/identification.md)."
     )
     err_tol: float = Field(
         1e-3, gt=0, lt=1, description="For criterion err_tol: stop once 1 - sum(ERR) <= err_tol."
@@ -104,6 +124,18 @@ class OpeParams(Params):
     prune: Literal["none", "backward"] = Field(
         "none", description="After the forward pass: none, or backward elimination (keeps the better subset per size)."
     )
+    noise_lags: int = Field(
+        0, ge=0, description="NARMAX noise model: residual lags e(k-1)..e(k-n) as candidates, by extended least "
+        "squares (0: a NARX model, no noise terms)."
+    )
+    noise_degree: int = Field(
+        1, ge=1, description="Largest degree of a noise term: 1 the linear moving average e(k-j); 2 adds e(k-i)*e(k-j) "
+        "and products with every lagged input and output, such as u(k-1)*e(k-2)."
+    )
+    noise_tol: float = Field(
+        1e-4, gt=0, description="Noise model converged when the coefficients change by less than this (relative)."
+    )
+    noise_max_iter: int = Field(20, ge=1, description="Cap on the noise model's selections plus re-estimations.")
     chunk_rows: int = Field(50_000, ge=1, description="Rows per TSQR chunk (memory O(chunk_rows * M)).")
     algorithm: Literal["auto", "tsqr", "direct"] = Field(
         "auto",
@@ -114,12 +146,37 @@ class OpeParams(Params):
         ALIAS_TOL, gt=0, lt=1e-3, description="Relative remainder below which a candidate is a dependent alias."
     )
     outputs: list[str] | None = Field(None, description="Outputs to identify (default: all of the regressor table's).")
+    selection: Literal["one_step", "free_run"] = Field(
+        "one_step",
+        description="one_step: the stopping rule's choice; free_run: refined by the joint free-run (simulation) error "
+        "over the training episodes (prefixes of the forward path, then pruning; docs/identification.md).",
+    )
+    min_improvement: float = Field(
+        0.01, gt=0, lt=1, description="With selection free_run: add a term only while it lowers the joint simulation "
+        "error by more than this fraction.",
+    )
+    folds: int = Field(
+        1, ge=1, description="With selection free_run: score each structure on every fold of episodes with "
+        "coefficients fitted on the others (cross-validation; 1: fit and score on all training episodes).",
+    )
+    refine: bool = Field(
+        False, description="With selection free_run: refine the coefficients on the simulation error (scipy least_squares)."
+    )
 
     @model_validator(mode="after")
     def _check(self) -> OpeParams:
         if self.criterion == "n_terms" and self.n_terms is None:
             raise ValueError("criterion 'n_terms' needs n_terms (an int >= 1)")
+        if self.noise_lags and self.selection == "free_run":
+            raise ValueError("noise_lags > 0 with selection 'free_run' is not supported: a free run has no residuals "
+                             "to feed the noise terms; choose one (docs/identification.md)")
         return self
+
+    def noise(self) -> NoiseSettings | None:
+        """The noise model asked for, or None for a NARX model."""
+        if not self.noise_lags:
+            return None
+        return NoiseSettings(self.noise_lags, self.noise_degree, self.noise_tol, self.noise_max_iter)
 
 
 @data_errors(InputError)
@@ -134,10 +191,7 @@ def run_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
     unknown = [o for o in outputs if o not in meta["outputs"]]
     if unknown:
         raise DataError(f"unknown output(s) {unknown}; the table has {meta['outputs']}", source=source)
-    selections = identify(
-        reg.df,
-        meta["candidates"],
-        outputs,
+    common = dict(
         chunk_rows=params.chunk_rows,
         algorithm=params.algorithm,
         map_fn=lambda fn, items: ctx.map(fn, items, desc="TSQR chunks"),
@@ -148,8 +202,32 @@ def run_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
         prune=params.prune,
         alias_tol=params.alias_tol,
     )
+    noise = params.noise()
+    df = reg.df  # lazy: TSQR reads it chunk by chunk in the workers
+    if isinstance(df, pl.LazyFrame) and (noise is not None or params.selection == "free_run"):
+        df = df.collect()  # the noise model and free-run selection read the whole table
+    if noise is None:
+        selections, fits = identify(df, meta["candidates"], outputs, **common), {}
+    else:
+        common.pop("map_fn")  # the noise model runs in memory (see identify_with_noise)
+        found = identify_with_noise(df, meta["candidates"], outputs, noise,
+                                    episode=meta.get("episode", "episode"), **common)
+        selections, fits = [s for s, _ in found], {s.output: f for s, f in found}
+    if params.selection == "free_run":
+        selections, summary = simulation_selection(
+            df, meta, selections, chunk_rows=params.chunk_rows, refine=params.refine,
+            episode=meta.get("episode", "episode"), max_terms=params.max_terms, min_improvement=params.min_improvement,
+            folds=params.folds, loop=_model_set(inputs["loop"]) if inputs.get("loop") else None,
+        )
+        ctx.metric("simulation.one_step_error", summary["one_step_error"])
+        ctx.metric("simulation.free_run_error", summary["free_run_error"])
+        ctx.metric("simulation.free_runs", summary["free_runs"])
     models = []
     for s in selections:
+        fit = fits.get(s.output)
+        if fit is not None:
+            for name, value in fit.meta().items():
+                ctx.metric(f"{s.output}.{name}", value)
         for w in s.warnings:
             ctx.warn(w)
         for a in s.aliases:
@@ -158,13 +236,18 @@ def run_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
         ctx.metric(f"{s.output}.n_terms", len(s.terms))
         ctx.metric(f"{s.output}.unexplained", s.unexplained)
         models.append(
-            Model(s.output, tuple(s.terms), s.coefficients, s.std_errors, s.err, meta=s.meta())
+            Model(s.output, tuple(s.terms), s.coefficients, s.std_errors, s.err,
+                  meta={**s.meta(), **(fit.meta() if fit else {})})
         )
-    shared = {k: meta[k] for k in ("inputs", "input_lags", "output_lags", "degree", "constant") if k in meta}
+    shared = {k: meta[k] for k in ("inputs", "input_lags", "output_lags", "degree", "constant", "functions",
+                                   "function_lags") if k in meta}
     shared.update(criterion=params.criterion, prune=params.prune,
+                  **({"selection": "free_run", "refine": params.refine} if params.selection == "free_run" else {}),
                   **({"err_tol": params.err_tol} if params.criterion == "err_tol" else {}),
                   **({"n_terms_param": params.n_terms} if params.criterion == "n_terms" else {}),
-                  max_terms=params.max_terms, n_candidates=len(meta["candidates"]))
+                  max_terms=params.max_terms, n_candidates=len(meta["candidates"]),
+                  **({"noise_lags": noise.lags, "noise_degree": noise.degree, "noise_tol": noise.tol,
+                      "noise_max_iter": noise.max_iter} if noise else {}))
     model = models_to_table(models, shared)
     path = pl.DataFrame([r for s in selections for r in s.path], schema=PATH_SCHEMA)
     aliases = pl.DataFrame([a for s in selections for a in s.aliases], schema=ALIAS_SCHEMA)
@@ -195,13 +278,15 @@ class EpisodeSplit(Params):
 class ValidateParams(Params):
     """Parameters of ``narmax.validate``."""
 
-    mode: Literal["one_step", "free_run", "both"] = Field(
+    mode: Literal["one_step", "free_run", "both", "k_step"] = Field(
         "both",
         description=(
             "one_step: every regressor from the data; free_run: the models fed their own past outputs, "
-            "reset from real data at the start of each episode; both."
+            "reset from real data at the start of each episode; both; k_step: each sample predicted by a free "
+            "run started k steps before it."
         ),
     )
+    k: int = Field(5, ge=1, description="For mode k_step: the prediction horizon in steps.")
     episodes: list[int | str] | EpisodeSplit | None = Field(
         None,
         description=(
@@ -264,6 +349,7 @@ def run_validate(inputs: dict[str, Any], params: ValidateParams, ctx: StageConte
             correlation_tests=params.correlation_tests,
             max_lag=params.max_lag,
             position=_POSITION,
+            k=params.k,
         )
     except ValueError as exc:  # a model set that cannot be simulated, a bad reference
         raise DataError(str(exc), source="models") from None

@@ -64,9 +64,9 @@ def test_sliced_output_equals_the_whole_input_run(sliced, stage, upstream, name,
 def test_bad_input_in_a_slice_fails_the_stage_naming_the_input(sliced):
     runner, _, _ = sliced
     folder = runner.pipeline.path.parent
-    (folder / "bad.yaml").write_text(CHAIN.replace("sectors: 11", "sectors: 10"))
+    (folder / "bad.yaml").write_text(CHAIN.replace("sectors: 11,", "sectors: 11, column: rangez,"))
     pm = PluginManager(load_defaults=False, load_entry_points=False)
-    with pytest.raises(StageError, match=r"sectors.*682 beams cannot be split into 10 equal sectors") as info:
+    with pytest.raises(StageError, match=r"sectors.*rangez") as info:
         Runner(load_pipeline(folder / "bad.yaml", pm), pm, jobs=2, until="sectors").run()
     assert "scans" in str(info.value)  # the input it read
     assert not list((runner.cache.root / "tmp").glob("*scratch*"))  # parts of the failed stage are gone

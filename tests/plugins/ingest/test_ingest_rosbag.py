@@ -74,6 +74,8 @@ def test_pose_of_a_child_frame_from_tf(tmp_path, fmt):
     assert_known(df, 8, 682)  # the map -> odom transform (x = 100) is not taken
     with pytest.raises(DataError, match="set pose_frame"):
         run(tmp_path, path=str(bag), topics=topics)
+    with pytest.raises(ValueError, match="unknown typestore 'ros3'; one of"):
+        IngestRosbagParams(path=str(bag), typestore="ros3")
 
 
 @pytest.mark.parametrize(("beams", "fov"), [(1081, 270.0), (720, 360.0), (1, 0.0)])
@@ -112,11 +114,13 @@ def test_a_folder_of_mixed_bags_one_episode_each(tmp_path):
     assert ctx.metrics["files_read"] == 4 and ctx.metrics["episodes"] == 4
     df2, _ = run(tmp_path, path=str(root / "*"))  # a glob gives the same bags
     assert df2.sort("episode", "t").equals(df.sort("episode", "t"))
+    df3, _ = run(tmp_path, path=str(root / "c" / "metadata.yaml"))  # a bag by its metadata
+    assert set(df3["episode"]) == {"c"} and df3.height == 5
 
 
 def test_compressed_bags_read_the_same(tmp_path):
-    for fmt in ("ros1", "mcap"):
-        bag = write_bag(tmp_path / f"z_{BAGS[fmt]}", fmt, n=5, compress=True)
+    for fmt, how in (("ros1", "bz2"), ("ros1", "lz4"), ("mcap", "zstd")):
+        bag = write_bag(tmp_path / f"{how}_{BAGS[fmt]}", fmt, n=5, compress=how)
         df, _ = run(tmp_path, path=str(bag))
         assert_known(df, 5, 682)
 
@@ -130,3 +134,66 @@ def test_ingest_mcap_names_the_stage_for_bags(tmp_path):
             ingest_mcap({}, IngestMcapParams(path=str(target)), ctx)
     with pytest.raises(DataError, match=r"1 \.db3 files: read ROS 1 and ROS 2 bags with ingest.rosbag"):
         ingest_mcap({}, IngestMcapParams(path=str(tmp_path / BAGS["sqlite3"])), ctx)
+
+
+def test_episode_splitting_and_log_times_on_a_ros1_bag(tmp_path):
+    from rosbags.rosbag1 import Writer
+
+    from tests.plugins.ingest.rosbag_writers import ROS1, _msgs
+
+    bag = tmp_path / "split.bag"
+    with Writer(bag) as w:
+        conns = {}
+        for k in range(9):
+            t, msgs = _msgs(ROS1, k, 5, 90.0, "Twist", "PoseStamped")
+            if k % 3 == 0:
+                msgs["/reset"] = ("std_msgs/msg/Empty", ROS1.types["std_msgs/msg/Empty"]())
+            for topic, (typ, msg) in msgs.items():
+                if topic not in conns:
+                    conns[topic] = w.add_connection(topic, typ, typestore=ROS1)
+                w.write(conns[topic], t + (k >= 6) * 5 * 10**9 + 1000, ROS1.serialize_ros1(msg, typ))
+    df, ctx = run(tmp_path, path=str(bag), episodes="marker", marker_topic="/reset")
+    assert df["episode"].to_list() == [f"split#{1 + k // 3}" for k in range(9)]
+    gap, _ = run(tmp_path, path=str(bag), episodes="gap", gap=2.0, time_source="log")
+    assert gap["episode"].to_list() == ["split#0"] * 6 + ["split#1"] * 3
+    assert gap["t"][6] - gap["t"][5] == pytest.approx(5.1, abs=1e-6)  # log times, not stamps
+
+
+def test_upstream_files_table(tmp_path):
+    from pipeline import Table
+
+    bags = [write_bag(tmp_path / "a.bag", "ros1", n=2), write_bag(tmp_path / "b", "sqlite3", n=3)]
+    ctx = SimpleContext(files_dir=tmp_path / "files", scratch_dir=tmp_path / "scratch")
+    files = Table(pl.DataFrame({"path": [str(b) for b in bags]}), source="recorder")
+    table = ingest_rosbag({"files": files}, IngestRosbagParams(topics=TOPICS), ctx)
+    df = table.df.collect()
+    assert dict(df.group_by("source").len().iter_rows()) == {"recorder/a.bag": 2, "recorder/b": 3}
+
+
+def test_bags_are_read_in_worker_processes_and_fingerprinted_whole(tmp_path):
+    import concurrent.futures
+    import multiprocessing
+    import time
+
+    from plugins.ingest.stages import IngestTopicsParams, ingest_topics, rosbag_fingerprint
+
+    class PoolContext(SimpleContext):  # forkserver workers, as the engine's process pool
+        def map(self, fn, items, desc=""):
+            mp = multiprocessing.get_context("forkserver")
+            with concurrent.futures.ProcessPoolExecutor(2, mp_context=mp) as pool:
+                return list(pool.map(fn, items))
+
+    root = tmp_path / "logs"
+    root.mkdir()
+    write_bag(root / "a.bag", "ros1", n=3)
+    bag_b = write_bag(root / "b", "sqlite3", n=4)
+    ctx = PoolContext(files_dir=tmp_path, scratch_dir=tmp_path / "scratch")
+    df = ingest_rosbag({}, IngestRosbagParams(path=str(root), topics=TOPICS), ctx).df.collect()
+    assert dict(df.group_by("episode").len().iter_rows()) == {"a": 3, "b": 4}
+    topics = IngestTopicsParams(path=str(root), columns={"v": "/cmd_vel.linear.x"}, clock="/scan")
+    assert ingest_topics({}, topics, ctx).df.collect().height == 7
+    params = IngestRosbagParams(path=str(root))
+    before = rosbag_fingerprint(params)
+    time.sleep(0.01)
+    (bag_b / "metadata.yaml").write_text((bag_b / "metadata.yaml").read_text() + "\n")
+    assert rosbag_fingerprint(params) != before  # a change inside a bag folder rereads it
