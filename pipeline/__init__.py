@@ -13,6 +13,7 @@ and a notebook needs only ``pipeline.run`` (see ``pipeline.api``)::
 import pluggy
 
 from pipeline.errors import ConfigError, DataError, PipeError, StageError, data_errors
+from pipeline.parts import Partitioned, Parts
 from pipeline.stage import Input, NoParams, Params, SimpleContext, StageContext, StageSpec
 from pipeline.table import Table
 
@@ -36,6 +37,8 @@ __all__ = [
     "Input",
     "NoParams",
     "Params",
+    "Partitioned",
+    "Parts",
     "PipeError",
     "Run",
     "SimpleContext",

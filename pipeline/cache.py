@@ -44,6 +44,31 @@ from pipeline.errors import DataError
 from pipeline.table import Table
 
 META_KEY = "narmax_pipe"
+ROW_GROUP_BYTES = 4 << 20  # about this many bytes per Parquet row group of a stored table
+
+
+def row_group_rows(schema: Mapping[str, pl.DataType]) -> int:
+    """Rows per row group for a table of this schema: about ``ROW_GROUP_BYTES``, 1,024 to 65,536.
+
+    Small groups keep streaming writes (``sink_parquet`` buffers a group) and slice reads (a
+    partition decodes the groups it touches) in bounded memory: a group of 16,384 laser scans
+    of 682 beams is 45 MB, and writing 35,000 scans that way peaked at 270 MB against 110 MB
+    with groups of 1,536 (bench/bench_scale.py), flat as the table grows.
+    """
+    width = sum(_row_bytes(dtype) for dtype in schema.values())
+    return int(min(65_536, max(1_024, ROW_GROUP_BYTES // max(width, 1))))
+
+
+def _row_bytes(dtype: pl.DataType) -> int:
+    if isinstance(dtype, pl.Array):
+        return dtype.size * _row_bytes(dtype.inner)
+    if isinstance(dtype, pl.List):
+        return 16 * _row_bytes(dtype.inner)  # unknown length: a guess
+    if isinstance(dtype, pl.Struct):
+        return sum(_row_bytes(f.dtype) for f in dtype.fields)
+    if dtype in (pl.String, pl.Binary, pl.Categorical, pl.Object):
+        return 32
+    return 8
 
 
 @dataclass
@@ -167,7 +192,9 @@ class Cache:
         target = staging.dir / f"{name}.parquet"
         if isinstance(df, pl.DataFrame) and table.files:
             self._check_files(df, table.files, staging, name)
-        return parquet.write(df, target, {META_KEY: meta})
+        # bounded row groups: streaming writes and slice reads hold a group, not a table
+        schema = df.collect_schema() if isinstance(df, pl.LazyFrame) else df.schema
+        return parquet.write(df, target, {META_KEY: meta}, row_group_size=row_group_rows(schema))
 
     @staticmethod
     def _check_files(df: pl.DataFrame, columns: tuple[str, ...], staging: Staging, name: str) -> None:
@@ -181,6 +208,24 @@ class Cache:
                     )
 
     # -- reading ----------------------------------------------------------
+    def scan(self, key: str, output: str, *, verify: bool = True) -> Table:
+        """A stored output as a lazy table (nothing read but the Parquet footer, after the hash check)."""
+        d = self.entry_dir(key)
+        path = d / f"{output}.parquet"
+        if verify:
+            self._check(key, path.name)
+        try:
+            kv = pq.read_metadata(path).metadata or {}
+        except Exception as exc:
+            raise DataError(f"failed while loading cached output {output!r}: {exc}", source=str(path)) from exc
+        extra = json.loads(kv.get(META_KEY.encode(), b"{}"))
+        files = tuple(extra.get("files", ()))
+        lf = pl.scan_parquet(path)
+        base = str((d / "files").resolve()) + os.sep
+        if files:
+            lf = lf.with_columns((pl.lit(base) + pl.col(col)).alias(col) for col in files)
+        return Table(lf, extra.get("meta", {}), files)
+
     def load(self, key: str, output: str, *, verify: bool = True) -> Table:
         """One output of an entry; ``verify`` checks the file's content hash first.
 
@@ -194,10 +239,7 @@ class Cache:
         d = self.entry_dir(key)
         path = d / f"{output}.parquet"
         if verify:
-            name = path.name
-            problems = self.verify(key, only=lambda rel: rel == name)
-            if problems:
-                raise DamagedEntry(self, key, problems)
+            self._check(key, path.name)
         try:
             df = pl.read_parquet(path)
             kv = pq.read_metadata(path).metadata or {}
@@ -211,6 +253,12 @@ class Cache:
         return Table(df, extra.get("meta", {}), files)
 
     # -- integrity --------------------------------------------------------
+    def _check(self, key: str, name: str) -> None:
+        """Raise :class:`DamagedEntry` if file ``name`` of entry ``key`` does not match its hash."""
+        problems = self.verify(key, only=lambda rel: rel == name)
+        if problems:
+            raise DamagedEntry(self, key, problems)
+
     def verify(self, key: str, only: Callable[[str], bool] | None = None) -> list[tuple[str, str]]:
         """The damage of entry ``key`` as ``(file, problem)`` pairs; empty when it is intact.
 

@@ -47,7 +47,7 @@ from pipeline.plugins import PluginManager
 from pipeline.stage import Params, StageSpec
 from pipeline.yamlpos import Marks, load_yaml
 
-TOP_KEYS = ("name", "description", "cache", "output", "plugins", "vars", "stages")
+TOP_KEYS = ("name", "description", "cache", "output", "plugins", "vars", "executor", "stages")
 STAGE_KEYS = ("id", "uses", "inputs", "with", "matrix", "description")
 ID_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 VAR_RE = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}")
@@ -101,6 +101,7 @@ class Pipeline:
     description: str = ""
     variants: dict[str, list[str]] = field(default_factory=dict)  # swept stage id -> its variants' ids
     overrides: dict[str, Any] = field(default_factory=dict)  # the ``--set`` overrides applied: key -> value
+    executor: dict[str, Any] = field(default_factory=dict)  # the config's ``executor:`` (kind + options)
 
     def resolve(self, stage_id: str) -> list[str]:
         """The stage ids a name stands for: itself, or every variant of a swept stage; [] if unknown."""
@@ -512,7 +513,8 @@ def _build_pipeline(doc: Any, c: _Collector, path: Path, base_dir: Path, pm: Plu
     output = Path(doc["output"]) if isinstance(doc.get("output"), str) else Path("datasets/runs") / name
     output = output if output.is_absolute() else root / output
     return Pipeline(name, path, cache, output, nodes, order, loaded, str(doc.get("description") or ""),
-                    variants, {".".join(o.keys): o.value for o in parsed})
+                    variants, {".".join(o.keys): o.value for o in parsed},
+                    executor=_executor(doc, c))
 
 
 def _check_references(node: StageNode, wpath: tuple, c: _Collector) -> None:
@@ -535,6 +537,20 @@ def _check_references(node: StageNode, wpath: tuple, c: _Collector) -> None:
         shown = ", ".join(names[:8]) + (f", ... ({len(names)} in all)" if len(names) > 8 else "")
         c.add(f"parameter {'.'.join(map(str, loc))!r} refers to table {ref!r}: {why}; inputs: "
               f"{shown or 'none'}", wpath + tuple(loc), node.id)
+
+
+def _executor(doc: dict, c: _Collector) -> dict[str, Any]:
+    """The ``executor:`` mapping (``{kind: dask, scheduler: tcp://...}``), checked for shape only."""
+    raw = doc.get("executor")
+    if raw is None:
+        return {}
+    if isinstance(raw, str):
+        raw = {"kind": raw}
+    if not isinstance(raw, dict) or not isinstance(raw.get("kind"), str):
+        c.add(f"'executor' must be a mapping with a 'kind' (serial, process, dask), got {_type_name(raw)}",
+              ("executor",))
+        raise ConfigError(c.problems)
+    return dict(raw)
 
 
 def _bind_inputs(node: StageNode, raw: Any, ipath: tuple, nodes: dict[str, StageNode], known_ids: list[str],

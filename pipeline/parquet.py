@@ -28,17 +28,20 @@ def _with_metadata(table: pa.Table, metadata: Mapping[str, str]) -> pa.Table:
     return table.replace_schema_metadata({**(table.schema.metadata or {}), **metadata})
 
 
-def write(df: pl.DataFrame | pl.LazyFrame, path: Path, metadata: Mapping[str, str]) -> int:
+def write(df: pl.DataFrame | pl.LazyFrame, path: Path, metadata: Mapping[str, str],
+          row_group_size: int | None = None) -> int:
     """Write ``df`` to ``path`` with page checksums and key-value ``metadata``; return the row count.
 
-    A ``LazyFrame`` is streamed batch by batch, so it is never collected whole.
+    A ``LazyFrame`` is streamed batch by batch, so it is never collected whole;
+    ``row_group_size`` bounds the rows of a row group (None: the writer's default).
     """
     if isinstance(df, pl.DataFrame):
         pq.write_table(_with_metadata(df.to_arrow(), metadata), path, compression=COMPRESSION,
-                       write_page_checksum=True, use_dictionary=_dictionary_columns(df.schema))
+                       write_page_checksum=True, use_dictionary=_dictionary_columns(df.schema),
+                       row_group_size=row_group_size)
         return df.height
     if not hasattr(df, "collect_batches"):  # polars < 1.31: its native sink (no page checksums)
-        df.sink_parquet(path, metadata=dict(metadata))
+        df.sink_parquet(path, metadata=dict(metadata), row_group_size=row_group_size)
         return pq.read_metadata(path).num_rows
     rows = 0
     dictionary = _dictionary_columns(df.collect_schema())
@@ -48,7 +51,7 @@ def write(df: pl.DataFrame | pl.LazyFrame, path: Path, metadata: Mapping[str, st
             table = batch.to_arrow()
             if writer is None:
                 writer = _writer(path, table.schema, metadata, dictionary)
-            writer.write_table(table)
+            writer.write_table(table, row_group_size=row_group_size)
             rows += batch.height
         if writer is None:  # no batch at all: an empty table of the plan's schema
             empty = pl.DataFrame(schema=df.collect_schema()).to_arrow()

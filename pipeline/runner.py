@@ -15,6 +15,7 @@ import dataclasses
 import hashlib
 import json
 import os
+import resource
 import shutil
 import threading
 import time
@@ -30,6 +31,7 @@ from pipeline.codehash import code_hash
 from pipeline.config import Pipeline, Ref, StageNode, _hint, project_root
 from pipeline.errors import ConfigError, PipeError, Problem, StageError
 from pipeline.history import History
+from pipeline.parts import Parts, map_parts, run_partitioned
 from pipeline.plugins import PluginManager
 from pipeline.progress import Progress
 from pipeline.table import Table, as_table
@@ -67,6 +69,9 @@ class RunContext:
         with self.progress_ui.task(desc or f"{self.stage_id}", total=len(items)) as advance:
             return self.executor.map(fn, items, on_done=advance)
 
+    def map_parts(self, fn: Callable, items: Sequence, desc: str = "") -> Parts:
+        return map_parts(self, fn, items, desc)
+
     def progress(self, items: Iterable, total: int | None = None, desc: str = "") -> Iterable:
         if total is None and hasattr(items, "__len__"):
             total = len(items)  # type: ignore[arg-type]
@@ -95,7 +100,8 @@ class Runner:
         pm: PluginManager,
         *,
         jobs: int = 1,
-        executor: str = "process",
+        executor: str | None = None,
+        executor_options: dict[str, Any] | None = None,
         force: Iterable[str] | None = None,
         until: str | None = None,
         progress: bool = False,
@@ -107,7 +113,13 @@ class Runner:
         self.pm = pm
         self.cache = Cache(pipeline.cache_dir)
         self.jobs = max(1, jobs)
-        self.executor_name = executor
+        # --executor / --scheduler win over the config's ``executor:`` mapping
+        configured = dict(getattr(pipeline, "executor", None) or {})
+        kind = configured.pop("kind", "process")
+        if executor is not None and executor != kind:
+            configured = {}
+        self.executor_name = executor or kind
+        self.executor_options = {**configured, **(executor_options or {})}
         self.force = set(force or ())
         self.until = until
         self.progress_ui = Progress(enabled=progress)
@@ -216,9 +228,14 @@ class Runner:
         factory = self.pm.executors().get(self.executor_name)
         if factory is None:
             raise ConfigError(f"unknown executor {self.executor_name!r}; known: {', '.join(self.pm.executors())}")
-        executor = factory(self.jobs)
+        if any(p.action == "run" for p in plan):
+            executor = factory(self.jobs, **self.executor_options)
+        else:  # all cached: no pool, no cluster, no imports of either
+            executor = self.pm.executors()["serial"](1)
         error: BaseException | None = None
         try:
+            if hasattr(executor, "prepare"):
+                executor.prepare(self.cache.root)
             with self.progress_ui:
                 error = self._schedule(plan, by_id, results, executor)
         finally:
@@ -228,6 +245,7 @@ class Runner:
                                             "key": p.key})
         summary["stages"] = [results[p.stage_id] for p in plan]
         summary["seconds"] = round(time.perf_counter() - started, 3)
+        summary["peak_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
         summary["ok"] = error is None
         if error is not None:
             summary["error"] = str(error)
@@ -291,7 +309,11 @@ class Runner:
         return {"id": p.stage_id, "type": p.stage_type, "status": "failed", "key": p.key,
                 "error": str(exc)}
 
-    def _load(self, ref: Ref, keys: dict[str, str]) -> Table:
+    def _load(self, ref: Ref, keys: dict[str, str], lazy: bool = False) -> Table:
+        if lazy:  # a scan of the stored file: cheap, not kept
+            key = keys[ref.stage]
+            scanned = self.cache.scan(key, ref.output, verify=key not in self._trusted)
+            return dataclasses.replace(scanned, source=str(ref))
         k = (ref.stage, ref.output)
         with self._lock:
             if k not in self._tables:
@@ -358,11 +380,13 @@ class Runner:
 
     def _execute(self, node: StageNode, p: PlannedStage, keys: dict[str, str], executor) -> None:
         inputs: dict[str, Table | list[Table]] = {}
+        partition = node.spec.partition
+        lazy = {i.name for i in node.spec.input_specs if i.lazy} | ({partition.input} if partition else set())
         for name, bound in node.inputs.items():
             if isinstance(bound, list):
-                inputs[name] = [self._load(r, keys) for r in bound]
+                inputs[name] = [self._load(r, keys, name in lazy) for r in bound]
             else:
-                inputs[name] = self._load(bound, keys)
+                inputs[name] = self._load(bound, keys, name in lazy)
         staging: Staging = self.cache.begin(p.key)
         ctx = RunContext(node.id, staging.files_dir.resolve(), staging.scratch_dir.resolve(), executor,
                          self.progress_ui)
@@ -370,7 +394,10 @@ class Runner:
         try:
             try:
                 with self.progress_ui.stage(node.id, node.type):
-                    returned = node.spec.func(inputs, node.params, ctx)
+                    if partition is not None:
+                        returned = run_partitioned(node, inputs, ctx)
+                    else:
+                        returned = node.spec.func(inputs, node.params, ctx)
                 outputs = self._normalise_outputs(node, returned)
             except PipeError as exc:
                 self.pm.hook.pipe_on_stage_error(stage_id=node.id, stage_type=node.type, error=exc)

@@ -49,6 +49,9 @@ class Input:
 
     ``many`` inputs take a list of upstream outputs and are handed to the
     function as a ``list[Table]``; ``optional`` inputs may be left unbound.
+    ``lazy`` inputs are handed as a ``Table`` over a ``polars.LazyFrame``
+    scanning the stored Parquet file (not read into memory): a stage slices
+    it and reads each slice in a worker (``ctx.map_parts``).
     Downstream of a swept stage (``matrix:``) a stage expands into one stage
     per variant; a ``gather`` input (many) instead receives every variant at
     once, for stages that compare them (``narmax.compare``). A config can ask
@@ -59,6 +62,7 @@ class Input:
     optional: bool = False
     many: bool = False
     doc: str = ""
+    lazy: bool = False
     gather: bool = False
 
 
@@ -99,6 +103,11 @@ class StageSpec:
     #: For stages whose params name other stages' outputs (a report's tables): returns
     #: ``(reference, path inside the params)`` pairs, checked against the stage's inputs at config load.
     references: Callable[[Any], Iterable[tuple[str, tuple]]] | None = None
+
+    #: For stages that are row-local in one input (per scan, per episode): a
+    #: ``pipeline.parts.Partitioned`` lets the engine run the function slice by slice on the
+    #: executor and store the output in parts, so no process holds the whole input or output.
+    partition: Any = None
 
     def __post_init__(self) -> None:
         problems = spec_problems(self)
@@ -148,6 +157,10 @@ def spec_problems(spec: StageSpec) -> list[str]:
         problems.append("give it a docstring or doc= (the line 'pipe stages' prints)")
     if isinstance(spec.requires, str) or not all(isinstance(r, str) and r for r in spec.requires):
         problems.append(f"requires must be a tuple of plugin names such as ('narmax',), got {spec.requires!r}")
+    sliced = getattr(spec.partition, "input", None)
+    if spec.partition is not None and (sliced not in names or any(
+            isinstance(i, Input) and i.name == sliced and i.many for i in spec.inputs)):
+        problems.append(f"partition must name one of the inputs (not a many input), got {sliced!r}")
     return problems
 
 
@@ -162,6 +175,14 @@ class StageContext(Protocol):
         """Apply ``fn`` to every item on the run's executor, results in item order.
 
         ``fn`` must be a module-level function (it may run in another process).
+        """
+        ...
+
+    def map_parts(self, fn: Callable[[T, str], R], items: Sequence[T], desc: str = "") -> Any:
+        """Like ``map``, for items that write rows: ``fn(item, part_path)`` writes one Parquet file
+        at ``part_path`` (or none, for no rows) and returns small metadata. Returns a
+        ``pipeline.parts.Parts``; return ``Table(parts.scan(), meta)`` and the engine streams the
+        parts into the cache, never holding them all in memory.
         """
         ...
 
@@ -190,6 +211,11 @@ class SimpleContext:
 
     def map(self, fn, items, desc: str = ""):
         return [fn(item) for item in items]
+
+    def map_parts(self, fn, items, desc: str = ""):
+        from pipeline.parts import map_parts
+
+        return map_parts(self, fn, items, desc)
 
     def progress(self, items, total=None, desc: str = ""):
         return items

@@ -203,16 +203,19 @@ def run_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
         alias_tol=params.alias_tol,
     )
     noise = params.noise()
+    df = reg.df  # lazy: TSQR reads it chunk by chunk in the workers
+    if isinstance(df, pl.LazyFrame) and (noise is not None or params.selection == "free_run"):
+        df = df.collect()  # the noise model and free-run selection read the whole table
     if noise is None:
-        selections, fits = identify(reg.df, meta["candidates"], outputs, **common), {}
+        selections, fits = identify(df, meta["candidates"], outputs, **common), {}
     else:
         common.pop("map_fn")  # the noise model runs in memory (see identify_with_noise)
-        found = identify_with_noise(reg.df, meta["candidates"], outputs, noise,
+        found = identify_with_noise(df, meta["candidates"], outputs, noise,
                                     episode=meta.get("episode", "episode"), **common)
         selections, fits = [s for s, _ in found], {s.output: f for s, f in found}
     if params.selection == "free_run":
         selections, summary = simulation_selection(
-            reg.df, meta, selections, chunk_rows=params.chunk_rows, refine=params.refine,
+            df, meta, selections, chunk_rows=params.chunk_rows, refine=params.refine,
             episode=meta.get("episode", "episode"), max_terms=params.max_terms, min_improvement=params.min_improvement,
             folds=params.folds, loop=_model_set(inputs["loop"]) if inputs.get("loop") else None,
         )
