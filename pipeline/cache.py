@@ -312,7 +312,7 @@ class Cache:
                 pid = int(parts[-2])
             except (IndexError, ValueError):
                 continue
-            if pid == os.getpid() or _alive(pid):
+            if pid == os.getpid() or pid_alive(pid):
                 continue
             if time.time() - child.stat().st_mtime >= older_than:
                 shutil.rmtree(child, ignore_errors=True)
@@ -343,7 +343,8 @@ def damage_message(description: str, problems: list[tuple[str, str]]) -> str:
     return f"cache {description} is damaged: " + "; ".join(f"file {f} {p}" for f, p in problems)
 
 
-def _alive(pid: int) -> bool:
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` runs on this machine (a pid we may not signal counts as alive)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:

@@ -29,6 +29,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pipeline.cache import pid_alive
+
 HISTORY_FILE = "history.sqlite"
 
 _SCHEMA = """
@@ -226,15 +228,8 @@ class History:
 
 
 def _alive(host: str, pid: int) -> bool:
-    if host != socket.gethostname():
-        return True  # another machine's run: we cannot tell, so it stays "running"
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+    # another machine's run: we cannot tell, so it stays "running"
+    return host != socket.gethostname() or pid_alive(pid)
 
 
 def diff_runs(a: RunRecord, b: RunRecord) -> dict[str, Any]:
