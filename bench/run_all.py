@@ -16,8 +16,10 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-BENCHES = ["bench_simulator", "bench_ingest", "bench_ope", "bench_free_run", "bench_lyapunov", "bench_pipeline"]
-QUICK = {"bench_simulator", "bench_ingest", "bench_ope", "bench_free_run", "bench_lyapunov"}
+BENCHES = ["bench_simulator", "bench_ingest", "bench_ope", "bench_free_run", "bench_lyapunov", "bench_pipeline",
+           "bench_cache", "bench_defaults", "bench_lasers", "bench_scale"]
+QUICK = {"bench_simulator", "bench_ingest", "bench_ope", "bench_free_run", "bench_lyapunov", "bench_lasers",
+         "bench_scale"}
 
 
 def main() -> None:
