@@ -17,9 +17,9 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 BENCHES = ["bench_simulator", "bench_ingest", "bench_ope", "bench_free_run", "bench_lyapunov", "bench_pipeline",
-           "bench_cache", "bench_defaults", "bench_lasers", "bench_scale"]
+           "bench_cache", "bench_defaults", "bench_lasers", "bench_scale", "bench_fused"]
 QUICK = {"bench_simulator", "bench_ingest", "bench_ope", "bench_free_run", "bench_lyapunov", "bench_lasers",
-         "bench_scale"}
+         "bench_scale", "bench_fused"}
 
 
 def main() -> None:

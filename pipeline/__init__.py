@@ -13,7 +13,7 @@ and a notebook needs only ``pipeline.run`` (see ``pipeline.api``)::
 import pluggy
 
 from pipeline.errors import ConfigError, DataError, PipeError, StageError, data_errors
-from pipeline.parts import Partitioned, Parts
+from pipeline.parts import Partitioned, Parts, slice_bounds
 from pipeline.stage import Input, NoParams, Params, SimpleContext, StageContext, StageSpec
 from pipeline.table import Table
 
@@ -50,4 +50,5 @@ __all__ = [
     "hookimpl",
     "load",
     "run",
+    "slice_bounds",
 ]

@@ -443,6 +443,26 @@ def _check_finite(a: np.ndarray, columns: Sequence[str], offset: int, source: st
         )
 
 
+def select_from_r(
+    R: np.ndarray,
+    candidates: Sequence[str],
+    outputs: Sequence[str],
+    n_rows: int,
+    *,
+    only: Sequence[str] | None = None,
+    **rules: Any,
+) -> list[Selection]:
+    """One selection per output from the R factor of ``[X Y]`` (columns: candidates, then outputs).
+
+    ``only`` picks a subset of ``outputs`` (in its order); ``rules`` are :func:`select_model`'s.
+    """
+    m = len(candidates)
+    index = {out: j for j, out in enumerate(outputs)}
+    return [replace(select_model(R[:, :m], R[:, m + index[out]], list(candidates), n_rows, output=out,
+                                 norms2=None, **rules), algorithm="tsqr")
+            for out in (only or outputs)]
+
+
 def identify(
     df: pl.DataFrame,
     candidates: Sequence[str],
@@ -469,9 +489,7 @@ def identify(
     used = choose_algorithm(n_rows, m, len(outputs), algorithm=algorithm, chunk_rows=chunk_rows, **rules)
     if lazy and used == "tsqr":
         R = lazy_r_factor(df, n_rows, [*candidates, *outputs], chunk_rows, _check_finite, map_fn, BATCH_CHUNKS)
-        pairs = [(R[:, :m], R[:, m + j]) for j in range(len(outputs))]
-        return [replace(select_model(A, b, candidates, n_rows, output=out, norms2=None, **rules), algorithm=used)
-                for (A, b), out in zip(pairs, outputs, strict=True)]
+        return select_from_r(R, candidates, outputs, n_rows, **rules)
     df = df.collect() if lazy else df
     if used == "direct":
         (X, norms2), (Y, _) = dense_columns(df, candidates), dense_columns(df, outputs)

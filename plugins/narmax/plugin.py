@@ -4,11 +4,13 @@ from pipeline import Input, Partitioned, StageSpec, Table, hookimpl
 from plugins.narmax.model import MODEL_KIND, format_models
 from plugins.narmax.stages import (
     CompareParams,
+    IdentifyParams,
     OpeParams,
     RegressorsParams,
     ValidateParams,
     export_model_table,
     run_compare,
+    run_identify,
     run_ope,
     run_regressors,
     run_validate,
@@ -45,6 +47,18 @@ def pipe_register_stages(register):
             outputs=("model", "path", "aliases"),
             version="1",
             doc="Orthogonal parameter estimation (FROLS/ERR, on the data or a TSQR R factor): model table, criterion path, aliases.",
+        )
+    )
+    register(
+        StageSpec(
+            name="narmax.identify",
+            func=run_identify,
+            params=IdentifyParams,
+            inputs=(Input("data", lazy=True, doc="the data table (read slice by slice, whole episodes, in the workers)"),),
+            outputs=("model", "path", "aliases"),
+            version="1",
+            doc="narmax.regressors and narmax.ope's TSQR fused: each worker expands a slice of whole episodes into "
+            "candidates and returns only its R factor, so the candidate matrix never exists; the outputs of narmax.ope.",
         )
     )
     register(

@@ -14,16 +14,17 @@ from typing import Any, Literal
 import polars as pl
 from pydantic import Field, field_validator, model_validator
 
-from pipeline import DataError, Params, StageContext, Table, data_errors
+from pipeline import DataError, Params, StageContext, Table, data_errors, slice_bounds
 from plugins.errors import InputError
 from plugins.narmax.compare import Candidate, Scores, compare
 from plugins.narmax.criteria import CRITERIA
 from plugins.narmax.export import FORMATS, export
 from plugins.narmax.frols import ALIAS_TOL
 from plugins.narmax.functions import CandidateFunctions
+from plugins.narmax.fused import fused_r_factor
 from plugins.narmax.model import MODEL_KIND, Model, models_from_table, models_to_frame
 from plugins.narmax.noise import NoiseSettings, identify_with_noise
-from plugins.narmax.ope import ALIAS_SCHEMA, PATH_SCHEMA, identify
+from plugins.narmax.ope import ALIAS_SCHEMA, PATH_SCHEMA, identify, select_from_r
 from plugins.narmax.regressors import MAX_CANDIDATES, CandidateSpec, build_regressors
 from plugins.narmax.simerr import simulation_selection
 from plugins.narmax.validation import MODES, select_validation, validate
@@ -172,6 +173,11 @@ class OpeParams(Params):
                              "to feed the noise terms; choose one (docs/identification.md)")
         return self
 
+    def rules(self) -> dict[str, Any]:
+        """The stopping and pruning rules, as :func:`~plugins.narmax.ope.select_model` takes them."""
+        return dict(criterion=self.criterion, err_tol=self.err_tol, n_terms=self.n_terms, max_terms=self.max_terms,
+                    prune=self.prune, alias_tol=self.alias_tol)
+
     def noise(self) -> NoiseSettings | None:
         """The noise model asked for, or None for a NARX model."""
         if not self.noise_lags:
@@ -195,12 +201,7 @@ def run_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
         chunk_rows=params.chunk_rows,
         algorithm=params.algorithm,
         map_fn=lambda fn, items: ctx.map(fn, items, desc="TSQR chunks"),
-        criterion=params.criterion,
-        err_tol=params.err_tol,
-        n_terms=params.n_terms,
-        max_terms=params.max_terms,
-        prune=params.prune,
-        alias_tol=params.alias_tol,
+        **params.rules(),
     )
     noise = params.noise()
     df = reg.df  # lazy: TSQR reads it chunk by chunk in the workers
@@ -222,6 +223,12 @@ def run_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
         ctx.metric("simulation.one_step_error", summary["one_step_error"])
         ctx.metric("simulation.free_run_error", summary["free_run_error"])
         ctx.metric("simulation.free_runs", summary["free_runs"])
+    return ope_tables(selections, fits, meta, params, noise, ctx)
+
+
+def ope_tables(selections: list, fits: Mapping[str, Any], meta: Mapping[str, Any], params: OpeParams,
+               noise: NoiseSettings | None, ctx) -> dict[str, Table]:
+    """The model, path and alias tables of a set of selections, with their metrics and warnings."""
     models = []
     for s in selections:
         fit = fits.get(s.output)
@@ -256,6 +263,53 @@ def run_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
         "path": Table(path, {"kind": "narmax.path", "criteria": list(CRITERIA)}),
         "aliases": Table(aliases, {"kind": "narmax.aliases"}),
     }
+
+
+class IdentifyParams(Params):
+    """Parameters of ``narmax.identify``: the candidates as in narmax.regressors, the rules as in narmax.ope."""
+
+    regressors: RegressorsParams = Field(description="The candidate set, as narmax.regressors takes it.")
+    ope: OpeParams = Field(default_factory=OpeParams, description="Stopping and pruning rules, as narmax.ope "
+                           "takes them (the tsqr path: no noise model, one-step selection).")
+    slice_rows: int = Field(20_000, ge=1, description="Rows of the data per work item (whole episodes: an "
+                            "episode longer than this is a slice of its own).")
+
+    @model_validator(mode="after")
+    def _check(self) -> IdentifyParams:
+        o = self.ope
+        if o.noise_lags or o.selection != "one_step" or o.algorithm == "direct":
+            raise ValueError("narmax.identify builds a TSQR factor slice by slice: it takes neither noise_lags, "
+                             "selection free_run nor algorithm direct; use narmax.regressors + narmax.ope for those")
+        return self
+
+
+@data_errors(InputError)
+def run_identify(inputs: dict, params: IdentifyParams, ctx) -> dict[str, Table]:
+    """narmax.regressors and narmax.ope's TSQR fused: the candidate matrix never exists beyond one slice."""
+    data: Table = inputs["data"]
+    # a stored table arrives as a Parquet scan; an in-memory one (tests, notebooks) in one chunk, which
+    # polars' streaming run-length encoding needs
+    lf = data.df if isinstance(data.df, pl.LazyFrame) else data.df.rechunk().lazy()
+    reg, source = params.regressors, f"{ctx.stage_id}: input 'data'"
+    spec = reg.spec()
+    bounds = slice_bounds(lf, params.slice_rows, by=reg.episode if reg.episode in lf.collect_schema() else None)
+    fused = fused_r_factor(lf, bounds, spec, episode=reg.episode, chunk_rows=params.ope.chunk_rows, source=source,
+                           map_fn=lambda fn, items: ctx.map(fn, items, desc="fused regressors + TSQR"))
+    if fused.dropped:
+        per = ", ".join(f"{ep}: {n}" for ep, n in list(fused.dropped.items())[:10])
+        ctx.warn(f"dropped {sum(fused.dropped.values())} row(s) whose output or lagged inputs are null, NaN or "
+                 f"infinite (per episode: {per}{', ...' if len(fused.dropped) > 10 else ''})")
+    outputs = list(spec.outputs)
+    unknown = [o for o in params.ope.outputs or [] if o not in outputs]
+    if unknown:
+        raise DataError(f"unknown output(s) {unknown}; the candidate set has {outputs}", source=source)
+    ctx.metric("rows", fused.rows)
+    ctx.metric("candidates", len(fused.candidates))
+    ctx.metric("slices", len(bounds))
+    selections = select_from_r(fused.r, fused.candidates, outputs, fused.rows, only=params.ope.outputs,
+                               **params.ope.rules())
+    meta = {**spec.meta(), "candidates": fused.candidates, "episode": reg.episode}
+    return ope_tables(selections, {}, meta, params.ope, None, ctx)
 
 
 _POSITION = "__narmax_validate_k__"
