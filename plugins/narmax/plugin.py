@@ -68,7 +68,8 @@ def pipe_register_stages(register):
             params=ValidateParams,
             inputs=(
                 Input("models", many=True, doc="model tables (narmax.ope); a table may hold several outputs"),
-                Input("data", doc="the table to validate on: every variable the models use, an episode column"),
+                Input("data", doc="the table to validate on: every variable the models use, an episode column; read "
+                      "whole (rank correlations and MAE are over every prediction; a feature table, not scans)"),
             ),
             outputs=("metrics", "per_episode", "predictions", "residual_tests", "plot"),
             version="1",
