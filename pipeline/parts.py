@@ -27,7 +27,7 @@ from __future__ import annotations
 import functools
 import uuid
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +35,7 @@ import polars as pl
 
 from pipeline.cache import row_group_rows
 from pipeline.errors import PipeError
+from pipeline.stage import SimpleContext
 from pipeline.table import Table, as_table
 
 MAX_WARNINGS = 20  # distinct warnings kept from a partitioned stage's slices (in slice order)
@@ -143,32 +144,6 @@ def run_lengths(lf: pl.LazyFrame, column: str, chunk_rows: int = 1_000_000) -> l
     return lengths
 
 
-@dataclass
-class PartContext:
-    """The serial, in-worker context a stage gets while it runs on one slice."""
-
-    stage_id: str
-    files_dir: Path
-    scratch_dir: Path
-    metrics: dict[str, Any] = field(default_factory=dict)
-    warnings: list[str] = field(default_factory=list)
-
-    def map(self, fn, items, desc: str = ""):
-        return [fn(item) for item in items]
-
-    def map_parts(self, fn, items, desc: str = "") -> Parts:
-        return map_parts(self, fn, items, desc)
-
-    def progress(self, items, total=None, desc: str = ""):
-        return items
-
-    def metric(self, name: str, value: Any) -> None:
-        self.metrics[name] = value
-
-    def warn(self, message: str) -> None:
-        self.warnings.append(str(message))
-
-
 @dataclass(frozen=True)
 class SliceJob:
     """One slice of a partitioned stage: everything a worker needs, all picklable."""
@@ -202,7 +177,7 @@ def run_slice(job: SliceJob) -> SliceResult:
     df = job.scan.slice(job.offset, job.length).collect()
     inputs = {**job.others, job.name: Table(df, job.table_meta, job.table_files, job.source)}
     part_dir = Path(job.part_dir)
-    ctx = PartContext(job.stage_id, Path(job.files_dir), part_dir / "scratch")
+    ctx = SimpleContext(job.stage_id, Path(job.files_dir), part_dir / "scratch")  # serial, in the worker
     ctx.scratch_dir.mkdir(parents=True, exist_ok=True)
     returned = job.func(inputs, job.params, ctx)
     if not isinstance(returned, dict):

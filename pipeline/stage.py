@@ -224,4 +224,4 @@ class SimpleContext:
         self.metrics[name] = value
 
     def warn(self, message: str) -> None:
-        self.warnings.append(message)
+        self.warnings.append(str(message))
