@@ -384,20 +384,24 @@ def _decoders(
     roles: tuple[str, ...], schema_obj, channel, opt: McapOptions
 ) -> tuple[tuple[str, object], ...]:
     """(role, decode function) pairs for one MCAP channel; raises _Problem on a mismatch."""
-    out = []
     enc = _ENCODINGS.get(channel.message_encoding, channel.message_encoding)
     name = canonical_type(schema_obj.name) if schema_obj is not None else ""
+    return role_decoders(roles, name, enc, channel.topic, lambda: schema_deserializer(schema_obj), opt,
+                         f"channel {channel.id}")
+
+
+def role_decoders(roles: tuple[str, ...], name: str, encoding: str, topic: str, deserializer,
+                  opt: McapOptions, where: str) -> tuple[tuple[str, object], ...]:
+    """(role, decode function) pairs for one channel or bag connection; raises _Problem at ``where``."""
+    out = []
     for role in roles:
         if role == MARKER:
             out.append((role, None))
             continue
         try:
-            fn = decoders.pick(
-                role, name, enc, channel.topic, lambda: schema_deserializer(schema_obj),
-                opt.pose_frame, opt.pose_parent,
-            )
+            fn = decoders.pick(role, name, encoding, topic, deserializer, opt.pose_frame, opt.pose_parent)
         except DecodeProblem as exc:
-            raise _Problem(str(exc), where=f"channel {channel.id}") from None
+            raise _Problem(str(exc), where=where) from None
         out.append((role, fn))
     return tuple(out)
 

@@ -31,11 +31,10 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.msg import normalize_msgtype
 
 from plugins.errors import InputError
-from plugins.ingest import decoders, ros1_stream
+from plugins.ingest import ros1_stream
 from plugins.ingest.cdr import canonical_type
 from plugins.ingest.decoders import DecodeProblem
 from plugins.ingest.mcap_reader import (
-    MARKER,
     FileReport,
     McapJob,
     _check_topics,
@@ -47,6 +46,7 @@ from plugins.ingest.mcap_reader import (
     check_one_type,
     finish,
     read_mcap_file,
+    role_decoders,
 )
 
 ROS1_STORE, ROS2_STORE = "ros1_noetic", "ros2_humble"
@@ -106,22 +106,9 @@ def _handlers(reader: AnyReader, fallback, opt):
     """The collector's ``decoders`` callback for bag connections."""
 
     def make(roles, schema_obj, channel):
-        name = canonical_type(schema_obj.name)
-        out = []
-        for role in roles:
-            if role == MARKER:
-                out.append((role, None))
-                continue
-            try:
-                fn = decoders.pick(
-                    role, name, channel.message_encoding, channel.topic,
-                    lambda: _deserializer(reader, fallback, schema_obj.name, channel.topic),
-                    opt.pose_frame, opt.pose_parent,
-                )
-            except DecodeProblem as exc:
-                raise _Problem(str(exc), where=f"connection {channel.id}") from None
-            out.append((role, fn))
-        return tuple(out)
+        return role_decoders(roles, canonical_type(schema_obj.name), channel.message_encoding, channel.topic,
+                             lambda: _deserializer(reader, fallback, schema_obj.name, channel.topic), opt,
+                             f"connection {channel.id}")
 
     return make
 
