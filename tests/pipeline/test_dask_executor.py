@@ -21,18 +21,9 @@ from pipeline.runner import Runner
 pytest.importorskip("distributed")
 
 from pipeline.dask_executor import DaskExecutor, ExecutorError  # noqa: E402
+from tests.robustness.helpers import REAL_PIPELINE  # noqa: E402
 
-# simulate -> ingest -> door features -> regressors -> ope, small sizes
-REAL = """name: dask
-plugins: [plugins.scitos.plugin, plugins.ingest.plugin, plugins.laser.plugin, plugins.narmax.plugin]
-stages:
-  - {id: runs, uses: scitos.simulate, with: {episodes: 6, seed: 2, max_time: 12, plot: false}}
-  - {id: scans, uses: ingest.mcap, inputs: {files: runs.logs}}
-  - {id: feats, uses: door.features, inputs: [scans], with: {drop_ranges: true}}
-  - {id: reg, uses: narmax.regressors, inputs: [feats],
-     with: {inputs: [d, alpha, beta], output: [v, omega], degree: 2, input_lags: 1}}
-  - {id: ope, uses: narmax.ope, inputs: [reg], with: {criterion: n_terms, n_terms: 4}}
-"""
+REAL = REAL_PIPELINE.replace("name: robust", "name: dask")  # the robustness suite's real chain
 
 
 @pytest.fixture(scope="module")

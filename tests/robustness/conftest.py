@@ -9,20 +9,14 @@ from pathlib import Path
 
 import pytest
 
-from tests.robustness.helpers import make_project, output_digests, pipe_run, snapshot_code
+from tests.robustness.helpers import (
+    REAL_PIPELINE,
+    make_project,
+    output_digests,
+    pipe_run,
+    snapshot_code,
+)
 
-# simulate -> ingest -> door features -> regressors -> ope, small sizes. Only the plugins it uses are
-# named (with PIPE_NO_BUILTINS), so that each `pipe` process starts in seconds.
-REAL_PIPELINE = """name: robust
-plugins: [plugins.scitos.plugin, plugins.ingest.plugin, plugins.laser.plugin, plugins.narmax.plugin]
-stages:
-  - {id: runs, uses: scitos.simulate, with: {episodes: 6, seed: 2, max_time: 12, plot: false}}
-  - {id: scans, uses: ingest.mcap, inputs: {files: runs.logs}}
-  - {id: feats, uses: door.features, inputs: [scans], with: {drop_ranges: true}}
-  - {id: reg, uses: narmax.regressors, inputs: [feats],
-     with: {inputs: [d, alpha, beta], output: [v, omega], degree: 2, input_lags: 1}}
-  - {id: ope, uses: narmax.ope, inputs: [reg], with: {criterion: n_terms, n_terms: 4}}
-"""
 STAGES = ("runs", "scans", "feats", "reg", "ope")
 RUN_TIMEOUT_S = 120
 

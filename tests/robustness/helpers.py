@@ -22,6 +22,19 @@ from hypothesis import HealthCheck, settings
 
 from pipeline.plugins import DEFAULT_PLUGINS, PluginLoadError, PluginManager
 
+# simulate -> ingest -> door features -> regressors -> ope, small sizes. Only the plugins it uses are
+# named (with PIPE_NO_BUILTINS), so that each `pipe` process starts in seconds.
+REAL_PIPELINE = """name: robust
+plugins: [plugins.scitos.plugin, plugins.ingest.plugin, plugins.laser.plugin, plugins.narmax.plugin]
+stages:
+  - {id: runs, uses: scitos.simulate, with: {episodes: 6, seed: 2, max_time: 12, plot: false}}
+  - {id: scans, uses: ingest.mcap, inputs: {files: runs.logs}}
+  - {id: feats, uses: door.features, inputs: [scans], with: {drop_ranges: true}}
+  - {id: reg, uses: narmax.regressors, inputs: [feats],
+     with: {inputs: [d, alpha, beta], output: [v, omega], degree: 2, input_lags: 1}}
+  - {id: ope, uses: narmax.ope, inputs: [reg], with: {criterion: n_terms, n_terms: 4}}
+"""
+
 ROOT = Path(__file__).resolve().parents[2]
 SCALE = max(1, int(os.environ.get("PIPE_SOAK", "1") or 1))
 
