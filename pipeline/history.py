@@ -131,9 +131,7 @@ class History:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         con = sqlite3.connect(self.path, timeout=30.0, isolation_level=None)
         try:
-            con.execute("PRAGMA journal_mode=WAL")
-            con.execute("PRAGMA busy_timeout=30000")
-            con.executescript(_SCHEMA)
+            _prepare(con)
             yield con
         finally:
             con.close()
@@ -225,6 +223,29 @@ class History:
             for r in dead:
                 r.status = "interrupted"
         return records
+
+
+def _prepare(con: sqlite3.Connection, wait: float = 30.0) -> None:
+    """WAL mode and the schema, set up once per file and retried while another process does it.
+
+    Switching the journal mode takes an exclusive lock that SQLite does not wait for (the busy
+    timeout does not apply), so two processes creating the file at once can get "database is
+    locked" straight away: retry for up to ``wait`` seconds, and skip the switch once it is done.
+    """
+    deadline = time.monotonic() + wait
+    delay = 0.01
+    while True:
+        try:
+            if con.execute("PRAGMA journal_mode").fetchone()[0].lower() != "wal":
+                con.execute("PRAGMA journal_mode=WAL")
+            if con.execute("SELECT count(*) FROM sqlite_master WHERE name = 'stages'").fetchone()[0] == 0:
+                con.executescript(_SCHEMA)
+            return
+        except sqlite3.OperationalError as exc:
+            if ("locked" not in str(exc) and "busy" not in str(exc)) or time.monotonic() > deadline:
+                raise
+            time.sleep(delay)
+            delay = min(delay * 2, 0.5)
 
 
 def _alive(host: str, pid: int) -> bool:

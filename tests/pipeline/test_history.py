@@ -81,11 +81,14 @@ def _append(args: tuple[str, int]) -> None:
 
 
 def test_concurrent_runs_append_safely(tmp_path):
-    with mp.get_context("fork").Pool(4) as pool:
-        pool.map(_append, [(str(tmp_path), 6)] * 4)
-    runs = History(tmp_path).runs("many")
-    assert len(runs) == 24 and len({r.id for r in runs}) == 24
-    assert all(r.status == "ok" for r in runs)
+    # 8 processes creating the same new file at once: the journal-mode switch is the race
+    for trial in range(3):
+        root = tmp_path / f"t{trial}"
+        with mp.get_context("fork").Pool(8) as pool:
+            pool.map(_append, [(str(root), 3)] * 8)
+        runs = History(root).runs("many")
+        assert len(runs) == 24 and len({r.id for r in runs}) == 24
+        assert all(r.status == "ok" for r in runs)
 
 
 def test_diff_names_what_changed(pm, write_config, tmp_path):
