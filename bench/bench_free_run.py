@@ -1,4 +1,4 @@
-"""Free-run simulation: ours (plugins.narmax.simulation.free_run) against SysIdentPy 0.9's, same model, same run.
+"""Free-run simulation: ours (plugins.narmax.simulation.prediction) against SysIdentPy 0.9's, same model, same run.
 
 Cases
 -----
@@ -35,7 +35,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from plugins.narmax.model import Model  # noqa: E402
-from plugins.narmax.simulation.free_run import Segments, free_run, one_step  # noqa: E402
+from plugins.narmax.simulation.prediction import Segments, free_run, one_step  # noqa: E402
 from plugins.narmax.terms import parse_term  # noqa: E402
 
 

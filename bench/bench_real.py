@@ -51,7 +51,7 @@ from bench_defaults import closed_loop  # noqa: E402  (y = 0.7 y1 - 0.2 y2 + 0.5
 
 from pipeline import SimpleContext, Table  # noqa: E402
 from plugins.narmax.model import Model  # noqa: E402
-from plugins.narmax.simulation.free_run import Segments, free_run  # noqa: E402
+from plugins.narmax.simulation.prediction import Segments, free_run  # noqa: E402
 from plugins.narmax.stages import OpeParams, RegressorsParams, narmax_ope, narmax_regressors  # noqa: E402
 from plugins.narmax.terms import canonical, format_term, is_noise, parse_term  # noqa: E402
 

@@ -35,8 +35,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from pipeline import SimpleContext, Table  # noqa: E402
 from plugins.narmax.estimation.r_factor import r_factor  # noqa: E402
 from plugins.narmax.model import Model, models_from_table  # noqa: E402
-from plugins.narmax.selection.simulation_error import (  # noqa: E402
-    SimulationSearch,
+from plugins.narmax.selection.free_run_scorer import (  # noqa: E402
+    FreeRunScorer,
     functions_meta,
     training_segments,
 )
@@ -92,7 +92,7 @@ def main(path: str) -> None:
         if ope_id == "perception_plus":
             plus_reg = reg
     c, o = plus_reg.meta["candidates"], ["d", "alpha", "beta"]
-    search = SimulationSearch(r_factor(plus_reg.df, [*c, *o], 50_000), c, o, plus_reg.df.height,
+    search = FreeRunScorer(r_factor(plus_reg.df, [*c, *o], 50_000), c, o, plus_reg.df.height,
                               training_segments(plus_reg.df, c, o, plus_reg.meta["functions"]),
                               functions_meta(plus_reg.meta))  # fmt: skip
     sets["true structure, LS"] = search.fit(TRUE)

@@ -18,7 +18,7 @@ import sys
 import numpy as np
 import polars as pl
 
-from plugins.narmax.simulation.free_run import segments_from_frame
+from plugins.narmax.simulation.prediction import segments_from_frame
 from plugins.narmax.validation.metrics import regression_metrics
 
 

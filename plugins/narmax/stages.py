@@ -9,7 +9,6 @@ lives in the library modules (``basis/``, ``selection/``, ``estimation/``,
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping, Sequence
 from typing import Any, Literal
 
@@ -20,11 +19,11 @@ from pipeline import DataError, Params, StageContext, Table, data_errors, slice_
 from plugins.errors import InputError
 from plugins.narmax.basis.functions import CandidateFunctions
 from plugins.narmax.basis.regressors import MAX_CANDIDATES, CandidateSpec, build_regressors
-from plugins.narmax.estimation.extended_least_squares import NoiseSettings, identify_with_noise
 from plugins.narmax.estimation.fused import fused_r_factor
-from plugins.narmax.estimation.instrumental import instrument_columns, refit_with_instruments
-from plugins.narmax.estimation.noise_guard import guard_noise_models
+from plugins.narmax.estimation.instrumental import instrument_columns
 from plugins.narmax.export import FORMATS, export
+from plugins.narmax.identification import identify
+from plugins.narmax.identification.results import Results, results
 from plugins.narmax.model import (
     MODEL_KIND,
     Model,
@@ -32,23 +31,31 @@ from plugins.narmax.model import (
     models_from_table,
     models_to_frame,
 )
-from plugins.narmax.selection.bootstrap import confidence
-from plugins.narmax.selection.choice import GENERATORS, held_out_selection
 from plugins.narmax.selection.criteria import CRITERIA
-from plugins.narmax.selection.frols import ALIAS_TOL
-from plugins.narmax.selection.ope import ALIAS_SCHEMA, PATH_SCHEMA, select_from_r, select_from_table
-from plugins.narmax.selection.simulation_error import simulation_selection
-from plugins.narmax.terms import is_noise, parse_term
-from plugins.narmax.validation.closed_loop import closed_loop_message
+from plugins.narmax.selection.outputs import select_from_r
+from plugins.narmax.types import (
+    ALIAS_TOL,
+    GENERATORS,
+    CandidateTable,
+    Chosen,
+    FreeRunSearch,
+    HeldOut,
+    Identified,
+    IdentSpec,
+    InstrumentalFit,
+    LeastSquaresFit,
+    NoiseModel,
+    NoiseSettings,
+    OneStep,
+    Rules,
+    Strategy,
+)
 from plugins.narmax.validation.compare import Candidate, Scores, compare
-from plugins.narmax.validation.meaning import output_ranges, with_meaning
-from plugins.narmax.validation.overlap import overlap_note, trained_ranges
+from plugins.narmax.validation.meaning import with_meaning
+from plugins.narmax.validation.overlap import overlap_note
 from plugins.narmax.validation.plot import plot_validation
 from plugins.narmax.validation.training_record import (
-    DOMAIN_KEY,
     domain_warnings,
-    feedback_check,
-    model_domains,
     outside_by_episode,
 )
 from plugins.narmax.validation.validate import MODES, select_validation, validate
@@ -275,16 +282,31 @@ class OpeParams(Params):
                              "to feed the noise terms; choose one (docs/identification.md)")
         return self
 
-    def rules(self) -> dict[str, Any]:
-        """The stopping and pruning rules, as :func:`~plugins.narmax.selection.ope.select_model` takes them."""
-        return dict(criterion=self.criterion, err_tol=self.err_tol, n_terms=self.n_terms, max_terms=self.max_terms,
-                    prune=self.prune, alias_tol=self.alias_tol)
+    def rules(self) -> Rules:
+        """The stopping and pruning rules."""
+        return Rules(self.criterion, self.err_tol, self.n_terms, self.max_terms, self.prune, self.alias_tol)
 
     def noise(self) -> NoiseSettings | None:
         """The noise model asked for, or None for a NARX model."""
         if not self.noise_lags:
             return None
         return NoiseSettings(self.noise_lags, self.noise_degree, self.noise_tol, self.noise_max_iter)
+
+    def strategy(self) -> Strategy:
+        """The strategy value these parameters name."""
+        noise = self.noise()
+        if self.selection == "held_out":
+            return HeldOut(self.holdout_folds, self.holdout, tuple(self.generators), self.refine_structures,
+                           self.min_improvement, noise, NoiseSettings(2, 1, self.noise_tol, self.noise_max_iter))
+        if self.selection == "free_run":
+            return FreeRunSearch(self.min_improvement, self.folds, self.refine, self.search_start)
+        return NoiseModel(noise) if noise else OneStep()
+
+    def spec(self, outputs: Sequence[str] | None = None) -> IdentSpec:
+        """The identification spec: rules, strategy, estimator and the run's settings."""
+        return IdentSpec(self.rules(), self.strategy(), InstrumentalFit() if self.estimator == "iv" else LeastSquaresFit(),
+                         tuple(outputs) if outputs is not None else None, self.algorithm, self.chunk_rows,
+                         self.bootstrap, self.domain_points if self.domain else None, self.closed_loop_threshold)
 
 
 @data_errors(InputError)
@@ -299,165 +321,23 @@ def narmax_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
     unknown = [o for o in outputs if o not in meta["outputs"]]
     if unknown:
         raise DataError(f"unknown output(s) {unknown}; the table has {meta['outputs']}", source=source)
-    common = dict(
-        chunk_rows=params.chunk_rows,
-        algorithm=params.algorithm,
-        map_fn=lambda fn, items: ctx.map(fn, items, desc="TSQR chunks"),
-        **params.rules(),
-    )
-    noise = params.noise()
-    df = reg.df  # lazy: TSQR reads it chunk by chunk in the workers
-    trained = {"trained_on": trained_ranges(df, meta.get("episode", "episode"))}
-    if isinstance(df, pl.LazyFrame) and (noise is not None or params.selection != "one_step"):
-        df = df.collect()  # the noise model and free-run selection read the whole table
-    if noise is None:
-        selections, fits = select_from_table(df, meta["candidates"], outputs, **common), {}
-    else:
-        common.pop("map_fn")  # the noise model runs in memory (see identify_with_noise)
-        found = identify_with_noise(df, meta["candidates"], outputs, noise,
-                                    episode=meta.get("episode", "episode"), **common)
-        selections = guard_noise_models(df, meta, [s for s, _ in found], episode=meta.get("episode", "episode"),
-                                        **common)
-        fits = {s.output: f for s, f in found}  # noise meta only where the noise model was kept
-        fits = {s.output: fits[s.output] for s in selections if any(is_noise(parse_term(t)) for t in s.terms)}
-    extra: dict[str, Any] = {}
-    if params.selection == "held_out":
-        selections, extra = _held_out(df, meta, selections, noise, common, params, ctx)
-        fits, noise = {}, None
-    if params.selection == "free_run":
-        selections, summary = simulation_selection(
-            df, meta, selections, chunk_rows=params.chunk_rows, refine=params.refine,
-            episode=meta.get("episode", "episode"), max_terms=params.max_terms, min_improvement=params.min_improvement,
-            folds=params.folds, loop=_model_set(inputs["loop"]) if inputs.get("loop") else None,
-            start=params.search_start,
-        )
-        ctx.metric("simulation.one_step_error", summary["one_step_error"])
-        ctx.metric("simulation.free_run_error", summary["free_run_error"])
-        ctx.metric("simulation.free_runs", summary["free_runs"])
-    conf = None
-    if params.bootstrap:
-        frame = df.collect() if isinstance(df, pl.LazyFrame) else df
-        conf = confidence(frame, meta["candidates"], {s.output: list(s.terms) for s in selections}, params.rules(),
-                          params.bootstrap, episode=meta.get("episode", "episode"), chunk_rows=params.chunk_rows)
-    if params.estimator == "iv":
-        selections = _instrumental(df, meta, selections, ctx)
-    _check_feedback(df, meta, params, ctx)
-    return ope_tables(selections, fits, meta, params, noise, ctx, {**extra, **trained}, conf,
-                      ranges=output_ranges(df, outputs), domain_frame=df if params.domain else None)
+    loop = _model_set(inputs["loop"]) if inputs.get("loop") else None
+    data = CandidateTable(reg.df, meta, tuple(outputs), loop)  # lazy: TSQR reads it chunk by chunk in the workers
+    spec = params.spec(outputs)
+    found = identify(data, spec, map_fn=lambda fn, items: ctx.map(fn, items, desc="TSQR chunks"))
+    return _tables(results(found, meta, spec), ctx)
 
 
-def _held_out(df, meta, selections, noise, common, params: OpeParams, ctx) -> tuple[list, dict]:
-    """selection held_out: the held-out choice among the generators' candidates (with a noise generator's selections)."""
-    episode = meta.get("episode", "episode")
-    rules = {k: v for k, v in common.items() if k != "map_fn"}
-    outputs = [s.output for s in selections]
-    noise_sel = None
-    if "noise" in params.generators:  # noise_lags given: that noise model; else a linear moving average of 2 lags
-        noise_sel = selections if noise is not None else [
-            s for s, _ in identify_with_noise(df, meta["candidates"], outputs,
-                                              NoiseSettings(2, 1, params.noise_tol, params.noise_max_iter),
-                                              episode=episode, **rules)]
-    if noise is not None:  # the candidates are NARX models: the one-step path without noise terms
-        selections = select_from_table(df, meta["candidates"], outputs, **rules)
-    chosen, summary = held_out_selection(
-        df, meta, selections, folds=params.holdout_folds, holdout=params.holdout, generators=params.generators,
-        noise_selections=noise_sel, episode=episode, chunk_rows=params.chunk_rows,
-        min_improvement=params.min_improvement, max_terms=params.max_terms, refine_count=params.refine_structures)
-    ctx.metric("held_out.generator", summary["generator"])
-    ctx.metric("held_out.n_terms", summary["n_terms"])
-    ctx.metric("held_out.error", summary["held_out_error"])
-    ctx.metric("held_out.free_runs", summary["free_runs"])
-    for s in chosen:
-        s.path.extend({"output": s.output, "pass": f"held_out:{c['generator']}", "step": i + 1,
-                       "n_terms": c["n_terms"], "term": c["terms"], "err": None, "cumulative_err": None,
-                       "rss": None, "selected": c["selected"], "held_out_error": c["held_out_error"]}
-                      for i, c in enumerate(summary["candidates"]))
-    meta_keys = ("generator", "n_terms", "held_out_error", "holdout", "folds", "fold_ranges")
-    return chosen, {"selection": "held_out", **{f"held_out_{k}": summary[k] for k in meta_keys}}
-
-
-def _instrumental(df, meta: Mapping[str, Any], selections: list, ctx) -> list:
-    """Each selection's coefficients re-estimated with the carried instruments."""
-    instruments = meta.get("instruments") or []
-    if not instruments:
-        raise DataError("estimator 'iv' needs instrument columns: add `instruments: [...]` (e.g. the excitation "
-                        "column) to the narmax.regressors stage that feeds this one", source="regressors")
-    out = []
-    for s in selections:
-        fit, n = refit_with_instruments(df, s.terms, s.output, instruments, degree=int(meta.get("degree", 1)))
-        ctx.metric(f"{s.output}.iv_strength", fit.strength)
-        if fit.strength < 0.1:
-            ctx.warn(f"output {s.output!r}: weak instruments (smallest canonical correlation {fit.strength:.3f}): "
-                     "the IV coefficients have a large variance; use a stronger excitation or more instrument lags")
-        rss = float(fit.residuals @ fit.residuals)
-        out.append(dataclasses.replace(s, coefficients=fit.coefficients, std_errors=fit.std_errors, rss=rss,
-                                       sigma2=rss / max(n - len(s.terms), 1), n_samples=n))
-    return out
-
-
-def _check_feedback(df, meta: Mapping[str, Any], params: OpeParams, ctx) -> None:
-    """Warn, per input, when the data look closed-loop (docs/identification.md, "Closed-loop data")."""
-    if params.closed_loop_threshold >= 1:
-        return
-    for share in feedback_check(df, meta, params.closed_loop_threshold):
-        ctx.metric(f"closed_loop.{share.regressor}", share.explained)
-        ctx.warn(closed_loop_message(share, params.closed_loop_threshold))
-
-
-def ope_tables(selections: list, fits: Mapping[str, Any], meta: Mapping[str, Any], params: OpeParams,
-               noise: NoiseSettings | None, ctx, extra: Mapping[str, Any] | None = None,
-               conf: Mapping[str, Mapping[str, Any]] | None = None, *,
-               ranges: Mapping[str, Any] | None = None, domain_frame=None) -> dict[str, Table]:
-    """The model, path and alias tables of a set of selections, with their metrics and warnings.
-
-    ``extra`` goes into the shared metadata, ``conf`` holds per-term bootstrap confidence, ``ranges``
-    each output's training range; with ``domain_frame`` (the candidate table the models were
-    fitted on) each model records its training domain under ``meta["domain"]``.
-    """
-    models = []
-    for s in selections:
-        fit = fits.get(s.output)
-        if fit is not None:
-            for name, value in fit.meta().items():
-                ctx.metric(f"{s.output}.{name}", value)
-        for w in s.warnings:
-            ctx.warn(w)
-        for a in s.aliases:
-            what = "is a zero column" if a["alias_of"] is None else f"= {a['combination']}"
-            ctx.warn(f"output {s.output!r}: candidate {a['term']} skipped, numerically dependent: {what}")
-        ctx.metric(f"{s.output}.n_terms", len(s.terms))
-        ctx.metric(f"{s.output}.unexplained", s.unexplained)
-        c = (conf or {}).get(s.output, {})
-        models.append(
-            Model(s.output, tuple(s.terms), s.coefficients, s.std_errors, s.err,
-                  meta={**s.meta(), **(fit.meta() if fit else {}), **(ranges or {}).get(s.output, {})},
-                  inclusion=c.get("inclusion"), ci_low=c.get("ci_low"), ci_high=c.get("ci_high"))
-        )
-    if domain_frame is not None:
-        domains = model_domains(domain_frame, models, max_points=params.domain_points,
-                                episode=meta.get("episode", "episode"))
-        models = [m.replace(meta={**m.meta, DOMAIN_KEY: domains[m.output].to_meta()}) if m.output in domains else m
-                  for m in models]
-    shared = {k: meta[k] for k in ("inputs", "input_lags", "output_lags", "degree", "constant", "functions",
-                                   "function_lags") if k in meta}
-    shared.update(criterion=params.criterion, prune=params.prune,
-                  **({"selection": "free_run", "refine": params.refine} if params.selection == "free_run" else {}),
-                  **(extra or {}),
-                  **({"err_tol": params.err_tol} if params.criterion == "err_tol" else {}),
-                  **({"n_terms_param": params.n_terms} if params.criterion == "n_terms" else {}),
-                  max_terms=params.max_terms, n_candidates=len(meta["candidates"]),
-                  **({"noise_lags": noise.lags, "noise_degree": noise.degree, "noise_tol": noise.tol,
-                      "noise_max_iter": noise.max_iter} if noise else {}))
-    model = models_to_table(models, shared)
-    scored = bool(extra and "held_out_generator" in extra)  # held_out: the candidates' scores
-    schema = {**PATH_SCHEMA, "held_out_error": pl.Float64} if scored else PATH_SCHEMA
-    path = pl.DataFrame([{"held_out_error": None, **r} if scored else r for s in selections for r in s.path],
-                        schema=schema)
-    aliases = pl.DataFrame([a for s in selections for a in s.aliases], schema=ALIAS_SCHEMA)
+def _tables(res: Results, ctx) -> dict[str, Table]:
+    """The stage's tables of an identification's results; its metrics and warnings reported."""
+    for name, value in res.metrics.items():
+        ctx.metric(name, value)
+    for note in res.notes:
+        ctx.warn(note)
     return {
-        "model": model,
-        "path": Table(path, {"kind": "narmax.path", "criteria": list(CRITERIA)}),
-        "aliases": Table(aliases, {"kind": "narmax.aliases"}),
+        "model": models_to_table(res.models, res.shared),
+        "path": Table(res.path, {"kind": "narmax.path", "criteria": list(CRITERIA)}),
+        "aliases": Table(res.aliases, {"kind": "narmax.aliases"}),
     }
 
 
@@ -502,10 +382,11 @@ def narmax_identify(inputs: dict, params: IdentifyParams, ctx) -> dict[str, Tabl
     ctx.metric("rows", fused.rows)
     ctx.metric("candidates", len(fused.candidates))
     ctx.metric("slices", len(bounds))
-    selections = select_from_r(fused.r, fused.candidates, outputs, fused.rows, only=params.ope.outputs,
-                               **params.ope.rules())
+    selections = select_from_r(fused.r, fused.candidates, outputs, fused.rows, params.ope.rules(),
+                               only=params.ope.outputs)
     meta = {**spec.meta(), "candidates": fused.candidates, "episode": reg.episode}
-    return ope_tables(selections, {}, meta, params.ope, None, ctx)
+    found = Identified(Chosen(selections), {})
+    return _tables(results(found, meta, params.ope.spec()), ctx)
 
 
 _POSITION = "__narmax_validate_k__"

@@ -14,7 +14,7 @@ the function columns from the simulated variables at each step through this modu
 - :meth:`CandidateFunctions.columns` - whole columns (regressor matrices, one-step
   prediction, the warm-up of a free run);
 - :meth:`CandidateFunctions.source` - Python source of one formula for the compiled
-  free run of :mod:`plugins.narmax.simulation.free_run` (built from the parsed tree);
+  free run of :mod:`plugins.narmax.simulation.prediction` (built from the parsed tree);
 - :meth:`CandidateFunctions.fill` - the ``(name, lag)`` values a model reads, from
   the lagged values of the arguments (a closed-loop controller stepping scan by scan).
 

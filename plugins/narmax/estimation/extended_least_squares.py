@@ -39,62 +39,27 @@ What this module decides (and docs/identification.md states):
   ``e = y - X theta_p - Z(e) theta_n`` (:func:`solve_residuals`: exactly for
   the linear moving average, by converging sweeps for the rest), for
   identification and for validation (:func:`one_step_noise`) alike.
+
+The alternation of selection and estimation is
+``identification/noise_model.py``'s (it owns the selections); this module gives it the noise
+columns, the residual recursion, the factor update (:func:`extend_r`) and the loop of one output
+(:func:`els_iterations`), which receives the selection as a function, so estimation never
+imports selection.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from itertools import combinations_with_replacement
-from typing import Any
 
 import numpy as np
 import polars as pl
 
 from plugins.errors import InputError
-from plugins.narmax.estimation.columns import dense_columns
 from plugins.narmax.model import Model
-from plugins.narmax.selection.ope import Selection, choose_algorithm, select_model
 from plugins.narmax.terms import NOISE, Term, format_term, parse_term
-
-
-@dataclass(frozen=True)
-class NoiseSettings:
-    """The noise model asked for: residual lags ``1..lags``, monomials up to ``degree``."""
-
-    lags: int
-    degree: int = 1
-    tol: float = 1e-4
-    max_iter: int = 20
-
-    def __post_init__(self) -> None:
-        if self.lags < 1:
-            raise ValueError(f"noise lags must be >= 1. Got {self.lags}")
-        if self.degree < 1:
-            raise ValueError(f"noise degree must be >= 1. Got {self.degree}")
-        if not self.tol > 0:
-            raise ValueError(f"noise tolerance must be > 0. Got {self.tol}")
-        if self.max_iter < 1:
-            raise ValueError(f"noise iteration cap must be >= 1. Got {self.max_iter}")
-
-
-@dataclass(frozen=True)
-class NoiseFit:
-    """How the ELS iteration of one output went (reported in the model meta and as metrics)."""
-
-    iterations: int
-    selections: int
-    change: float
-    converged: bool
-    n_candidates: int
-
-    def meta(self) -> dict[str, Any]:
-        return {
-            "noise_iterations": self.iterations,
-            "noise_selections": self.selections,
-            "noise_change": self.change,
-            "noise_converged": self.converged,
-        }
+from plugins.narmax.types import NoiseFit, NoiseSettings, Selection
 
 
 def base_factors(candidates: Sequence[str]) -> list[tuple[str, int]]:
@@ -257,7 +222,7 @@ def one_step_noise(noise: Model, y: np.ndarray, process: np.ndarray, data: Mappi
     """One-step predictions of a NARMAX model on segments: ``y - e`` with ``e`` its recursive residual.
 
     Arrays are ``(T, n)``: time along axis 0, one gap-free segment per column
-    (NaN beyond a segment's end), as :class:`plugins.narmax.simulation.free_run.Segments`
+    (NaN beyond a segment's end), as :class:`plugins.narmax.simulation.prediction.Segments`
     holds them. ``process`` is the process part's one-step prediction; the
     residual is 0 before ``start`` (the warm-up), as in identification, and
     a noise term's process factor that reaches before the segment start
@@ -291,72 +256,11 @@ def one_step_noise(noise: Model, y: np.ndarray, process: np.ndarray, data: Mappi
     return out
 
 
-INNER = 0.1  # re-estimate until the step is this fraction of the last selection's change (see _els)
+INNER = 0.1  # re-estimate until the step is this fraction of the last selection's change (see els_iterations)
 SWEEPS = 500  # cap on the fixed-point sweeps of one residual computation (see NoiseColumns.residuals)
 
 
-def identify_with_noise(
-    df: pl.DataFrame,
-    candidates: Sequence[str],
-    outputs: Sequence[str],
-    noise: NoiseSettings,
-    *,
-    episode: str = "episode",
-    algorithm: str = "auto",
-    chunk_rows: int = 50_000,
-    **rules: Any,
-) -> list[tuple[Selection, NoiseFit]]:
-    """Identify one NARMAX model per output: process and noise terms selected together.
-
-    ``df`` is a ``narmax.regressors`` table (columns ``episode``, ``k``, the
-    outputs, the candidates); ``rules`` are :func:`~plugins.narmax.selection.ope.select_model`'s.
-    Each output starts from its NARX model, selected the same way.
-
-    The candidate matrix is held in memory (the residuals and noise columns
-    are full-length series anyway). ``tsqr`` factors ``[X Y] = Q R`` once;
-    each selection then extends ``R`` by the noise columns (``Q^T Z`` and a QR
-    of the part of ``Z`` outside ``Q``, orthogonalised twice), so an iteration
-    costs ``O(N M n_z)``, not another ``O(N M^2)`` QR. ``direct`` runs on
-    ``[X Z]`` itself. ``auto`` chooses as :func:`~plugins.narmax.selection.ope.choose_algorithm`
-    does for the augmented size.
-    """
-    candidates, outputs = list(candidates), list(outputs)
-    if df.height == 0:
-        raise InputError("the regressor table has no rows", source="regressor table")
-    if "k" not in df.columns:
-        raise InputError(
-            "noise models need the step column 'k' (narmax.regressors writes it) to lag the residuals "
-            "within episodes", source="regressor table",
-        )
-    noise_names = noise_candidates(base_factors(candidates), noise.lags, noise.degree)
-    ep = df[episode].to_numpy() if episode in df.columns else np.zeros(df.height, dtype=np.int64)
-    columns = NoiseColumns(df, noise_names, ep)
-    X, norms2 = dense_columns(df, candidates)
-    Y, _ = dense_columns(df, outputs)
-    n, m = X.shape
-    used = choose_algorithm(n, m + len(noise_names), len(outputs), algorithm=algorithm, chunk_rows=max(chunk_rows, n),
-                            **rules)
-    Q, R = np.linalg.qr(np.hstack([X, Y])) if used == "tsqr" else (None, None)
-
-    def select(j: int, Z: np.ndarray | None) -> Selection:
-        names = candidates if Z is None else [*candidates, *noise_names]
-        if used == "direct":
-            A = X if Z is None else np.hstack([X, Z])
-            n2 = norms2 if Z is None else np.concatenate([norms2, np.einsum("ij,ij->j", Z, Z)])
-            sel = select_model(A, Y[:, j], names, n, output=outputs[j], norms2=n2, **rules)
-        else:
-            F = R if Z is None else _extend_r(Q, R, Z)
-            cols = [*range(m), *range(m + len(outputs), F.shape[1])]
-            sel = select_model(F[:, cols], F[:, m + j], names, n, output=outputs[j], **rules)
-        return replace(sel, algorithm=used)
-
-    results = []
-    for j in range(len(outputs)):
-        results.append(_els(select(j, None), Y[:, j], X, candidates, columns, lambda Z, j=j: select(j, Z), noise))
-    return results
-
-
-def _extend_r(Q: np.ndarray, R: np.ndarray, Z: np.ndarray) -> np.ndarray:
+def extend_r(Q: np.ndarray, R: np.ndarray, Z: np.ndarray) -> np.ndarray:
     """An R factor of ``[W Z]`` from ``W = Q R`` (thin QR): ``[[R, Q^T Z], [0, R_2]]``.
 
     ``R_2`` is the R of ``Z - Q Q^T Z``, projected out twice (classical
@@ -375,7 +279,7 @@ def _extend_r(Q: np.ndarray, R: np.ndarray, Z: np.ndarray) -> np.ndarray:
     return np.vstack([top, bottom])
 
 
-def _els(start: Selection, y: np.ndarray, X: np.ndarray, candidates: Sequence[str], columns: NoiseColumns,
+def els_iterations(start: Selection, y: np.ndarray, X: np.ndarray, candidates: Sequence[str], columns: NoiseColumns,
          select: Callable[[np.ndarray], Selection], noise: NoiseSettings) -> tuple[Selection, NoiseFit]:
     """The ELS loop of one output (see the module docstring), from its NARX selection."""
     index = {c: i for i, c in enumerate(candidates)}

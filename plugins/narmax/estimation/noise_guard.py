@@ -3,7 +3,7 @@
 Extended least squares can return a noise part whose residual recursion is unstable (issue 21:
 ``noise_lags: 2`` on the F-16 data warned that the residuals diverge) and a process part chosen
 jointly with it that diverges in a free run (the noise terms took over what a process term
-did). Two rules, applied by ``narmax.ope`` to every NARMAX model:
+did). Two rules, applied to every NARMAX model:
 
 1. **Invertible moving average.** The linear noise terms ``c_j e(k-j)`` form the polynomial
    ``C(z) = 1 + c_1 z^-1 + ... + c_n z^-n``. Its roots on or outside the unit circle are
@@ -12,20 +12,20 @@ did). Two rules, applied by ``narmax.ope`` to every NARMAX model:
    lags become terms. Nonlinear noise terms are left as they are. The warning names the
    roots' moduli.
 2. **No worse than NARX.** The process part's free run over the training segments is compared
-   with that of the NARX model selected on the same data by the same rules (saturated errors,
-   :func:`~plugins.narmax.selection.held_out.fold_errors`); when it is worse, the NARX model is
-   returned with a warning saying so.
+   with that of the NARX model selected on the same data by the same rules; when it is worse,
+   the NARX model is returned with a warning saying so. That rule compares selections, so it
+   is ``identification/noise_model.py``'s (:func:`~plugins.narmax.identification.noise_model.no_worse_than_narx`);
+   this module holds rule 1.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
 
-from plugins.narmax.selection.ope import Selection
 from plugins.narmax.terms import NOISE, format_term, parse_term
+from plugins.narmax.types import Selection
 
 
 def _linear_noise(sel: Selection) -> dict[int, int]:
@@ -68,54 +68,3 @@ def invertible(sel: Selection) -> tuple[Selection, str | None]:
     warning = (f"output {sel.output!r}: the noise model's moving average was not invertible (root moduli {moduli} "
                ">= 1); its roots were reflected into the unit circle (1/conj(root)), the process terms kept")
     return replace(sel, terms=terms, coefficients=coefs, std_errors=errs, err=err), warning
-
-
-def no_worse_than_narx(search, narx: Sequence[Selection], narmax: Sequence[Selection], lag: int
-                       ) -> tuple[list[Selection], list[str]]:
-    """Rule 2: per output, the NARX selection when the NARMAX process part simulates worse over ``search``'s segments."""
-    from plugins.narmax.selection.held_out import fold_errors
-    from plugins.narmax.terms import is_noise
-
-    out, warnings = [], []
-    for a, b in zip(narx, narmax, strict=True):
-        proc = [i for i, t in enumerate(b.terms) if not is_noise(parse_term(t))]
-        if not proc or not a.terms:
-            out.append(b)
-            continue
-        terms = [{a.output: list(a.terms)}, {b.output: [b.terms[i] for i in proc]}]
-        coefs = [{a.output: np.asarray(a.coefficients)[None, :]}, {b.output: np.asarray(b.coefficients)[proc][None, :]}]
-        one = replace(search, outputs=[a.output])  # the other outputs are read from the data
-        scores = fold_errors(one, terms, lag, coefficients=coefs)
-        if scores.pooled[1] > scores.pooled[0]:
-            warnings.append(f"output {b.output!r}: the NARMAX model's process part simulates worse than the NARX model "
-                            f"of the same data (free-run error {scores.pooled[1]:.4g} against {scores.pooled[0]:.4g}); "
-                            "returning the NARX model")
-            out.append(replace(a, warnings=[*a.warnings, *b.warnings]))
-        else:
-            out.append(b)
-    return out, warnings
-
-
-def guard_noise_models(df, meta, narmax: Sequence[Selection], episode: str = "episode", **rules
-                       ) -> list[Selection]:
-    """Both rules of the module docstring for ``narmax.ope``'s NARMAX selections (warnings go into them)."""
-    from plugins.narmax.selection.held_out import candidate_lag
-    from plugins.narmax.selection.ope import select_from_table as identify
-    from plugins.narmax.selection.simulation_error import (
-        SimulationSearch,
-        functions_meta,
-        training_segments,
-    )
-
-    candidates, outputs = list(meta["candidates"]), [s.output for s in narmax]
-    repaired = []
-    for s in narmax:
-        fixed, warning = invertible(s)
-        repaired.append(replace(fixed, warnings=[*fixed.warnings, warning]) if warning else fixed)
-    narx = identify(df, candidates, outputs, **{k: v for k, v in rules.items() if k != "map_fn"})
-    seg = training_segments(df, candidates, outputs, meta.get("functions"), episode)
-    search = SimulationSearch(np.zeros((0, len(candidates) + len(outputs))), candidates, outputs, df.height, seg,
-                              functions_meta(meta))  # no R factor: every model is scored with its own coefficients
-    chosen, warnings = no_worse_than_narx(search, narx, repaired, candidate_lag(candidates))
-    by_output = {w.split("'")[1]: w for w in warnings}
-    return [replace(s, warnings=[*s.warnings, by_output[s.output]]) if s.output in by_output else s for s in chosen]

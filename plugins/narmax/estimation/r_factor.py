@@ -1,6 +1,6 @@
 """The R factor of ``[X Y]`` from an in-memory candidate table, chunk by chunk on the executor.
 
-Identification works on this factor (see ``selection/ope.py``): it has the inner
+Identification works on this factor (see ``selection/select.py``): it has the inner
 products of every candidate and output column. ``estimation/tsqr_scan.py`` is its
 lazy twin for a stored table; ``estimation/fused.py`` builds the chunks from the data.
 """

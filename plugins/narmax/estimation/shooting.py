@@ -22,7 +22,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from plugins.narmax.model import Model
-from plugins.narmax.simulation.free_run import Segments, compile_free_run, set_max_lag, variables
+from plugins.narmax.simulation.prediction import Segments, compile_free_run, set_max_lag, variables
 
 GROWTH = 8
 #: Residual of a sample whose simulation is not finite (a large, finite penalty keeps the solver going).

@@ -1,13 +1,14 @@
 """Structure selection: which candidate terms enter the model.
 
 ``frols`` is the forward pass (FROLS/ERR) on any factor with the data's inner products;
-``criteria`` holds the stopping rules (information criteria over the forward path);
-``pruning`` the backward elimination; ``simulation_error`` the search on the free-run
-(simulation) error; ``ope`` orchestrates them: ``select_model`` for one output,
-``select_from_r`` (from an R factor) and ``select_from_table``
-(from a candidate table) for every output. ``held_out``
-(folds of episodes or time blocks, saturated held-out free-run scores), ``choice`` (the
-candidate generators and the one-standard-error rule of ``selection: held_out``),
-``simulation_search`` (the add/prune search from a given model, which cannot collapse),
-``bootstrap`` (per-term inclusion frequency and coefficient intervals).
+``select`` one output's selection in named steps (``select_model``); ``outputs`` one selection
+per output from an R factor (``select_from_r``) or a candidate table (``select_from_table``);
+``criteria`` the stopping rules (information criteria over the forward path); ``pruning`` the
+backward elimination; ``scaling`` the exact column scaling. ``free_run_scorer`` scores structures
+by the joint free-run error (``FreeRunScorer``); ``greedy_search`` (from each output's first path
+term) and ``add_prune_search`` (from a given model, which cannot collapse) search on it;
+``held_out`` holds the folds (episodes or time blocks) and the saturated held-out scores;
+``choice`` the candidate generators and the one-standard-error rule of the held-out choice;
+``bootstrap`` per-term inclusion frequency and coefficient intervals. The strategies that run
+them are in ``identification/``.
 """

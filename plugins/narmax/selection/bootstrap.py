@@ -23,7 +23,6 @@ the returned structure's least-squares fit.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
 
 import numpy as np
 import polars as pl
@@ -31,7 +30,8 @@ import polars as pl
 from plugins.narmax.estimation.least_squares import least_squares
 from plugins.narmax.estimation.r_factor import r_factor
 from plugins.narmax.estimation.tsqr import combine_r
-from plugins.narmax.selection.ope import select_model
+from plugins.narmax.selection.select import select_model
+from plugins.narmax.types import Rules
 
 UNITS = 20
 SEED = 0
@@ -54,7 +54,7 @@ def resampling_units(df: pl.DataFrame, episode: str = "episode") -> np.ndarray:
 
 
 def confidence(
-    df: pl.DataFrame, candidates: Sequence[str], final: Mapping[str, Sequence[str]], rules: Mapping[str, Any],
+    df: pl.DataFrame, candidates: Sequence[str], final: Mapping[str, Sequence[str]], rules: Rules,
     resamples: int, episode: str = "episode", chunk_rows: int = 50_000,
 ) -> dict[str, dict[str, np.ndarray]]:
     """Per output of ``final`` (its terms), ``{"inclusion", "ci_low", "ci_high"}`` arrays over those terms."""
@@ -73,8 +73,7 @@ def confidence(
     rng = np.random.default_rng(SEED)
     hits = {o: np.zeros(len(final[o])) for o in outputs}
     coefs: dict[str, list[np.ndarray]] = {o: [] for o in outputs}
-    select_rules = {k: v for k, v in rules.items() if k in ("criterion", "err_tol", "n_terms", "max_terms", "prune",
-                                                               "alias_tol")}
+    select_rules = rules.kwargs()
     known = {o: np.array([t in index for t in final[o]], dtype=bool) for o in outputs}  # noise terms are not
     for _ in range(resamples):
         draw = rng.integers(0, ids.size, ids.size)

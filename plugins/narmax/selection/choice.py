@@ -35,13 +35,11 @@ import numpy as np
 
 from plugins.narmax.estimation.shooting import refine_by_shooting
 from plugins.narmax.model import Model
+from plugins.narmax.selection.add_prune_search import search_from
+from plugins.narmax.selection.free_run_scorer import ERROR_FLOOR, FreeRunScorer
 from plugins.narmax.selection.held_out import Folds, fold_errors
-from plugins.narmax.selection.ope import Selection
 from plugins.narmax.selection.pruning import backward_eliminate
-from plugins.narmax.selection.simulation_error import ERROR_FLOOR, SimulationSearch
-from plugins.narmax.selection.simulation_search import search_from
-
-GENERATORS = ("one_step", "pruned", "noise", "simulation", "refined")
+from plugins.narmax.types import HeldOut, Selection
 
 
 @dataclass
@@ -76,7 +74,7 @@ def forward_paths(selections: Sequence[Selection]) -> dict[str, list[str]]:
     return {s.output: [r["term"] for r in s.path if r["pass"] == "forward"] or list(s.terms) for s in selections}
 
 
-def path_structures(search: SimulationSearch, selections: Sequence[Selection]) -> list[Candidate]:
+def path_structures(search: FreeRunScorer, selections: Sequence[Selection]) -> list[Candidate]:
     """The ``one_step`` and ``pruned`` generators (module docstring)."""
     paths = forward_paths(selections)
     longest = max(len(p) for p in paths.values())
@@ -105,7 +103,7 @@ def _unique(cands: Sequence[Candidate]) -> list[Candidate]:
     return out
 
 
-def score(search: SimulationSearch, cands: list[Candidate], lag: int) -> None:
+def score(search: FreeRunScorer, cands: list[Candidate], lag: int) -> None:
     """Held-out errors of structures (LS per fold), in one batched free run."""
     todo = [c for c in cands if c.folds is None]
     if todo:
@@ -159,7 +157,7 @@ def refine_targets(cands: Sequence[Candidate], chosen: Candidate, count: int = 1
     return targets
 
 
-def refined_candidate(search: SimulationSearch, base: Candidate, folds: Folds, lag: int) -> Candidate:
+def refined_candidate(search: FreeRunScorer, base: Candidate, folds: Folds, lag: int) -> Candidate:
     """The ``refined`` generator: per fold, coefficients refined on the other folds' segments, scored held out."""
     per_fold: dict[str, np.ndarray] = {o: np.zeros((folds.n, len(base.terms[o]))) for o in search.outputs}
     for f in range(folds.n):
@@ -175,11 +173,14 @@ def refined_candidate(search: SimulationSearch, base: Candidate, folds: Folds, l
 
 
 def choose(
-    search: SimulationSearch, folds: Folds, selections: Sequence[Selection], lag: int, *,
-    generators: Sequence[str] = GENERATORS, noise_terms: Mapping[str, Sequence[str]] | None = None,
-    min_improvement: float = 0.01, max_terms: int = 30, full_segments=None, refine_count: int = 1,
+    search: FreeRunScorer, folds: Folds, selections: Sequence[Selection], lag: int, how: HeldOut, *,
+    noise_terms: Mapping[str, Sequence[str]] | None = None, max_terms: int = 30, full_segments=None,
 ) -> Choice:
-    """Generate, score and choose (module docstring); ``full_segments`` are all training segments (for refining)."""
+    """Generate, score and choose (module docstring) with ``how``'s generators, margin and refinement count.
+
+    ``full_segments`` are all training segments (for refining).
+    """
+    generators, min_improvement, refine_count = how.generators, how.min_improvement, how.refine_structures
     warnings: list[str] = []
     cands: list[Candidate] = []
     if "one_step" in generators or "pruned" in generators:
@@ -206,7 +207,7 @@ def choose(
     return Choice(chosen, models, cands, warnings)
 
 
-def final_models(search: SimulationSearch, chosen: Candidate, full_segments) -> dict[str, Model]:
+def final_models(search: FreeRunScorer, chosen: Candidate, full_segments) -> dict[str, Model]:
     """The chosen structure fitted on all training rows (least squares; refined again when ``refined`` won)."""
     fits = search.least_squares(chosen.terms)
     models = {o: Model(o, tuple(chosen.terms[o]), fits[o].theta, fits[o].std_errors, meta=search.meta)
@@ -216,51 +217,3 @@ def final_models(search: SimulationSearch, chosen: Candidate, full_segments) -> 
         start = {o: m.replace(coefficients=chosen.coefficients[0][o].mean(axis=0)) for o, m in models.items()}
         models = refine_by_shooting(start, full_segments, horizon=int(full_segments.lengths.max()))
     return models
-
-
-def held_out_selection(
-    df, meta: Mapping, selections: Sequence[Selection], *, folds: int = 3, holdout: str = "auto",
-    generators: Sequence[str] = GENERATORS, noise_selections: Sequence[Selection] | None = None,
-    episode: str = "episode", chunk_rows: int = 50_000, min_improvement: float = 0.01, max_terms: int = 30,
-    refine_count: int = 1,
-) -> tuple[list[Selection], dict]:
-    """``narmax.ope``'s ``selection: held_out``: the one-step ``selections`` replaced by the held-out choice.
-
-    Returns the new selections (``chosen_from = "held_out:<generator>"``) and a summary: the
-    winning generator, its size and held-out error, the folds, and one row per candidate.
-    """
-    from dataclasses import replace
-
-    from plugins.narmax.selection.held_out import candidate_lag, held_out_search
-    from plugins.narmax.selection.simulation_error import functions_meta, training_segments
-
-    outputs = [s.output for s in selections]
-    search, f = held_out_search(df, meta, outputs, folds, holdout, episode, chunk_rows, functions_meta(meta))
-    lag = candidate_lag(meta["candidates"])
-    noise_terms = None
-    if noise_selections:
-        from plugins.narmax.terms import is_noise, parse_term
-
-        noise_terms = {s.output: [t for t in s.terms if not is_noise(parse_term(t))] for s in noise_selections}
-    full = None
-    if "refined" in generators:
-        full = training_segments(df, list(meta["candidates"]), outputs, meta.get("functions"), episode)
-    choice = choose(search, f, selections, lag, generators=generators, noise_terms=noise_terms,
-                    min_improvement=min_improvement, max_terms=max_terms, full_segments=full, refine_count=refine_count)
-    fits = search.least_squares(choice.chosen.terms)
-    out = []
-    for s in selections:
-        m, ls = choice.models[s.output], fits[s.output]
-        err_of = {r["term"]: r["err"] for r in s.path if r["pass"] == "forward"}
-        refined = choice.chosen.generator == "refined"
-        out.append(replace(
-            s, terms=list(m.terms), coefficients=m.coefficients,
-            std_errors=np.full(len(m.terms), np.nan) if refined else ls.std_errors,
-            rss=ls.rss, sigma2=ls.sigma2, criterion_value=None,
-            err=np.array([err_of.get(t, np.nan) for t in m.terms]), chosen_from=f"held_out:{choice.chosen.generator}",
-            warnings=[*s.warnings, *choice.warnings],
-        ))
-    summary = {"generator": choice.chosen.generator, "n_terms": choice.chosen.size,
-               "held_out_error": float(choice.chosen.error), "holdout": f.mode, "folds": f.n,
-               "fold_ranges": f.ranges, "candidates": choice.rows(), "free_runs": search.evaluations}
-    return out, summary

@@ -48,8 +48,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from plugins.narmax.estimation.least_squares import LeastSquares, triangular_fit
+from plugins.narmax.types import ALIAS_TOL
 
-ALIAS_TOL = 1e-10
 _TIE = 1e-12
 _RECOMPUTE = 1e-6  # downdated squared norms below this fraction of their exact value are recomputed
 

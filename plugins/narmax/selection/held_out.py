@@ -33,7 +33,7 @@ import polars as pl
 
 from plugins.errors import InputError
 from plugins.narmax.estimation.r_factor import r_factor
-from plugins.narmax.selection.simulation_error import SimulationSearch, training_segments
+from plugins.narmax.selection.free_run_scorer import FreeRunScorer, training_segments
 from plugins.narmax.terms import parse_term
 
 #: Simulated values are saturated this many output standard deviations around the mean before scoring.
@@ -130,8 +130,8 @@ def _fold_range(labels: list, codes: np.ndarray, k: np.ndarray, mask: np.ndarray
 def held_out_search(
     df: pl.DataFrame, meta: Mapping, outputs: Sequence[str], folds: int, mode: str = "auto",
     episode: str = "episode", chunk_rows: int = 50_000, functions_meta: Mapping | None = None,
-) -> tuple[SimulationSearch, Folds]:
-    """A :class:`SimulationSearch` whose segments are the held-out pieces, with one R factor per fold."""
+) -> tuple[FreeRunScorer, Folds]:
+    """A :class:`FreeRunScorer` whose segments are the held-out pieces, with one R factor per fold."""
     candidates = list(meta["candidates"])
     lag = candidate_lag(candidates)
     f, piece = make_folds(df, folds, mode, lag, episode)
@@ -149,7 +149,7 @@ def held_out_search(
     fold_of_piece = _piece_folds(pdf, f)
     seg_fold = np.array([fold_of_piece[p] for p in seg.episode], dtype=np.int64)
     f.seg_fold = seg_fold
-    search = SimulationSearch(R, candidates, list(outputs), df.height, seg, dict(functions_meta or {}),
+    search = FreeRunScorer(R, candidates, list(outputs), df.height, seg, dict(functions_meta or {}),
                               fold_R=fold_R, fold_of=seg_fold)
     return search, f
 
@@ -208,7 +208,7 @@ def _batch_ids(mask: np.ndarray) -> tuple[np.ndarray, int]:
 
 
 def fold_errors(
-    search: SimulationSearch, trials: Sequence[Mapping[str, Sequence[str]]], lag: int,
+    search: FreeRunScorer, trials: Sequence[Mapping[str, Sequence[str]]], lag: int,
     coefficients: Sequence[Mapping[str, np.ndarray] | None] | None = None,
 ) -> Scores:
     """Saturated free-run errors of many structures on their held-out folds (:class:`Scores`).

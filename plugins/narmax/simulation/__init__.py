@@ -1,5 +1,5 @@
 """Simulation of identified models: one-step-ahead, k-step-ahead and free-run prediction.
 
-``free_run`` runs a set of (possibly coupled) models over episodes, with candidate
-functions and fixed loop models.
+``prediction`` runs a set of (possibly coupled) models over episodes, with candidate
+functions and fixed loop models: one step ahead, k steps ahead and in free run.
 """

@@ -7,7 +7,7 @@ The library behind the ``narmax.validate`` stage (``stages.py`` only adapts it):
 2. :func:`validate` cuts the rows into gap-free segments (rows with a missing value in
    any column the models use are dropped, and their episode split there), predicts
    one step ahead and/or runs the models free from each segment's start
-   (:mod:`plugins.narmax.simulation.free_run`), and computes the metrics of
+   (:mod:`plugins.narmax.simulation.prediction`), and computes the metrics of
    :mod:`plugins.narmax.validation.metrics` per output and mode, overall and per episode, plus
    Billings' correlation tests (:mod:`plugins.narmax.validation.residual_correlation`) of the one-step
    residuals.
@@ -29,7 +29,7 @@ import polars as pl
 from plugins.errors import InputError
 from plugins.narmax.estimation.extended_least_squares import one_step_noise
 from plugins.narmax.model import Model
-from plugins.narmax.simulation.free_run import (
+from plugins.narmax.simulation.prediction import (
     Segments,
     data_variables,
     free_run,
@@ -161,13 +161,13 @@ def validate(
     Parameters
     ----------
     models : mapping of str to Model
-        Output -> model; outputs may feed each other (see :mod:`plugins.narmax.simulation.free_run`).
+        Output -> model; outputs may feed each other (see :mod:`plugins.narmax.simulation.prediction`).
     df : polars.DataFrame
         Validation rows (see :func:`select_validation`), in time order per episode, with
         a column for every variable the models use.
     modes : sequence of {"one_step", "free_run", "k_step"}
         ``k_step``: each sample predicted by a free run started ``k`` steps before it
-        (:func:`plugins.narmax.simulation.free_run.k_step`).
+        (:func:`plugins.narmax.simulation.prediction.k_step`).
     episode : str or None
         The episode column; None treats the table as one episode.
     reference : mapping of str to str, optional
@@ -180,7 +180,7 @@ def validate(
         Largest lag of the correlation tests.
     position : str, optional
         A column with each row's step in its episode, when ``df`` is a selection of a
-        longer table (see :func:`plugins.narmax.simulation.free_run.segments_from_frame`); the
+        longer table (see :func:`plugins.narmax.simulation.prediction.segments_from_frame`); the
         predictions' ``k`` is then the step in the original episode.
     source : str
         Names the data table in error messages.

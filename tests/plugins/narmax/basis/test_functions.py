@@ -8,9 +8,10 @@ from pydantic import ValidationError
 from plugins.narmax.basis.functions import CandidateFunctions
 from plugins.narmax.basis.regressors import CandidateSpec, build_regressors
 from plugins.narmax.model import Model, models_from_table, models_to_frame
-from plugins.narmax.selection.ope import select_from_table
-from plugins.narmax.simulation.free_run import free_run, k_step, one_step, segments_from_frame
+from plugins.narmax.selection.outputs import select_from_table
+from plugins.narmax.simulation.prediction import free_run, k_step, one_step, segments_from_frame
 from plugins.narmax.stages import RegressorsParams
+from plugins.narmax.types import Rules
 from plugins.narmax.validation.validate import validate
 
 
@@ -60,7 +61,7 @@ def test_rational_model_identified_and_simulated_with_functions():
     fns = {"g": "1/(1 + y^2)", "yg": "y/(1 + y^2)", "ug": "u/(1 + y^2)"}
     spec = CandidateSpec.build(["u"], "y", 2, input_lags=[1], output_lags=1, functions=fns)
     rm = build_regressors(df, spec)
-    (sel,) = select_from_table(rm.df, rm.candidates, ["y"], criterion="bic", max_terms=10)
+    (sel,) = select_from_table(rm.df, rm.candidates, ["y"], Rules(criterion="bic", max_terms=10))
     assert sorted(sel.terms) == ["ug(k-1)", "yg(k-1)"]
     np.testing.assert_allclose(sorted(sel.coefficients), [0.6, 1.0], atol=1e-9)
     # the model table carries the formulas; a free run recomputes them from the simulated y

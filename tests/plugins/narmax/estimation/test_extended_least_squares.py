@@ -12,7 +12,7 @@ from plugins.narmax.estimation.extended_least_squares import (
     runs_of,
 )
 from plugins.narmax.model import Model, models_from_table, models_to_frame
-from plugins.narmax.simulation.free_run import Segments, free_run
+from plugins.narmax.simulation.prediction import Segments, free_run
 from plugins.narmax.stages import OpeParams, RegressorsParams, narmax_ope, narmax_regressors
 from plugins.narmax.terms import canonical, format_term, parse_term
 from plugins.narmax.validation.validate import validate
@@ -202,8 +202,8 @@ def test_a_diverging_noise_model_stops_with_a_warning():
     """A selection whose noise part is not invertible (|c| > 1): residuals explode, ELS stops and says so."""
     from dataclasses import replace
 
-    from plugins.narmax.estimation.extended_least_squares import NoiseSettings, _els
-    from plugins.narmax.selection.ope import select_model
+    from plugins.narmax.estimation.extended_least_squares import NoiseSettings, els_iterations
+    from plugins.narmax.selection.select import select_model
 
     n = 1000
     rng = np.random.default_rng(5)
@@ -213,7 +213,7 @@ def test_a_diverging_noise_model_stops_with_a_warning():
     cols = NoiseColumns(df, ["e(k-1)"], df["episode"].to_numpy())
     start = select_model(u[:, None], y, ["u(k-1)"], n)
     bad = replace(start, terms=["u(k-1)", "e(k-1)"], coefficients=np.array([1.0, 3.0]))
-    sel, fit = _els(start, y, u[:, None], ["u(k-1)"], cols, lambda Z: bad, NoiseSettings(1))
+    sel, fit = els_iterations(start, y, u[:, None], ["u(k-1)"], cols, lambda Z: bad, NoiseSettings(1))
     assert not fit.converged and fit.selections == 1
     assert any("diverge" in w for w in sel.warnings)
 
@@ -256,8 +256,8 @@ def test_noise_model_needs_the_step_column():
 def test_alternating_structures_stop_at_the_best_of_the_cycle():
     from dataclasses import replace
 
-    from plugins.narmax.estimation.extended_least_squares import NoiseSettings, _els
-    from plugins.narmax.selection.ope import select_model
+    from plugins.narmax.estimation.extended_least_squares import NoiseSettings, els_iterations
+    from plugins.narmax.selection.select import select_model
 
     n = 500
     rng = np.random.default_rng(7)
@@ -269,6 +269,6 @@ def test_alternating_structures_stop_at_the_best_of_the_cycle():
     one = replace(start, terms=["u(k-1)", "e(k-1)"], coefficients=np.array([1.0, 0.1]), criterion_value=-5.0)
     two = replace(start, terms=["u(k-1)", "e(k-2)"], coefficients=np.array([1.0, 0.1]), criterion_value=-7.0)
     calls = iter([one, two] * 10)
-    sel, fit = _els(start, y, u[:, None], ["u(k-1)"], cols, lambda Z: next(calls), NoiseSettings(2))
+    sel, fit = els_iterations(start, y, u[:, None], ["u(k-1)"], cols, lambda Z: next(calls), NoiseSettings(2))
     assert sel.terms == ["u(k-1)", "e(k-2)"] and not fit.converged and fit.selections == 3
     assert any("alternate between 2 structures (differing in e(k-1), e(k-2))" in w for w in sel.warnings)

@@ -10,9 +10,9 @@ import polars as pl
 from pipeline import SimpleContext, Table
 from plugins.narmax.estimation.noise_guard import invertible
 from plugins.narmax.model import Model
-from plugins.narmax.selection.ope import Selection
-from plugins.narmax.simulation.free_run import Segments, free_run
+from plugins.narmax.simulation.prediction import Segments, free_run
 from plugins.narmax.stages import OpeParams, RegressorsParams, narmax_ope, narmax_regressors
+from plugins.narmax.types import Selection
 
 BUCK = Path(__file__).resolve().parents[4] / "bench" / "data" / "buck.parquet"
 

@@ -11,7 +11,8 @@ from plugins.errors import InputError
 from plugins.narmax.basis.regressors import CandidateSpec, build_regressors
 from plugins.narmax.estimation.r_factor import r_factor
 from plugins.narmax.estimation.tsqr_scan import lazy_r_factor
-from plugins.narmax.selection.ope import select_from_table
+from plugins.narmax.selection.outputs import select_from_table
+from plugins.narmax.types import Rules
 
 
 @pytest.fixture
@@ -42,9 +43,9 @@ def test_lazy_r_factor_is_the_in_memory_r_factor(stored):
 
 def test_identify_from_a_scan_selects_the_same_model(stored):
     path, rm = stored
-    rules = {"criterion": "n_terms", "n_terms": 3}
-    eager = select_from_table(rm.df, rm.candidates, ["y"], chunk_rows=150, algorithm="tsqr", **rules)[0]
-    lazy = select_from_table(pl.scan_parquet(path), rm.candidates, ["y"], chunk_rows=150, algorithm="tsqr", **rules)[0]
+    rules = Rules(criterion="n_terms", n_terms=3)
+    eager = select_from_table(rm.df, rm.candidates, ["y"], rules, chunk_rows=150, algorithm="tsqr")[0]
+    lazy = select_from_table(pl.scan_parquet(path), rm.candidates, ["y"], rules, chunk_rows=150, algorithm="tsqr")[0]
     assert lazy.terms == eager.terms
     assert set(lazy.terms) == {"y(k-1)", "u(k-1)", "u(k-1)^2"}
     assert np.array_equal(lazy.coefficients, eager.coefficients)

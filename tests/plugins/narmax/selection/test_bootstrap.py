@@ -9,6 +9,7 @@ from pipeline import SimpleContext, Table
 from plugins.narmax.model import Model, format_models, models_from_table
 from plugins.narmax.selection.bootstrap import confidence, resampling_units
 from plugins.narmax.stages import OpeParams, RegressorsParams, narmax_ope, narmax_regressors
+from plugins.narmax.types import Rules
 
 TRUE = ["y(k-1)", "u(k-1)", "u(k-1)^2", "y(k-2)"]
 
@@ -26,7 +27,7 @@ def test_true_terms_are_kept_in_nearly_every_resample_and_spurious_ones_rarely()
     regs = regressors()
     spurious = ["u(k-2)", "y(k-1)*u(k-1)", "u(k-2)^2"]
     conf = confidence(regs.df, regs.meta["candidates"], {"y": TRUE + spurious},
-                      {"criterion": "bic", "max_terms": 15}, resamples=100)["y"]
+                      Rules(criterion="bic", max_terms=15), resamples=100)["y"]
     assert (conf["inclusion"][:4] >= 0.9).all()
     assert (conf["inclusion"][4:] <= 0.3).all()
     low, high = conf["ci_low"][:4], conf["ci_high"][:4]

@@ -16,8 +16,9 @@ from hypothesis import strategies as st
 from pipeline import SimpleContext, Table
 from plugins.narmax.model import models_from_table
 from plugins.narmax.selection.frols import forward_select
-from plugins.narmax.selection.ope import choose_algorithm
+from plugins.narmax.selection.outputs import choose_algorithm
 from plugins.narmax.stages import OpeParams, RegressorsParams, narmax_ope, narmax_regressors
+from plugins.narmax.types import Rules
 
 NARX = {"inputs": ["u"], "output": "y", "degree": 2, "input_lags": [1, 2], "output_lags": 2}
 DOOR = {"inputs": ["d", "alpha", "beta"], "output": ["v", "omega"], "degree": 2}
@@ -131,18 +132,18 @@ def test_near_collinear_candidate_is_ranked_from_exact_norms():
 
 
 def test_auto_takes_the_cheaper_algorithm():
-    few_of_many = {"criterion": "n_terms", "n_terms": 15}
-    assert choose_algorithm(20_000, 325, 1, **few_of_many) == "direct"
-    assert choose_algorithm(2_000, 78, 1, **few_of_many) == "direct"
-    assert choose_algorithm(20_000, 325, 1, criterion="aic", max_terms=30) == "direct"
+    few_of_many = Rules(criterion="n_terms", n_terms=15)
+    assert choose_algorithm(20_000, 325, 1, few_of_many) == "direct"
+    assert choose_algorithm(2_000, 78, 1, few_of_many) == "direct"
+    assert choose_algorithm(20_000, 325, 1, Rules(criterion="aic", max_terms=30)) == "direct"
     # every term of a small set, three outputs sharing one R factor: TSQR
-    assert choose_algorithm(400, 10, 3, criterion="aic", max_terms=30) == "tsqr"
+    assert choose_algorithm(400, 10, 3, Rules(criterion="aic", max_terms=30)) == "tsqr"
     # bounded memory asked for (more rows than a chunk) and pruning stay on TSQR
-    assert choose_algorithm(200_000, 325, 1, chunk_rows=50_000, **few_of_many) == "tsqr"
-    assert choose_algorithm(20_000, 325, 1, prune="backward", **few_of_many) == "tsqr"
-    assert choose_algorithm(200_000, 325, 1, algorithm="direct", chunk_rows=50_000, **few_of_many) == "direct"
+    assert choose_algorithm(200_000, 325, 1, few_of_many, chunk_rows=50_000) == "tsqr"
+    assert choose_algorithm(20_000, 325, 1, Rules(criterion="n_terms", n_terms=15, prune="backward")) == "tsqr"
+    assert choose_algorithm(200_000, 325, 1, few_of_many, algorithm="direct", chunk_rows=50_000) == "direct"
     with pytest.raises(ValueError, match="algorithm must be one of"):
-        choose_algorithm(10, 3, 1, algorithm="qr")
+        choose_algorithm(10, 3, 1, Rules(), algorithm="qr")
 
 
 def test_direct_rejects_nan_naming_the_row(narx):

@@ -13,7 +13,7 @@ from plugins.errors import InputError
 from plugins.narmax.estimation import shooting
 from plugins.narmax.model import Model
 from plugins.narmax.selection.held_out import ENVELOPE, fold_errors, held_out_search, make_folds
-from plugins.narmax.simulation.free_run import Segments
+from plugins.narmax.simulation.prediction import Segments
 from plugins.narmax.stages import OpeParams, RegressorsParams, narmax_ope, narmax_regressors
 
 F16 = Path(__file__).resolve().parents[4] / "bench" / "data" / "f16.parquet"

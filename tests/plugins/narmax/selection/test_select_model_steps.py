@@ -5,7 +5,8 @@ import pytest
 
 from plugins.narmax.estimation.least_squares import least_squares
 from plugins.narmax.selection.criteria import choose_size, criterion_values
-from plugins.narmax.selection.ope import (
+from plugins.narmax.selection.scaling import Scaled, scale_problem
+from plugins.narmax.selection.select import (
     best_subsets,
     check_rules,
     forward_depth,
@@ -14,7 +15,6 @@ from plugins.narmax.selection.ope import (
     select_model,
     unscaled_selection,
 )
-from plugins.narmax.selection.scaling import Scaled, scale_problem
 
 
 def proxy_problem(n: int = 400, seed: int = 3) -> tuple[np.ndarray, np.ndarray]:

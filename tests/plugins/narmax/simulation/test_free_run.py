@@ -8,7 +8,7 @@ import polars as pl
 import pytest
 
 from plugins.narmax.model import Model
-from plugins.narmax.simulation.free_run import (
+from plugins.narmax.simulation.prediction import (
     Segments,
     evaluation_order,
     free_run,

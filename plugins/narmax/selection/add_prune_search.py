@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from plugins.narmax.selection.free_run_scorer import ERROR_FLOOR, FreeRunScorer
 from plugins.narmax.selection.held_out import fold_errors
-from plugins.narmax.selection.simulation_error import ERROR_FLOOR, SimulationSearch
 
 
 @dataclass
@@ -52,7 +52,7 @@ def _key(terms: Mapping[str, Sequence[str]]) -> tuple:
 
 
 def search_from(
-    search: SimulationSearch, start: Mapping[str, Sequence[str]], pool: Mapping[str, Sequence[str]], lag: int, *,
+    search: FreeRunScorer, start: Mapping[str, Sequence[str]], pool: Mapping[str, Sequence[str]], lag: int, *,
     min_improvement: float = 0.01, max_terms: int = 30, max_rounds: int | None = None,
 ) -> SearchResult:
     """Add and remove terms from ``start`` by the (held-out) simulation error of ``search`` (module docstring)."""

@@ -1,4 +1,4 @@
-"""Orthogonal parameter estimation: from a candidate matrix to identified models.
+"""One output's selection: from a candidate matrix (or its R factor) to selected terms and coefficients.
 
 The whole identification runs on the R factor of a QR of ``[X Y]`` (all
 outputs at once), built chunk by chunk (``estimation/tsqr.py``): for output ``j`` the
@@ -22,18 +22,13 @@ alone: :func:`check_rules`, ``scaling.scale_problem``, :func:`forward_pass`,
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
-from typing import Any
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import polars as pl
 
-from plugins.errors import InputError
-from plugins.narmax.estimation.columns import dense_columns
 from plugins.narmax.estimation.least_squares import LeastSquares, least_squares
-from plugins.narmax.estimation.r_factor import r_factor
-from plugins.narmax.estimation.tsqr_scan import lazy_r_factor
 from plugins.narmax.selection.criteria import (
     CRITERIA,
     STOPPING_RULES,
@@ -44,48 +39,9 @@ from plugins.narmax.selection.criteria import (
 from plugins.narmax.selection.frols import ALIAS_TOL, ForwardPath, forward_select
 from plugins.narmax.selection.pruning import BackwardStep, backward_eliminate
 from plugins.narmax.selection.scaling import Scaled, scale_problem
+from plugins.narmax.types import Selection
 
 PRUNING = ("none", "backward")
-
-
-@dataclass(frozen=True)
-class Selection:
-    """One output's identified model with everything the stage reports about it."""
-
-    output: str
-    terms: list[str]
-    err: np.ndarray
-    coefficients: np.ndarray
-    std_errors: np.ndarray
-    rss: float
-    sigma2: float
-    n_samples: int
-    criterion_value: float | None
-    chosen_from: str  # "forward" or "backward"
-    stop: str
-    yy: float = 0.0  # the output's energy y'y
-    algorithm: str = "tsqr"  # the forward pass's algorithm (see choose_algorithm)
-    path: list[dict[str, Any]] = field(default_factory=list)
-    aliases: list[dict[str, Any]] = field(default_factory=list)
-    warnings: list[str] = field(default_factory=list)
-
-    def meta(self) -> dict[str, Any]:
-        return {
-            "n_samples": self.n_samples,
-            "n_terms": len(self.terms),
-            "rss": self.rss,
-            "sigma2": self.sigma2,
-            "criterion_value": self.criterion_value,
-            "chosen_from": self.chosen_from,
-            "forward_stop": self.stop,
-            "algorithm": self.algorithm,
-            "unexplained": self.unexplained,
-        }
-
-    @property
-    def unexplained(self) -> float:
-        """1 - sum(ERR) of the final model: the fraction of y'y left in the residual."""
-        return self.rss / self.yy if self.yy else 0.0
 
 
 def select_model(
@@ -326,103 +282,3 @@ PATH_SCHEMA = {
     **{c: pl.Float64 for c in CRITERIA},
 }
 ALIAS_SCHEMA = {"output": pl.String, "term": pl.String, "alias_of": pl.String, "combination": pl.String, "step": pl.Int64}
-
-
-ALGORITHMS = ("auto", "tsqr", "direct")
-
-# Cost model behind algorithm="auto" (seconds on one core, measured with bench/bench_ope.py; it
-# only decides speed, never results): a forward step of the direct algorithm reads the N x M
-# candidate matrix once, memory-bound, plus a fixed Python/numpy overhead; the TSQR path is a
-# compute-bound Householder QR of [X Y], then forward passes on an (M + o) x M factor.
-_SECONDS_PER_ELEMENT_READ = 0.4e-9
-_SECONDS_PER_STEP = 30e-6
-_SECONDS_PER_QR_FLOP = 0.05e-9
-
-
-def choose_algorithm(
-    n_rows: int, n_candidates: int, n_outputs: int, *, algorithm: str = "auto", chunk_rows: int = 50_000,
-    criterion: str = "aic", n_terms: int | None = None, max_terms: int = 30, prune: str = "none", **_: Any,
-) -> str:
-    """Which forward-pass algorithm ``select_from_table`` runs: ``"tsqr"`` or ``"direct"``.
-
-    ``direct`` (left-looking FROLS on the candidate matrix itself, see
-    ``frols.py``) costs one pass over ``N x M`` numbers per selected term and
-    output; ``tsqr`` costs a QR of ``[X Y]`` (``2 N (M + o)^2`` flops) shared
-    by every output, criterion and pruning pass, and is the one that runs
-    chunk by chunk in bounded memory. ``auto`` takes ``direct`` only when the
-    table is a single chunk, there is no pruning, and the cost model says it
-    is cheaper: few terms out of many candidates. Both give the same terms
-    and coefficients to round-off (tested).
-    """
-    if algorithm not in ALGORITHMS:
-        raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}. Got {algorithm!r}")
-    if algorithm != "auto":
-        return algorithm
-    if prune != "none" or n_rows > chunk_rows:
-        return "tsqr"
-    depth = min(n_terms if criterion == "n_terms" and n_terms else max_terms, n_candidates)
-    steps = n_outputs * (depth + 2)
-    direct = steps * (n_rows * n_candidates * _SECONDS_PER_ELEMENT_READ + _SECONDS_PER_STEP)
-    tsqr = 2.0 * n_rows * (n_candidates + n_outputs) ** 2 * _SECONDS_PER_QR_FLOP + steps * _SECONDS_PER_STEP
-    return "direct" if direct < tsqr else "tsqr"
-
-
-def select_from_r(
-    R: np.ndarray,
-    candidates: Sequence[str],
-    outputs: Sequence[str],
-    n_rows: int,
-    *,
-    only: Sequence[str] | None = None,
-    **rules: Any,
-) -> list[Selection]:
-    """One selection per output from the R factor of ``[X Y]`` (columns: candidates, then outputs).
-
-    ``only`` picks a subset of ``outputs`` (in its order); ``rules`` are :func:`select_model`'s.
-    """
-    m = len(candidates)
-    index = {out: j for j, out in enumerate(outputs)}
-    return [replace(select_model(R[:, :m], R[:, m + index[out]], list(candidates), n_rows, output=out,
-                                 norms2=None, **rules), algorithm="tsqr")
-            for out in (only or outputs)]
-
-
-def select_from_table(
-    df: pl.DataFrame,
-    candidates: Sequence[str],
-    outputs: Sequence[str],
-    *,
-    chunk_rows: int = 50_000,
-    map_fn: Callable[[Callable, list], list] | None = None,
-    algorithm: str = "auto",
-    **rules: Any,
-) -> list[Selection]:
-    """Identify one model per output from a candidate table (``narmax.regressors`` output).
-
-    With ``tsqr``, one TSQR of ``[X Y]`` serves every output; with
-    ``direct``, each output's forward pass reads the candidate matrix
-    (see :func:`choose_algorithm`). ``rules`` are the keyword arguments of
-    :func:`select_model`.
-    """
-    candidates, outputs = list(candidates), list(outputs)
-    lazy = isinstance(df, pl.LazyFrame)  # a scan of the stored table: TSQR reads it chunk by chunk
-    n_rows = df.select(pl.len()).collect().item() if lazy else df.height
-    if n_rows == 0:
-        raise InputError("the regressor table has no rows", source="regressor table")
-    m = len(candidates)
-    used = choose_algorithm(n_rows, m, len(outputs), algorithm=algorithm, chunk_rows=chunk_rows, **rules)
-    if lazy and used == "tsqr":
-        R = lazy_r_factor(df, n_rows, [*candidates, *outputs], chunk_rows, map_fn)
-        return select_from_r(R, candidates, outputs, n_rows, **rules)
-    df = df.collect() if lazy else df
-    if used == "direct":
-        (X, norms2), (Y, _) = dense_columns(df, candidates), dense_columns(df, outputs)
-        pairs = [(X, Y[:, j]) for j in range(len(outputs))]
-    else:
-        R = r_factor(df, [*candidates, *outputs], chunk_rows, map_fn)
-        norms2 = None
-        pairs = [(R[:, :m], R[:, m + j]) for j in range(len(outputs))]
-    return [
-        replace(select_model(A, b, candidates, df.height, output=out, norms2=norms2, **rules), algorithm=used)
-        for (A, b), out in zip(pairs, outputs, strict=True)
-    ]

@@ -6,12 +6,12 @@ import pytest
 
 from plugins.narmax.basis.regressors import CandidateSpec, build_regressors
 from plugins.narmax.estimation.r_factor import r_factor
-from plugins.narmax.selection.ope import select_from_table
-from plugins.narmax.selection.simulation_error import (
-    SimulationSearch,
-    simulation_selection,
-    training_segments,
-)
+from plugins.narmax.identification.simulation_search import simulation_selection
+from plugins.narmax.selection.free_run_scorer import FreeRunScorer, training_segments
+from plugins.narmax.selection.outputs import select_from_table
+from plugins.narmax.types import CandidateTable, FreeRunSearch, Rules
+
+FIRST_TERM = FreeRunSearch(start="first_term")
 
 TRUE = ["y(k-2)", "u(k-1)", "y(k-2)*u(k-1)"]
 
@@ -35,14 +35,14 @@ def problem():
     spec = CandidateSpec.build(["u"], "y", 2, input_lags=2, output_lags=2)
     rm = build_regressors(df, spec)
     meta = {**spec.meta(), "candidates": rm.candidates}
-    sel = select_from_table(rm.df, rm.candidates, ["y"], criterion="bic", max_terms=10)
+    sel = select_from_table(rm.df, rm.candidates, ["y"], Rules(criterion="bic", max_terms=10))
     return rm, meta, sel
 
 
 def test_one_step_picks_a_spurious_term_free_run_does_not(problem):
     rm, meta, sel = problem
     assert set(TRUE) < set(sel[0].terms)  # one step: the true terms and a spurious one
-    out, summary = simulation_selection(rm.df, meta, sel)
+    out, summary = simulation_selection(CandidateTable(rm.df, meta, ("y",)), sel, FIRST_TERM)
     assert sorted(out[0].terms) == sorted(TRUE)
     assert out[0].chosen_from == "free_run"
     assert summary["free_run_error"] <= summary["one_step_error"]
@@ -50,8 +50,8 @@ def test_one_step_picks_a_spurious_term_free_run_does_not(problem):
 
 def test_refinement_on_the_simulation_error_removes_the_noise_bias(problem):
     rm, meta, sel = problem
-    (ls,), _ = simulation_selection(rm.df, meta, sel)
-    (refined,), summary = simulation_selection(rm.df, meta, sel, refine=True)
+    (ls,), _ = simulation_selection(CandidateTable(rm.df, meta, ("y",)), sel, FIRST_TERM)
+    (refined,), summary = simulation_selection(CandidateTable(rm.df, meta, ("y",)), sel, FreeRunSearch(start="first_term", refine=True))
     truth = {"y(k-2)": 0.75, "u(k-1)": 0.25, "y(k-2)*u(k-1)": -0.2}
     gap = lambda s: max(abs(c - truth[t]) for t, c in zip(s.terms, s.coefficients, strict=True))  # noqa: E731
     assert summary["refined"] and gap(refined) < 0.03 < gap(ls)  # least squares: 0.63 for 0.75
@@ -62,7 +62,7 @@ def test_batched_free_runs_agree_with_one_at_a_time(problem):
     seg = training_segments(rm.df, rm.candidates, ["y"])
     assert seg.n == 10 and seg.lengths.tolist() == [200] * 10  # every sample, rebuilt from the lagged columns
     R = r_factor(rm.df, [*rm.candidates, "y"], 50_000)
-    search = SimulationSearch(R, rm.candidates, ["y"], rm.df.height, seg, {})
+    search = FreeRunScorer(R, rm.candidates, ["y"], rm.df.height, seg, {})
     trials = [{"y": TRUE}, {"y": TRUE[:2]}, {"y": ["y(k-1)", "u(k-2)", "y(k-2)^2"]}]
     batched = search.batch_errors(trials)
     np.testing.assert_allclose(batched, [search.score(t) for t in trials], rtol=1e-10)
@@ -70,13 +70,13 @@ def test_batched_free_runs_agree_with_one_at_a_time(problem):
 
 def test_loop_models_close_the_loop_in_the_batched_free_run(problem):
     from plugins.narmax.model import Model
-    from plugins.narmax.simulation.free_run import free_run
+    from plugins.narmax.simulation.prediction import free_run
 
     rm, meta, _ = problem
     seg = training_segments(rm.df, rm.candidates, ["y"])
     R = r_factor(rm.df, [*rm.candidates, "y"], 50_000)
     loop = {"u": Model("u", ("y(k-1)",), [-0.5])}  # a fixed feedback law replaces the logged input
-    search = SimulationSearch(R, rm.candidates, ["y"], rm.df.height, seg, {}, loop=loop)
+    search = FreeRunScorer(R, rm.candidates, ["y"], rm.df.height, seg, {}, loop=loop)
     models = {**search.fit({"y": TRUE}), **loop}
     sim = free_run(models, seg)["y"]
     mask = seg.valid()

@@ -1,43 +1,25 @@
-"""Simulation-error (free-run) selection: choose the terms by how the models simulate, not predict.
+"""The joint free-run (simulation) error of a coupled model set, and what is built on it alone.
 
-One-step-ahead selection (FROLS/ERR) judges a term by how much it lowers the one-step
-residual; on closed-loop or non-polynomial data it picks terms that predict one step
-well and simulate badly (issue 12). This module refines the forward pass's result by
-the *free-run error over the training episodes*, in the spirit of Piroddi and Spinelli
-(2003, simulation error minimisation with pruning) and Farina and Piroddi:
+:class:`FreeRunScorer` holds the training data's segments (``training_segments``, rebuilt from a
+``narmax.regressors`` table) and the R factor of the candidate matrix; it fits any structure by
+least squares (exact, from the factor) and scores it by one free run of the whole model set over
+all segments at once, each reset from real data at its start. The joint error is the sum over
+outputs of the free-run mean squared error divided by the output's variance (so outputs in metres
+and radians weigh alike); a diverging run scores infinity. Many structures are scored side by side
+in one compiled loop (:meth:`FreeRunScorer.batch_errors`). With folds, a segment's coefficients come
+from the other folds' rows (:func:`fold_factors`). :func:`refine_coefficients` refines all
+coefficients together on the simulation residuals (``scipy.optimize.least_squares``), kept only
+when they lower the error.
 
-1. **Pool.** The one-step forward pass (``ope.select_from_table``) gives each output its ordered
-   path of up to ``max_terms`` terms: the candidates the simulation search considers.
-2. **Forward selection by simulation error.** Each output starts from the first term of
-   its path; each step adds the pool term (to whichever output) that lowers the *joint*
-   simulation error most, while it lowers it by more than ``min_improvement`` of the
-   current value (a rule stated in the config).
-3. **Pruning.** Each term of every output is tried out; the removal that raises the
-   joint simulation error least is made while that rise stays below ``min_improvement``
-   of the current value (the rule of step 2 backwards: a term stays only if it is worth
-   as much as a term must be worth to enter), until no removal qualifies.
-4. **Refinement** (optional). All coefficients are refined together by
-   ``scipy.optimize.least_squares`` on the simulation residuals, from the least-squares
-   start; kept only when it lowers the simulation error.
-
-Every candidate structure gets least-squares coefficients (exact, from the R factor of
-the candidate matrix), then one free run of the whole model set over all training
-segments at once (``free_run.free_run``, vectorised across episodes), each reset from
-real data at its start. The joint simulation error is the sum over outputs of the
-free-run mean squared error divided by the output's variance (so outputs in metres
-and radians weigh alike); a diverging run scores infinity. Coupled outputs (d, alpha,
-beta) are therefore selected against their joint free run.
-
-Exact: the least-squares coefficients of each structure, the free-run errors. Heuristic:
-the search (greedy additions from the one-step path, then greedy removals) explores a
-small part of the structures; it can miss a term the forward pass never ranked, and
-neither greedy pass is a global optimum.
+The searches over structures that use it are ``greedy_search`` (from each output's first path
+term) and ``add_prune_search`` (from a given model); the strategy that runs them is
+``identification/simulation_search.py``, and the held-out folds are in ``held_out``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -48,8 +30,7 @@ from plugins.narmax.basis.functions import META_KEY, CandidateFunctions
 from plugins.narmax.estimation.least_squares import LeastSquares, least_squares
 from plugins.narmax.estimation.r_factor import r_factor
 from plugins.narmax.model import Model
-from plugins.narmax.selection.ope import Selection
-from plugins.narmax.simulation.free_run import (
+from plugins.narmax.simulation.prediction import (
     Segments,
     compile_free_run,
     free_run,
@@ -96,8 +77,8 @@ def training_segments(
 
 
 @dataclass
-class SimulationSearch:
-    """The state of one simulation-error search over a coupled model set."""
+class FreeRunScorer:
+    """The scorer of simulation-error searches over a coupled model set (and its log of evaluations)."""
 
     R: np.ndarray  # R factor of [X Y] (inner products of the candidate matrix)
     candidates: list[str]
@@ -225,61 +206,11 @@ class SimulationSearch:
         return float(self.batch_errors([terms])[0])
 
 
-def select_by_simulation(
-    search: SimulationSearch,
-    paths: Mapping[str, Sequence[str]],
-    *,
-    max_terms: int = 30,
-    min_improvement: float = 0.01,
-    prune: bool = True,
-) -> tuple[dict[str, list[str]], float]:
-    """Steps 2-3 of the module docstring: forward selection from the pool, then pruning.
-
-    Each output starts from the first term of its one-step path. A forward step tries
-    every pool term missing from every output and keeps the one that lowers the joint
-    simulation error most, while it lowers it by more than ``min_improvement`` (a
-    fraction of the current error). Each step scores all its candidate structures in
-    one batched free run (:meth:`SimulationSearch.batch_errors`), never one loop per
-    candidate.
-    """
-    terms = {o: list(paths[o][:1]) for o in search.outputs}
-    best = search.score(terms)
-    search.log.append({"step": "start", "output": None, "term": None, "error": best})
-    while sum(len(t) for t in terms.values()) < max_terms * len(terms):
-        moves = [(o, t) for o in search.outputs for t in paths[o] if t not in terms[o] and len(terms[o]) < max_terms]
-        if not moves:
-            break
-        trials = [{**terms, o: [*terms[o], t]} for o, t in moves]
-        errors = search.batch_errors(trials)
-        i = int(np.argmin(errors))
-        if not errors[i] < best - _margin(best, min_improvement):
-            break
-        best, terms = float(errors[i]), trials[i]
-        search.log.append({"step": "add", "output": moves[i][0], "term": moves[i][1], "error": best})
-    while prune:
-        moves = [(o, t) for o in search.outputs for t in terms[o] if len(terms[o]) > 1]
-        if not moves:
-            break
-        trials = [{**terms, o: [x for x in terms[o] if x != t]} for o, t in moves]
-        errors = search.batch_errors(trials)
-        i = int(np.argmin(errors))
-        if not errors[i] <= best + _margin(best, min_improvement):  # a term stays only when worth its keep
-            break
-        best, terms = float(errors[i]), trials[i]
-        search.log.append({"step": "prune", "output": moves[i][0], "term": moves[i][1], "error": best})
-    return terms, best
-
-
 #: Joint simulation errors (fractions of the outputs' variances) closer than this are equal: round-off.
 ERROR_FLOOR = 1e-12
 
 
-def _margin(error: float, min_improvement: float) -> float:
-    """How much a term must change the joint error to count (relative, with the round-off floor)."""
-    return max(error * min_improvement, ERROR_FLOOR) if np.isfinite(error) else 0.0
-
-
-def refine_coefficients(search: SimulationSearch, models: Mapping[str, Model], max_nfev: int = 20) -> dict[str, Model]:
+def refine_coefficients(search: FreeRunScorer, models: Mapping[str, Model], max_nfev: int = 20) -> dict[str, Model]:
     """Step 4: all coefficients refined on the simulation residuals (scipy least_squares, from LS)."""
     from scipy.optimize import least_squares as scipy_lsq
 
@@ -304,7 +235,7 @@ def refine_coefficients(search: SimulationSearch, models: Mapping[str, Model], m
     return refined if search.error(refined) < search.error(models) else dict(models)
 
 
-def _fold_factors(
+def fold_factors(
     df: pl.DataFrame, columns: list[str], seg: Segments, folds: int, episode: str, chunk_rows: int
 ) -> tuple[list[np.ndarray], np.ndarray]:
     """Episodes dealt to ``folds`` folds in order of appearance; per fold the R factor of the other folds' rows."""
@@ -321,78 +252,3 @@ def _fold_factors(
 def functions_meta(meta: Mapping) -> dict:
     """The shared model-table metadata the free runs need (the candidate functions)."""
     return {META_KEY: dict(meta[META_KEY])} if meta.get(META_KEY) else {}
-
-
-def simulation_selection(
-    df: pl.DataFrame,
-    meta: Mapping,
-    selections: Sequence[Selection],
-    *,
-    chunk_rows: int = 50_000,
-    refine: bool = False,
-    episode: str = "episode",
-    max_terms: int = 30,
-    min_improvement: float = 0.01,
-    folds: int = 1,
-    loop: Mapping[str, Model] | None = None,
-    start: str = "first_term",
-) -> tuple[list[Selection], dict]:
-    """Re-select one-step ``selections`` (one per output, a coupled set) by the joint free-run error.
-
-    Returns the new selections (``chosen_from = "free_run"``, coefficients by least
-    squares or refined) and a summary: the errors of the one-step and the chosen
-    structures, the number of free runs, and the search's log.
-    """
-    candidates = list(meta["candidates"])
-    outputs = [s.output for s in selections]
-    seg = training_segments(df, candidates, outputs, meta.get(META_KEY), episode)
-    columns = [*candidates, *outputs]
-    R = r_factor(df, columns, chunk_rows)
-    search = SimulationSearch(R, candidates, outputs, df.height, seg, functions_meta(meta), loop=dict(loop or {}))
-    clash = sorted(set(search.loop) & set(outputs))
-    if clash:
-        raise InputError(f"loop models predict {clash}, which this stage identifies", source="loop")
-    unknown = sorted({v for m in search.loop.values() for v, _ in m.regressors} - set(seg.data))
-    if unknown:
-        raise InputError(f"loop models read {unknown}, which the regressor table does not provide", source="loop")
-    if folds > 1:
-        search.fold_R, search.fold_of = _fold_factors(df, columns, seg, folds, episode, chunk_rows)
-    paths = {s.output: [r["term"] for r in s.path if r["pass"] == "forward"] or list(s.terms) for s in selections}
-    one_step_error = search.score({s.output: list(s.terms) for s in selections}) if all(s.terms for s in selections) else np.inf
-    warnings: list[str] = []
-    if start == "one_step" and np.isfinite(one_step_error):
-        # imported here: simulation_search builds on this module
-        from plugins.narmax.selection.simulation_search import search_from
-
-        found = search_from(search, {s.output: list(s.terms) for s in selections}, paths,
-                            max(set_max_lag(search.fit(paths)), 0), min_improvement=min_improvement,
-                            max_terms=max_terms)
-        terms, warnings = found.terms, found.warnings
-        best = search.score(terms)
-    else:
-        terms, best = select_by_simulation(search, paths, max_terms=max_terms, min_improvement=min_improvement)
-    if not best <= one_step_error and np.isfinite(one_step_error):  # never return worse than the one-step choice
-        warnings.append(f"the simulation-error search ended worse than the one-step choice ({best:.4g} > "
-                        f"{one_step_error:.4g} joint free-run error); returning the one-step model")
-        terms, best = {s.output: list(s.terms) for s in selections}, one_step_error
-    models = search.fit(terms)
-    refined = False
-    if refine:
-        better = refine_coefficients(search, models)
-        refined = better is not models and any(better[o] is not models[o] for o in models)
-        models, best = better, search.error(better)
-    fits = search.least_squares(terms)
-    out = []
-    for s in selections:
-        m, ls = models[s.output], fits[s.output]
-        err_of = {r["term"]: r["err"] for r in s.path if r["pass"] == "forward"}
-        out.append(replace(
-            s, terms=list(m.terms), coefficients=m.coefficients,
-            std_errors=np.full(len(m.terms), np.nan) if refined else ls.std_errors,  # no LS errors for refined ones
-            rss=ls.rss, sigma2=ls.sigma2, criterion_value=None,
-            err=np.array([err_of.get(t, np.nan) for t in m.terms]), chosen_from="free_run",
-            warnings=[*s.warnings, *warnings],
-        ))
-    summary = {"one_step_error": one_step_error, "free_run_error": best, "free_runs": search.evaluations,
-               "refined": refined, "log": search.log}
-    return out, summary

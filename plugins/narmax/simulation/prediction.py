@@ -300,7 +300,7 @@ def compile_free_run(models: Mapping[str, Model], symbolic: bool = False) -> Any
     argument, ``run(buffers, start, stop, coefs)`` with ``coefs[out][t]`` the
     coefficient (a number, or an array broadcasting against the buffers' rows) of term
     ``t`` of ``out``: many coefficient sets of one structure then simulate in one loop
-    (:mod:`plugins.narmax.selection.simulation_error` runs candidate structures side by side this way).
+    (:mod:`plugins.narmax.selection.free_run_scorer` runs candidate structures side by side this way).
 
     The generated function ``run(buffers, start, stop)`` takes one buffer per variable of
     :func:`variables` (a list of floats or a 2-D array indexed by step; output buffers

@@ -1,0 +1,18 @@
+"""Strategy ``one_step``: the stopping rule's choice on the one-step (FROLS/ERR) forward path of each output."""
+
+from __future__ import annotations
+
+from plugins.narmax.identification.protocol import MapFn
+from plugins.narmax.selection.outputs import select_from_table
+from plugins.narmax.types import CandidateTable, Chosen, IdentSpec, Selection
+
+
+def one_step_selections(data: CandidateTable, spec: IdentSpec, map_fn: MapFn | None = None) -> list[Selection]:
+    """Every output's one-step selection by ``spec.rules`` (one TSQR shared by all, or the direct pass)."""
+    return select_from_table(data.df, data.candidates, list(data.outputs), spec.rules, chunk_rows=spec.chunk_rows,
+                             map_fn=map_fn, algorithm=spec.algorithm)
+
+
+def choose(data: CandidateTable, spec: IdentSpec, map_fn: MapFn | None = None) -> Chosen:
+    """The :class:`~plugins.narmax.identification.protocol.Strategy` of this module."""
+    return Chosen(one_step_selections(data, spec, map_fn))
