@@ -160,6 +160,26 @@ STAGE_CASES: dict[str, dict] = {
 }
 
 
+DEPRECATION = "narmax.ope: flat parameter(s)"  # the note issue 30 added for the flat spelling
+
+
+def _stage_case(narmax_ope, OpeParams, regs, params: dict) -> dict[str, str]:
+    """Digests of one narmax.ope call's tables, warnings (deprecation notes aside) and metrics."""
+    from pipeline import SimpleContext
+
+    ctx = SimpleContext()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            tables = narmax_ope({"regressors": regs}, OpeParams(**params), ctx)
+        except Exception as exc:  # noqa: BLE001 - an error is a result too
+            return {"": _digest("error", type(exc).__name__, str(exc))}
+    out = {f"/{name}": _table_digest(t) for name, t in tables.items()}
+    out["/warnings"] = _digest([str(w) for w in ctx.warnings if not str(w).startswith(DEPRECATION)])
+    out["/metrics"] = _digest({k: repr(v) for k, v in ctx.metrics.items()})
+    return out
+
+
 def stage_hashes() -> dict[str, str]:
     from pipeline import SimpleContext, Table
     from plugins.narmax.stages import (
@@ -171,24 +191,21 @@ def stage_hashes() -> dict[str, str]:
         narmax_regressors,
     )
 
+    try:
+        from plugins.narmax.stages import nest_flat_ope_keys as nest
+    except ImportError:  # before issue 30
+        nest = None
     reg_params = {"inputs": ["u"], "output": ["y", "z"], "degree": 2, "input_lags": [1, 2], "output_lags": 2,
                   "instruments": ["r"], "instrument_lags": [1, 2, 3]}
     out = {}
     for data_name, df in {"one": _narx(600, 0), "episodes": _narx(900, 1, episodes=3)}.items():
         regs = narmax_regressors({"data": Table(df)}, RegressorsParams(**reg_params), SimpleContext())
         for case, params in STAGE_CASES.items():
-            ctx = SimpleContext()
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                try:
-                    tables = narmax_ope({"regressors": regs}, OpeParams(**params), ctx)
-                except Exception as exc:  # noqa: BLE001 - an error is a result too
-                    out[f"stage/{data_name}/{case}"] = _digest("error", type(exc).__name__, str(exc))
-                    continue
-            for name, t in tables.items():
-                out[f"stage/{data_name}/{case}/{name}"] = _table_digest(t)
-            out[f"stage/{data_name}/{case}/warnings"] = _digest([str(w) for w in ctx.warnings])
-            out[f"stage/{data_name}/{case}/metrics"] = _digest({k: repr(v) for k, v in ctx.metrics.items()})
+            flat = _stage_case(narmax_ope, OpeParams, regs, params)
+            out.update({f"stage/{data_name}/{case}{k}": v for k, v in flat.items()})
+            if nest is not None:  # the nested spelling gives the same bytes as the flat one
+                nested = _stage_case(narmax_ope, OpeParams, regs, nest(params)[0])
+                out.update({f"stage/{data_name}/{case}{k}/nested": v for k, v in nested.items() if flat[k] != v})
         ident = {"regressors": {k: v for k, v in reg_params.items() if not k.startswith("instrument")},
                  "ope": {"criterion": "aic", "prune": "backward"}, "slice_rows": 150}
         ctx = SimpleContext()

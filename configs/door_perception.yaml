@@ -60,7 +60,7 @@ stages:
   - id: perception_plus
     uses: narmax.ope
     inputs: [perception_plus_terms]
-    with: {criterion: bic, selection: free_run, search_start: first_term, min_improvement: 0.01, folds: 2, refine: true}
+    with: {criterion: bic, selection: {method: free_run, start: first_term, min_improvement: 0.01, folds: 2, refine: true}}
 
   # --- perception models from a designed experiment (issue 25) -------------------------------
   # The exploration runs above carry command noise of 0.15 rad/s, too little for omega's effect
@@ -100,7 +100,7 @@ stages:
   - id: perception_grid
     uses: narmax.ope
     inputs: [perception_grid_terms]
-    with: &perception_exc_ope {criterion: bic, selection: free_run, search_start: first_term, min_improvement: 0.01, folds: 2, refine: true}
+    with: &perception_exc_ope {criterion: bic, selection: {method: free_run, start: first_term, min_improvement: 0.01, folds: 2, refine: true}}
   - id: select_blind
     uses: scitos.simulate
     inputs: {models: [controller, perception_grid]}

@@ -147,7 +147,10 @@ def _validate_params(spec: StageSpec, raw: dict, path: tuple, stage_id: str, c: 
             loc = param_path(err["loc"], raw, err["type"])  # without pydantic's union tags
             name = ".".join(str(p) for p in loc) or "(parameters)"
             kind = err["type"]
-            if kind == "extra_forbidden":
+            tags = [p for p in err["loc"] if isinstance(p, str) and p not in loc]  # union members tried
+            if kind == "extra_forbidden" and tags:  # a member of a discriminated union: name it (a method)
+                c.add(f"unknown parameter {name!r}: {tags[-1]!r} does not take it", path + loc, stage_id, key=True)
+            elif kind == "extra_forbidden":
                 known = ", ".join(fields) or "none"
                 msg = f"unknown parameter {name!r}{_hint(loc[-1], fields)}; {spec.name} takes: {known}"
                 c.add(msg, path + loc, stage_id, key=True)

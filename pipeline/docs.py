@@ -24,6 +24,24 @@ def _nested_model(annotation: Any) -> type[BaseModel] | None:
     return found[0] if len(found) == 1 else None
 
 
+def _union_models(annotation: Any) -> list[type[BaseModel]]:
+    """The parameter models of a union of several (a discriminated union: ``A | B``, ``Annotated[A | B, ...]``)."""
+    args = typing.get_args(annotation)
+    if typing.get_origin(annotation) is typing.Annotated:
+        return _union_models(args[0])
+    models = [a for a in args if isinstance(a, type) and issubclass(a, BaseModel)]
+    return models if len(models) > 1 else []
+
+
+def _variant(model: type[BaseModel], depth: int) -> dict[str, Any]:
+    """One member of a discriminated union, named by its tag (the default of its first field)."""
+    first = next(iter(model.model_fields.values()), None)
+    tag = first.default if first is not None and isinstance(first.default, str) else model.__name__
+    doc = (model.__doc__ or "").strip().splitlines()
+    return {"name": tag, "type": model.__name__, "required": False, "default": None,
+            "description": doc[0] if doc else "", "fields": describe_params(model, depth + 1)[1:]}
+
+
 def _json_default(value: Any) -> Any:
     try:
         return to_jsonable_python(value)
@@ -48,6 +66,8 @@ def describe_params(model: type[BaseModel], depth: int = 0) -> list[dict[str, An
         nested = _nested_model(field.annotation)
         if nested is not None and depth < 4:
             entry["fields"] = describe_params(nested, depth + 1)
+        elif depth < 4 and _union_models(field.annotation):  # one row per method, then its own parameters
+            entry["fields"] = [_variant(m, depth) for m in _union_models(field.annotation)]
         params.append(entry)
     return params
 

@@ -9,11 +9,12 @@ lives in the library modules (``basis/``, ``selection/``, ``estimation/``,
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping, Sequence
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import polars as pl
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, PrivateAttr, field_validator, model_validator
 
 from pipeline import DataError, Params, StageContext, Table, data_errors, slice_bounds
 from plugins.errors import InputError
@@ -174,6 +175,79 @@ def _carry_instruments(data: pl.DataFrame, out: pl.DataFrame, params: Regressors
     return out.join(lagged, on=[params.episode, "k"], how="left", maintain_order="left"), names
 
 
+class NoiseParams(Params):
+    """A NARMAX noise model: ``noise: {lags: 2, degree: 1}``."""
+
+    lags: int = Field(ge=1, description="Residual lags e(k-1)..e(k-lags) as candidates, by extended least squares.")
+    degree: int = Field(
+        1, ge=1, description="Largest degree of a noise term: 1 the linear moving average e(k-j); 2 adds e(k-i)*e(k-j) "
+        "and products with every lagged input and output, such as u(k-1)*e(k-2)."
+    )
+    tol: float = Field(
+        1e-4, gt=0, description="Noise model converged when the coefficients change by less than this (relative)."
+    )
+    max_iter: int = Field(20, ge=1, description="Cap on the noise model's selections plus re-estimations.")
+
+    def settings(self) -> NoiseSettings:
+        return NoiseSettings(self.lags, self.degree, self.tol, self.max_iter)
+
+
+class OneStepSelection(Params):
+    """``selection: {method: one_step}``: the stopping rule's choice on the one-step forward path."""
+
+    method: Literal["one_step"] = "one_step"
+
+
+class FreeRunSelection(Params):
+    """``selection: {method: free_run, ...}``: refined by the joint free-run (simulation) error (docs/identification.md)."""
+
+    method: Literal["free_run"] = "free_run"
+    min_improvement: float = Field(
+        0.01, gt=0, lt=1, description="Add a term only while it lowers the joint simulation error by more than this "
+        "fraction.",
+    )
+    folds: int = Field(
+        1, ge=1, description="Score each structure on every fold of episodes with coefficients fitted on the others "
+        "(cross-validation; 1: fit and score on all training episodes).",
+    )
+    refine: bool = Field(False, description="Refine the coefficients on the simulation error (scipy least_squares).")
+    start: Literal["one_step", "first_term"] = Field(
+        "one_step", description="Start the search from the one-step choice (adding and pruning terms; cannot collapse "
+        "below it) or, as before issue 21, from each output's first path term.",
+    )
+
+
+class HeldOutSelection(Params):
+    """``selection: {method: held_out, ...}``: the candidate model that simulates best on held-out data."""
+
+    method: Literal["held_out"] = "held_out"
+    folds: int = Field(3, ge=2, description="The number of folds.")
+    holdout: Literal["auto", "episodes", "blocks"] = Field(
+        "auto", description="Hold out whole episodes, or contiguous time blocks of each episode (auto: episodes when "
+        "there are at least `folds` of them, else blocks).",
+    )
+    generators: list[Literal[GENERATORS]] = Field(  # type: ignore[valid-type]
+        default_factory=lambda: list(GENERATORS),
+        description="Where candidate models come from: one_step (every size along the ERR path), pruned (backward "
+        "elimination), noise (the NARMAX selection's process terms), simulation (add/prune search from the best of "
+        "those), refined (coefficients refined on the simulation error, kept when the held-out error falls).",
+    )
+    refine_structures: int = Field(
+        1, ge=1, description="With generator refined: how many structures get refined coefficients (the chosen one, "
+        "then the best of larger sizes; each costs a refinement per fold).",
+    )
+    min_improvement: float = Field(
+        0.01, gt=0, lt=1, description="The margin of the add/prune search (a fraction of the current error).",
+    )
+    generator_noise: NoiseParams = Field(
+        default_factory=lambda: NoiseParams(lags=2), description="The noise generator's noise model when the stage "
+        "has no `noise` (with one, that model's selections are the noise generator's)."
+    )
+
+
+SelectionParams = Annotated[OneStepSelection | FreeRunSelection | HeldOutSelection, Field(discriminator="method")]
+
+
 class OpeParams(Params):
     criterion: Literal["err_tol", "n_terms", "aic", "bic", "fpe", "lilc"] = Field(
         "bic", description="Stopping rule: err_tol, n_terms, or an information criterion (global minimum). Default bic: "
@@ -189,18 +263,9 @@ class OpeParams(Params):
     prune: Literal["none", "backward"] = Field(
         "none", description="After the forward pass: none, or backward elimination (keeps the better subset per size)."
     )
-    noise_lags: int = Field(
-        0, ge=0, description="NARMAX noise model: residual lags e(k-1)..e(k-n) as candidates, by extended least "
-        "squares (0: a NARX model, no noise terms)."
+    noise: NoiseParams | None = Field(
+        None, description="A NARMAX noise model, e.g. {lags: 2, degree: 1} (null: a NARX model, no noise terms)."
     )
-    noise_degree: int = Field(
-        1, ge=1, description="Largest degree of a noise term: 1 the linear moving average e(k-j); 2 adds e(k-i)*e(k-j) "
-        "and products with every lagged input and output, such as u(k-1)*e(k-2)."
-    )
-    noise_tol: float = Field(
-        1e-4, gt=0, description="Noise model converged when the coefficients change by less than this (relative)."
-    )
-    noise_max_iter: int = Field(20, ge=1, description="Cap on the noise model's selections plus re-estimations.")
     chunk_rows: int = Field(50_000, ge=1, description="Rows per TSQR chunk (memory O(chunk_rows * M)).")
     algorithm: Literal["auto", "tsqr", "direct"] = Field(
         "auto",
@@ -211,23 +276,13 @@ class OpeParams(Params):
         ALIAS_TOL, gt=0, lt=1e-3, description="Relative remainder below which a candidate is a dependent alias."
     )
     outputs: list[str] | None = Field(None, description="Outputs to identify (default: all of the regressor table's).")
-    selection: Literal["one_step", "free_run", "held_out"] = Field(
-        "one_step",
-        description="one_step: the stopping rule's choice; held_out: the candidate model (from several generators) "
-        "that simulates best on data held out from its fit (docs/identification.md); "
-        "free_run: refined by the joint free-run (simulation) error "
-        "over the training episodes (prefixes of the forward path, then pruning; docs/identification.md).",
-    )
-    min_improvement: float = Field(
-        0.01, gt=0, lt=1, description="With selection free_run: add a term only while it lowers the joint simulation "
-        "error by more than this fraction.",
-    )
-    folds: int = Field(
-        1, ge=1, description="With selection free_run: score each structure on every fold of episodes with "
-        "coefficients fitted on the others (cross-validation; 1: fit and score on all training episodes).",
-    )
-    refine: bool = Field(
-        False, description="With selection free_run: refine the coefficients on the simulation error (scipy least_squares)."
+    selection: SelectionParams = Field(
+        default_factory=OneStepSelection,
+        description="The strategy, by method: {method: one_step} the stopping rule's choice; {method: free_run, "
+        "min_improvement, folds, refine, start} refined by the joint free-run error over the training episodes; "
+        "{method: held_out, folds, holdout, generators, refine_structures, min_improvement, generator_noise} the "
+        "candidate model that simulates best on data held out from its fit (docs/identification.md). A bare "
+        "method name is {method: name}.",
     )
     domain: bool = Field(
         True, description="Record each model's training domain (ranges of its regressors and nearest-neighbour "
@@ -249,36 +304,30 @@ class OpeParams(Params):
         "inclusion, ci_low, ci_high; 0: none). Each resample costs one selection on a small R factor "
         "(docs/identification.md).",
     )
-    search_start: Literal["one_step", "first_term"] = Field(
-        "one_step", description="With selection free_run: start the search from the one-step choice (adding and "
-        "pruning terms; cannot collapse below it) or, as before issue 21, from each output's first path term.",
-    )
-    holdout: Literal["auto", "episodes", "blocks"] = Field(
-        "auto", description="With selection held_out: hold out whole episodes, or contiguous time blocks of each "
-        "episode (auto: episodes when there are at least holdout_folds of them, else blocks).",
-    )
-    holdout_folds: int = Field(3, ge=2, description="With selection held_out: the number of folds.")
-    refine_structures: int = Field(
-        1, ge=1, description="With selection held_out and generator refined: how many structures get refined "
-        "coefficients (the chosen one, then the best of larger sizes; each costs a refinement per fold).",
-    )
-    generators: list[Literal[GENERATORS]] = Field(  # type: ignore[valid-type]
-        default_factory=lambda: list(GENERATORS),
-        description="With selection held_out: where candidate models come from: one_step (every size along the ERR "
-        "path), pruned (backward elimination), noise (the NARMAX selection's process terms), simulation (add/prune "
-        "search from the best of those), refined (coefficients refined on the simulation error, kept when the "
-        "held-out error falls).",
-    )
+    _deprecated: list[str] = PrivateAttr(default_factory=list)
+
+    @model_validator(mode="wrap")
+    @classmethod
+    def _flat_keys(cls, data: Any, handler) -> OpeParams:
+        """The flat spelling of the release before (``selection: held_out``, ``holdout_folds: 5``, ``noise_lags: 2``)."""
+        notes: list[str] = []
+        if isinstance(data, Mapping):
+            data, notes = nest_flat_ope_keys(data)
+        out = handler(data)
+        out._deprecated = notes
+        for note in notes:
+            warnings.warn(note, DeprecationWarning, stacklevel=2)
+        return out
 
     @model_validator(mode="after")
     def _check(self) -> OpeParams:
         if self.criterion == "n_terms" and self.n_terms is None:
             raise ValueError("criterion 'n_terms' needs n_terms (an int >= 1)")
-        if self.estimator == "iv" and (self.noise_lags or self.selection != "one_step"):
+        if self.estimator == "iv" and (self.noise or self.selection.method != "one_step"):
             raise ValueError("estimator 'iv' re-estimates a one-step selection without a noise model: set "
-                             "selection: one_step and noise_lags: 0, or estimator: ls")
-        if self.noise_lags and self.selection == "free_run":
-            raise ValueError("noise_lags > 0 with selection 'free_run' is not supported: a free run has no residuals "
+                             "selection: one_step and no noise, or estimator: ls")
+        if self.noise and self.selection.method == "free_run":
+            raise ValueError("a noise model with selection 'free_run' is not supported: a free run has no residuals "
                              "to feed the noise terms; choose one (docs/identification.md)")
         return self
 
@@ -286,20 +335,14 @@ class OpeParams(Params):
         """The stopping and pruning rules."""
         return Rules(self.criterion, self.err_tol, self.n_terms, self.max_terms, self.prune, self.alias_tol)
 
-    def noise(self) -> NoiseSettings | None:
-        """The noise model asked for, or None for a NARX model."""
-        if not self.noise_lags:
-            return None
-        return NoiseSettings(self.noise_lags, self.noise_degree, self.noise_tol, self.noise_max_iter)
-
     def strategy(self) -> Strategy:
         """The strategy value these parameters name."""
-        noise = self.noise()
-        if self.selection == "held_out":
-            return HeldOut(self.holdout_folds, self.holdout, tuple(self.generators), self.refine_structures,
-                           self.min_improvement, noise, NoiseSettings(2, 1, self.noise_tol, self.noise_max_iter))
-        if self.selection == "free_run":
-            return FreeRunSearch(self.min_improvement, self.folds, self.refine, self.search_start)
+        sel, noise = self.selection, self.noise.settings() if self.noise else None
+        if isinstance(sel, HeldOutSelection):
+            return HeldOut(sel.folds, sel.holdout, tuple(sel.generators), sel.refine_structures, sel.min_improvement,
+                           noise, sel.generator_noise.settings())
+        if isinstance(sel, FreeRunSelection):
+            return FreeRunSearch(sel.min_improvement, sel.folds, sel.refine, sel.start)
         return NoiseModel(noise) if noise else OneStep()
 
     def spec(self, outputs: Sequence[str] | None = None) -> IdentSpec:
@@ -307,6 +350,67 @@ class OpeParams(Params):
         return IdentSpec(self.rules(), self.strategy(), InstrumentalFit() if self.estimator == "iv" else LeastSquaresFit(),
                          tuple(outputs) if outputs is not None else None, self.algorithm, self.chunk_rows,
                          self.bootstrap, self.domain_points if self.domain else None, self.closed_loop_threshold)
+
+
+#: Flat keys of the release before issue 30 -> (method that reads it, its name there).
+FLAT_SELECTION_KEYS = {
+    "free_run": {"min_improvement": "min_improvement", "folds": "folds", "refine": "refine", "search_start": "start"},
+    "held_out": {"holdout": "holdout", "holdout_folds": "folds", "refine_structures": "refine_structures",
+                 "generators": "generators", "min_improvement": "min_improvement"},
+    "one_step": {},
+}
+FLAT_NOISE_KEYS = {"noise_lags": "lags", "noise_degree": "degree", "noise_tol": "tol", "noise_max_iter": "max_iter"}
+
+
+def _flow(value: Any) -> str:
+    """A value in YAML flow style, for the deprecation notes (``{method: held_out, folds: 5}``)."""
+    if isinstance(value, Mapping):
+        return "{" + ", ".join(f"{k}: {_flow(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_flow(v) for v in value) + "]"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return "null" if value is None else str(value)
+
+
+def nest_flat_ope_keys(data: Mapping[str, Any]) -> tuple[dict[str, Any], list[str]]:
+    """``narmax.ope``'s flat parameters in the nested spelling, with a deprecation note naming the new one.
+
+    A method-specific key goes into ``selection`` of the method given (a key only another
+    method reads was ignored, and is dropped with the note saying so); ``noise_*`` keys become ``noise`` (with
+    ``noise_lags`` > 0), else the held-out noise generator's tolerance and cap, else nothing
+    (they were ignored). Data already nested is returned as it is.
+    """
+    data = dict(data)
+    method = data.get("selection", "one_step")
+    flat_sel = [k for k in data if any(k in keys for keys in FLAT_SELECTION_KEYS.values())]
+    flat_noise = [k for k in data if k in FLAT_NOISE_KEYS]
+    if not flat_sel and not flat_noise:
+        if isinstance(method, str):
+            data["selection"] = {"method": method}
+        return data, []
+    if not isinstance(method, str):
+        raise ValueError(f"flat parameter(s) {', '.join(flat_sel + flat_noise)} beside a nested selection: write them "
+                         "inside selection: {method: ..., ...}")
+    keys = FLAT_SELECTION_KEYS.get(method, {})
+    selection = {"method": method}
+    ignored = [k for k in flat_sel if k not in keys]  # read by another method only: ignored, as before
+    for k in flat_sel:
+        value = data.pop(k)
+        if k in keys:
+            selection[keys[k]] = value
+    noise = {FLAT_NOISE_KEYS[k]: data.pop(k) for k in flat_noise}
+    new: dict[str, Any] = {"selection": selection}
+    if noise.get("lags"):
+        new["noise"] = data["noise"] = noise
+    elif method == "held_out" and ({"tol", "max_iter"} & set(noise)):
+        selection["generator_noise"] = {"lags": 2, **{k: noise[k] for k in ("tol", "max_iter") if k in noise}}
+    data["selection"] = selection
+    spelled = ", ".join(f"{k}: {_flow(v)}" for k, v in new.items())
+    note = (f"narmax.ope: flat parameter(s) {', '.join(flat_sel + flat_noise)} are deprecated and will be removed "
+            f"in the next release; write {spelled}"
+            + (f" ({', '.join(ignored)} not read by selection {method!r}: remove)" if ignored else ""))
+    return data, [note]
 
 
 @data_errors(InputError)
@@ -324,6 +428,8 @@ def narmax_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
     loop = _model_set(inputs["loop"]) if inputs.get("loop") else None
     data = CandidateTable(reg.df, meta, tuple(outputs), loop)  # lazy: TSQR reads it chunk by chunk in the workers
     spec = params.spec(outputs)
+    for note in params._deprecated:
+        ctx.warn(note)
     found = identify(data, spec, map_fn=lambda fn, items: ctx.map(fn, items, desc="TSQR chunks"))
     return _tables(results(found, meta, spec), ctx)
 
@@ -353,9 +459,10 @@ class IdentifyParams(Params):
     @model_validator(mode="after")
     def _check(self) -> IdentifyParams:
         o = self.ope
-        if o.noise_lags or o.selection != "one_step" or o.algorithm == "direct":
-            raise ValueError("narmax.identify builds a TSQR factor slice by slice: it takes neither noise_lags, "
-                             "selection free_run nor algorithm direct; use narmax.regressors + narmax.ope for those")
+        if o.noise or o.selection.method != "one_step" or o.algorithm == "direct":
+            raise ValueError("narmax.identify builds a TSQR factor slice by slice: it takes neither a noise model, "
+                             "a selection other than one_step nor algorithm direct; use narmax.regressors + "
+                             "narmax.ope for those")
         return self
 
 

@@ -63,7 +63,7 @@ def test_fused_equals_regressors_then_tsqr(ope):
 
 
 def test_rejects_what_the_sliced_tsqr_cannot_do():
-    with pytest.raises(ValueError, match="neither noise_lags"):
+    with pytest.raises(ValueError, match="neither a noise model"):
         IdentifyParams(regressors=REG, ope={"noise_lags": 1})
     with pytest.raises(DataError, match="no usable rows"):
         narmax_identify({"data": Table(episodes(2, 20).with_columns(pl.lit(None, pl.Float64).alias("u")))},
