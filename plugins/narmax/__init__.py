@@ -40,3 +40,12 @@ PUBLISHED = (
     "plugins.narmax.validation.domain",  # a model's training domain (the simulator checks its inputs against it)
     "plugins.narmax.validation.training_record",  # domain_of(model): the domain a model recorded
 )
+
+
+def __getattr__(name: str):
+    """``plugins.narmax.NARX``, imported on first use (loading the plugin does not import the identification code)."""
+    if name == "NARX":
+        from plugins.narmax.api import NARX
+
+        return NARX
+    raise AttributeError(f"module 'plugins.narmax' has no attribute {name!r}")

@@ -97,3 +97,28 @@ def test_signature_reader_sees_a_missing_parameter():
     assert plain_signature(f) == "config, *, set=None, progress=False"
     (doc,) = documented_signatures("`pipeline.run(config, *, set=None)` takes")
     assert doc[2] != plain_signature(f)
+
+
+def test_api_md_narx_example_fits_on_arrays_and_gives_the_stage_s_model(capsys):
+    """docs/api.md's NARX example runs; its model is narmax.ope's on the same data, bit for bit."""
+    import polars as pl
+
+    from pipeline import SimpleContext, Table
+    from plugins.narmax.model import models_to_frame
+    from plugins.narmax.stages import OpeParams, RegressorsParams, narmax_ope, narmax_regressors
+
+    block = re.search(r"<!-- narx -->\s*```python\n(.*?)```", (ROOT / "docs" / "api.md").read_text(), re.S)
+    assert block, "docs/api.md has no NARX example"
+    scope: dict = {}
+    exec(compile(block.group(1), "docs/api.md", "exec"), scope)
+    out = capsys.readouterr().out
+    assert "y(n) =" in out and "free-run RMSE" in out
+    model, x, y = scope["model"], scope["x"], scope["y"]
+    assert scope["free"].shape == scope["ahead"].shape == (100,)
+    assert set(model.model.terms) == {"y(k-1)", "y(k-2)^2", "x1(k-1)"}
+    data = Table(pl.DataFrame({"x1": x[:400], "y": y[:400]}))
+    regs = narmax_regressors({"data": data}, RegressorsParams(inputs=["x1"], output="y", degree=2, input_lags=[1, 2],
+                                                              output_lags=2), SimpleContext())
+    table = narmax_ope({"regressors": regs}, OpeParams(), SimpleContext())["model"]
+    frame, meta = models_to_frame([model.model], model.meta_)
+    assert frame.equals(table.df) and meta == table.meta
