@@ -1,4 +1,5 @@
-"""A function of the engine or a built-in plugin fits on a screen: none over 80 lines (docstring included), read with ast."""
+"""A function fits on a screen: none over 80 lines (docstring included), in plugins/narmax/ none over 60 lines nor with
+more than 8 parameters (``self`` and ``cls`` aside); read with ast."""
 
 from __future__ import annotations
 
@@ -31,6 +32,49 @@ def test_no_plugin_function_is_over_80_lines():
     import plugins
 
     assert long_functions(Path(plugins.__file__).parent) == []
+
+
+NARMAX_LINES, NARMAX_PARAMS = 60, 8
+
+#: plugins/narmax/ functions over the stricter limits when issue 30 set them, each to be split when next
+#: touched; the list may only shrink (a function that now fits must leave it).
+NARMAX_KNOWN = {
+    "basis/regressors.py build_regressors", "basis/regressors.py build", "selection/frols.py forward_select",
+    "estimation/extended_least_squares.py els_iterations", "identification/simulation_search.py simulation_selection",
+    "plugin.py pipe_register_stages", "selection/criteria.py choose_size", "selection/select.py select_model",
+    "selection/select.py unscaled_selection", "simulation/prediction.py segments_from_frame",
+    "simulation/prediction.py compile_free_run", "simulation/prediction.py free_run", "stages.py narmax_validate",
+    "validation/validate.py select_validation", "validation/validate.py validate",
+}
+
+
+def oversized(root: Path, lines: int = NARMAX_LINES, params: int = NARMAX_PARAMS) -> set[str]:
+    """``path name`` of every function over ``lines`` lines or with more than ``params`` parameters."""
+    found = set()
+    for path in sorted(root.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                first = min([node.lineno, *(d.lineno for d in node.decorator_list)])
+                a = node.args
+                names = [x.arg for x in (*a.posonlyargs, *a.args, *a.kwonlyargs)]
+                count = len(names) - (names[:1] in (["self"], ["cls"])) + (a.vararg is not None) + (a.kwarg is not None)
+                if node.end_lineno - first + 1 > lines or count > params:
+                    found.add(f"{path.relative_to(root).as_posix()} {node.name}")
+    return found
+
+
+def test_no_narmax_function_is_over_60_lines_or_8_parameters():
+    import plugins.narmax
+
+    found = oversized(Path(plugins.narmax.__file__).parent)
+    assert found - NARMAX_KNOWN == set(), "new functions over the limits"
+    assert NARMAX_KNOWN - found == set(), "these fit now: take them off NARMAX_KNOWN"
+
+
+def test_the_reader_counts_parameters(tmp_path):
+    (tmp_path / "m.py").write_text("class A:\n    def f(self, a, b, c, d, e, f, g, h):\n        pass\n\n"
+                                   "def g(a, b, c, d, e, f, g, *, h, i):\n    pass\n")
+    assert oversized(tmp_path) == {"m.py g"}
 
 
 def test_the_reader_counts_a_long_function(tmp_path):

@@ -78,3 +78,67 @@ def test_the_check_sees_cycles_through_deferred_and_type_only_imports(tmp_path):
     except graphlib.CycleError:
         return
     raise AssertionError("the cycle a -> b -> c -> a was not found")
+
+
+# -- plugins/: no cycle anywhere, and narmax's layers import only downward ------------------------
+import re  # noqa: E402
+
+import plugins  # noqa: E402
+
+PLUGINS = Path(plugins.__file__).parent
+DESIGN = ROOT.parent / "docs" / "design.md"
+
+
+def narmax_layers() -> list[list[str]]:
+    """The layer order docs/design.md states under ``<!-- narmax layers -->``, top to bottom."""
+    text = DESIGN.read_text()
+    line = text[text.index("<!-- narmax layers -->"):].splitlines()[1]
+    return [[n.strip() for n in part.split(",")] for part in re.findall(r"`([^`]+)`", line)]
+
+
+def layer_of(module: str, layers: list[list[str]]) -> int | None:
+    """The index of the layer a ``plugins.narmax`` module belongs to (the package itself is the top)."""
+    if module == "plugins.narmax":
+        return 0
+    first = module.split(".")[2]
+    return next((i for i, names in enumerate(layers) if first in names), None)
+
+
+def test_no_plugin_module_is_on_an_import_cycle():
+    graph = import_graph(PLUGINS)
+    assert {"plugins.narmax.identification.identify", "plugins.narmax.types", "plugins.narmax.api"} <= set(graph)
+    try:
+        graphlib.TopologicalSorter(graph).prepare()
+    except graphlib.CycleError as exc:
+        raise AssertionError("import cycle: " + " -> ".join(exc.args[1])) from None
+
+
+def test_narmax_layers_import_only_downward_in_the_order_design_md_states():
+    layers = narmax_layers()
+    assert layers[0] == ["stages", "plugin"] and layers[-1] == ["types", "export", "model", "terms"]
+    graph = {m: deps for m, deps in import_graph(PLUGINS).items() if m.startswith("plugins.narmax")}
+    unplaced = sorted(m for m in graph if layer_of(m, layers) is None)
+    assert unplaced == [], f"modules in no layer of docs/design.md: {unplaced}"
+    upward = [f"{m} ({layers[layer_of(m, layers)]}) imports {d} ({layers[layer_of(d, layers)]})"
+              for m, deps in sorted(graph.items()) for d in sorted(deps)
+              if d.startswith("plugins.narmax") and layer_of(d, layers) < layer_of(m, layers)]
+    assert upward == []
+
+
+def test_the_layer_check_sees_an_upward_function_local_import(tmp_path):
+    """The reader on a throwaway package: an import inside a function counts, and points upward."""
+    pkg = tmp_path / "plugins"
+    (pkg / "narmax" / "selection").mkdir(parents=True)
+    for init in (pkg / "__init__.py", pkg / "narmax" / "__init__.py", pkg / "narmax" / "selection" / "__init__.py"):
+        init.write_text("")
+    (pkg / "narmax" / "types.py").write_text("def f():\n    from plugins.narmax.selection import frols\n")
+    (pkg / "narmax" / "selection" / "frols.py").write_text("from plugins.narmax.types import f\n")
+    graph = import_graph(pkg)
+    assert graph["plugins.narmax.types"] == {"plugins.narmax.selection.frols"}
+    layers = narmax_layers()
+    assert layer_of("plugins.narmax.selection.frols", layers) < layer_of("plugins.narmax.types", layers)
+    try:
+        graphlib.TopologicalSorter(graph).prepare()
+    except graphlib.CycleError:
+        return
+    raise AssertionError("the cycle types -> selection.frols -> types was not found")
