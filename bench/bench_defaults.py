@@ -69,9 +69,9 @@ def datasets(seed: int):
     loop = closed_loop(3000, rng)
     yield "correlated sectors", paper, paper_reg, PAPER_TRUE, {}
     yield "coloured, NARX", quick, SISO, list(NOISE_SYSTEMS["quickstart"]), {}
-    yield "coloured, NARMAX", quick, SISO, list(NOISE_SYSTEMS["quickstart"]), {"noise_lags": 2}
+    yield "coloured, NARMAX", quick, SISO, list(NOISE_SYSTEMS["quickstart"]), {"noise": {"lags": 2}}
     yield "literature, NARX", lit, SISO, list(NOISE_SYSTEMS["literature"]), {}
-    yield "literature, NARMAX", lit, SISO, list(NOISE_SYSTEMS["literature"]), {"noise_lags": 2, "noise_degree": 2}
+    yield "literature, NARMAX", lit, SISO, list(NOISE_SYSTEMS["literature"]), {"noise": {"lags": 2, "degree": 2}}
     yield "closed loop", loop, SISO, CLOSED_TRUE, {}
 
 

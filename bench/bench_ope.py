@@ -394,7 +394,7 @@ def simulation_error_section(quick: bool) -> None:
           f"OPENBLAS_NUM_THREADS={os.environ['OPENBLAS_NUM_THREADS']}")
     base = None
     for label, params in (("one-step OPE (bic)", {}), ("free-run selection", {"selection": "free_run"}),
-                          ("free-run, 2 folds", {"selection": "free_run", "folds": 2})):
+                          ("free-run, 2 folds", {"selection": {"method": "free_run", "folds": 2}})):
         ctx = SimpleContext()
         t0 = time.perf_counter()
         out = narmax_ope({"regressors": table}, OpeParams(criterion="bic", **params), ctx)

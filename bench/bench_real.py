@@ -243,10 +243,10 @@ def ours(ope: dict) -> Callable[[Problem], Result]:
 OURS = {
     "ours default (bic)": ours({}),
     "ours free_run": ours({"selection": "free_run"}),
-    "ours noise_lags 2": ours({"noise_lags": 2}),
+    "ours noise_lags 2": ours({"noise": {"lags": 2}}),
     "ours held_out": ours({"selection": "held_out"}),
 }
-OURS_REAL = {"ours held_out, 3 refined": ours({"selection": "held_out", "refine_structures": 3})}
+OURS_REAL = {"ours held_out, 3 refined": ours({"selection": {"method": "held_out", "refine_structures": 3}})}
 
 
 # --------------------------------------------------------------------------- methods: SysIdentPy
