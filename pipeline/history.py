@@ -18,6 +18,15 @@ and a damaged file (random bytes, a corrupt page) is moved aside to
 ``history.sqlite.damaged-<time>-<token>`` and a new one started. Readers
 (``pipe runs``, the web view) never move anything: they raise
 :class:`HistoryError`, which names the file and what the next run will do.
+
+A file SQLite still reads can hold rows that do not parse (a flipped byte turns
+``{"runs.seed": 2}`` into ``{"runs.seed": 2]``, a pid into ``'abc'``):
+``pipeline.history_rows`` judges each row. Readers skip such a row with a warning
+(:attr:`History.problems`); every run heals the file (:meth:`History.heal`, in a thread
+while its stages compute, joined before its end is recorded): it keeps a copy as
+``history.sqlite.damaged-<time>-<token>`` and removes the rows that do not parse, in one
+transaction under SQLite's write lock, so a run writing at the same time loses nothing
+(renaming a rebuilt file over the old one would drop its writes).
 """
 
 from __future__ import annotations
@@ -29,6 +38,7 @@ import secrets
 import socket
 import sqlite3
 import subprocess
+import threading
 import time
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager, suppress
@@ -37,6 +47,15 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.errors import PipeError
+from pipeline.history_rows import (
+    SUSPECT_RUNS,
+    SUSPECT_STAGES,
+    BadRow,
+    decode_text,
+    row_label,
+    run_fields,
+    stage_fields,
+)
 from pipeline.processes import pid_alive
 
 HISTORY_FILE = "history.sqlite"
@@ -148,13 +167,15 @@ class History:
     """The run history of one cache folder (``<cache>/history.sqlite``).
 
     Writing (``begin``, ``finish``) never raises for the file's sake: problems
-    go to :attr:`problems`, which the runner reports as the run's warnings.
+    go to :attr:`problems`, which the runner reports as the run's warnings. Readers
+    add the rows they skipped there too (``pipe runs`` and the web view show them).
     """
 
     def __init__(self, cache_dir: Path):
         self.path = Path(cache_dir) / HISTORY_FILE
         self.problems: list[str] = []
         self._begun: dict[str, tuple[Any, ...]] = {}  # run id -> its begin row, to record it late if need be
+        self._healing: threading.Thread | None = None
 
     @contextmanager
     def _connect(self) -> Iterator[sqlite3.Connection]:
@@ -201,8 +222,7 @@ class History:
         """
         if identity is None or _identity(self.path) != identity:
             return None
-        stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-        aside = self.path.with_name(f"{HISTORY_FILE}.damaged-{stamp}-{secrets.token_hex(3)}")
+        aside = self._aside_name()
         try:
             os.rename(self.path, aside)
         except FileNotFoundError:
@@ -212,6 +232,53 @@ class History:
             with suppress(FileNotFoundError):
                 os.rename(side, f"{aside}{suffix}")
         return aside
+
+    def _aside_name(self) -> Path:
+        stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+        return self.path.with_name(f"{HISTORY_FILE}.damaged-{stamp}-{secrets.token_hex(3)}")
+
+    def heal(self, con: sqlite3.Connection) -> int:
+        """Remove the rows that do not parse, after keeping a copy of the whole file; the count removed.
+
+        The copy (``VACUUM INTO``) is made first, then the rows are found again and removed in one
+        write transaction: a second run healing at once finds none left and drops its copy. A run
+        row's stages go with it. Cheap when nothing is wrong: SQLite's own scan of two filters.
+        """
+        if not _bad_rows(con):
+            return 0
+        aside = self._aside_name()
+        partial = aside.with_name(aside.name + ".partial")  # a run killed while copying leaves no half copy named as one
+        con.execute("VACUUM INTO ?", (str(partial),))
+        os.rename(partial, aside)
+        con.execute("BEGIN IMMEDIATE")
+        try:
+            bad = _bad_rows(con)
+            for table, rowid, _, run_id in bad:
+                con.execute(f"DELETE FROM {table} WHERE rowid = ?", (rowid,))
+                if table == "runs" and run_id is not None:
+                    con.execute("DELETE FROM stages WHERE run_id = ?", (run_id,))
+            con.execute("COMMIT")
+        except BaseException:
+            con.execute("ROLLBACK")
+            aside.unlink(missing_ok=True)
+            raise
+        if not bad:
+            aside.unlink(missing_ok=True)
+            return 0
+        shown = "; ".join(why for _, _, why, _ in bad[:3]) + (f"; and {len(bad) - 3} more" if len(bad) > 3 else "")
+        self._warn(f"the run history {self.path} had {len(bad)} row(s) that do not parse ({shown}); "
+                   f"kept a copy of it as {aside.name} and removed them")
+        return len(bad)
+
+    def _try_heal(self, con: sqlite3.Connection) -> None:
+        """:meth:`heal`, whose failure (full disk, lock timeout) is a warning; damage goes up to be set aside."""
+        try:
+            self.heal(con)
+        except sqlite3.Error as exc:
+            if isinstance(exc, sqlite3.DatabaseError) and is_damage(exc):
+                raise
+            self._warn(f"the run history {self.path} has rows that do not parse and could not be repaired "
+                       f"({type(exc).__name__}: {exc})")
 
     # -- writing ------------------------------------------------------------
     def begin(self, *, pipeline: str, config: Path, overrides: Mapping[str, Any] | None = None,
@@ -233,8 +300,13 @@ class History:
                     continue
             raise sqlite3.OperationalError("could not find a free run id")
 
-        rid = self._write("this run", insert) or run_id or new_run_id(started)
+        recorded = self._write("this run", insert)
+        rid = recorded or run_id or new_run_id(started)
         self._begun[rid] = rest
+        if recorded:  # the check for rows that do not parse scans the whole file: while the run computes
+            self._healing = threading.Thread(target=self._write, args=("the repair of the history", self._try_heal),
+                                             name="history-heal", daemon=True)
+            self._healing.start()
         return rid
 
     def finish(self, run_id: str, summary: Mapping[str, Any], status: str | None = None) -> None:
@@ -250,6 +322,9 @@ class History:
             for i, s in enumerate(summary.get("stages") or [])
         ]
         begun = self._begun.get(run_id)
+        if self._healing is not None:  # its warnings belong to this run's summary
+            self._healing.join()
+            self._healing = None
 
         def update(con: sqlite3.Connection) -> None:
             con.execute("BEGIN IMMEDIATE")
@@ -274,6 +349,7 @@ class History:
         try:
             with self._connect() as con:
                 con.row_factory = sqlite3.Row
+                con.text_factory = decode_text  # text that is not UTF-8 fails its row, not the query
                 yield con
         except (sqlite3.Error, OSError) as exc:
             if isinstance(exc, sqlite3.DatabaseError) and is_damage(exc):
@@ -285,11 +361,11 @@ class History:
         """Runs, newest first (of one pipeline when named), without their stages."""
         if not self.path.exists():
             return []
-        sql = "SELECT * FROM runs" + (" WHERE pipeline = ?" if pipeline else "") + " ORDER BY started DESC, id DESC"
+        sql = "SELECT rowid, * FROM runs" + (" WHERE pipeline = ?" if pipeline else "") + " ORDER BY started DESC, id DESC"
         if limit:
             sql += f" LIMIT {int(limit)}"
         with self._reading() as con:
-            rows = [self._record(r) for r in con.execute(sql, (pipeline,) if pipeline else ())]
+            rows = [rec for r in con.execute(sql, (pipeline,) if pipeline else ()) if (rec := self._record(r))]
         return self._settle(rows)
 
     def get(self, run_id: str) -> RunRecord:
@@ -301,25 +377,37 @@ class History:
         if not self.path.exists() or not run_id or len(run_id) > MAX_RUN_ID:
             raise KeyError(run_id[:MAX_RUN_ID])
         with self._reading() as con:
-            found = list(con.execute("SELECT * FROM runs WHERE substr(id, 1, ?) = ? ORDER BY id LIMIT 2",
+            found = list(con.execute("SELECT rowid, * FROM runs WHERE substr(id, 1, ?) = ? ORDER BY id LIMIT 2",
                                      (len(run_id), run_id)))
             if len(found) != 1:
                 raise KeyError(run_id if not found else f"{run_id} (ambiguous: several runs)")
-            rec = self._record(found[0])
-            rec.stages = [
-                {"id": s["stage_id"], "type": s["type"], "status": s["status"], "seconds": s["seconds"],
-                 "key": s["key"], "rows": json.loads(s["rows"]), "metrics": json.loads(s["metrics"]),
-                 "warnings": json.loads(s["warnings"]), "error": s["error"]}
-                for s in con.execute("SELECT * FROM stages WHERE run_id = ? ORDER BY position", (rec.id,))
-            ]
+            try:
+                rec = RunRecord(**run_fields(found[0]))
+            except BadRow as exc:
+                raise HistoryError(f"the record of run {run_id!r} in {self.path} does not parse ({exc}); the next "
+                                   "'pipe run' keeps a copy of the file and removes the record") from None
+            rows = con.execute("SELECT rowid, * FROM stages WHERE run_id = ? ORDER BY position", (rec.id,))
+            rec.stages = [stage for s in rows if (stage := self._stage(s)) is not None]
         return self._settle([rec])[0]
 
-    @staticmethod
-    def _record(r: sqlite3.Row) -> RunRecord:
-        return RunRecord(id=r["id"], pipeline=r["pipeline"], config=r["config"], config_hash=r["config_hash"],
-                         overrides=json.loads(r["overrides"]), git_rev=r["git_rev"], started=r["started"],
-                         finished=r["finished"], status=r["status"], host=r["host"], pid=r["pid"],
-                         seconds=r["seconds"], error=r["error"])
+    def _skipped(self, row: sqlite3.Row, table: str, exc: BadRow) -> None:
+        self._warn(f"the run history {self.path}: {row_label(row, table)} does not parse ({exc}); skipped it "
+                   "(the next 'pipe run' keeps a copy of the file and removes the row)")
+
+    def _record(self, r: sqlite3.Row) -> RunRecord | None:
+        """A ``runs`` row as a record, or None (with a warning) when it does not parse."""
+        try:
+            return RunRecord(**run_fields(r))
+        except BadRow as exc:
+            self._skipped(r, "runs", exc)
+            return None
+
+    def _stage(self, s: sqlite3.Row) -> dict[str, Any] | None:
+        try:
+            return stage_fields(s)
+        except BadRow as exc:
+            self._skipped(s, "stages", exc)
+            return None
 
     def _settle(self, records: list[RunRecord]) -> list[RunRecord]:
         """Mark ``running`` records whose process is gone as ``interrupted`` (and store that if the file allows)."""
@@ -334,6 +422,28 @@ class History:
             for r in dead:
                 r.status = "interrupted"
         return records
+
+
+def _bad_rows(con: sqlite3.Connection) -> list[tuple[str, int, str, str | None]]:
+    """(table, rowid, what is wrong, run id when readable) of every row that does not parse."""
+    con.row_factory = sqlite3.Row
+    con.text_factory = decode_text
+    bad = []
+    for table, sql, parse in (("runs", SUSPECT_RUNS, run_fields), ("stages", SUSPECT_STAGES, stage_fields)):
+        try:
+            rows = con.execute(sql).fetchall()
+        except sqlite3.OperationalError as exc:  # an SQLite without JSON functions: parse every row
+            if "no such function" not in str(exc):
+                raise
+            rows = con.execute(f"SELECT rowid, * FROM {table}").fetchall()
+        for row in rows:
+            try:
+                parse(row)
+            except BadRow as exc:
+                rid = row["id"] if table == "runs" else None
+                readable = isinstance(rid, str) and rid == rid.encode("utf-8", "replace").decode()
+                bad.append((table, row["rowid"], f"{row_label(row, table)}: {exc}", rid if readable else None))
+    return bad
 
 
 def _identity(path: Path) -> tuple[int, int] | None:

@@ -22,6 +22,13 @@ def _when(t: float | None) -> str:
     return time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(t)) if t else "-"
 
 
+def _warn_skipped(history: History) -> None:
+    """The rows the history skipped (they do not parse), on stderr: the listing itself stays usable."""
+    err = Console(stderr=True)
+    for problem in history.problems:
+        err.print(f"[yellow]warning[/] {escape(problem)}", highlight=False, soft_wrap=True)
+
+
 def _get(history: History, run_id: str) -> RunRecord:
     try:
         return history.get(run_id)
@@ -30,7 +37,9 @@ def _get(history: History, run_id: str) -> RunRecord:
 
 
 def list_command(root: Path, pipeline: str | None, limit: int, as_json: bool, out: Console) -> None:
-    records = History(root).runs(pipeline, limit=limit)
+    history = History(root)
+    records = history.runs(pipeline, limit=limit)
+    _warn_skipped(history)
     if as_json:
         print(json.dumps([r.as_dict() for r in records], indent=1, default=str))
         return
@@ -46,7 +55,9 @@ def list_command(root: Path, pipeline: str | None, limit: int, as_json: bool, ou
 
 
 def show_command(root: Path, run_id: str, as_json: bool, out: Console) -> None:
-    r = _get(History(root), run_id)
+    history = History(root)
+    r = _get(history, run_id)
+    _warn_skipped(history)
     if as_json:
         print(json.dumps(r.as_dict(), indent=1, default=str))
         return
@@ -68,6 +79,7 @@ def show_command(root: Path, run_id: str, as_json: bool, out: Console) -> None:
 def diff_command(root: Path, a: str, b: str, as_json: bool, out: Console) -> None:
     history = History(root)
     d = diff_runs(_get(history, a), _get(history, b))
+    _warn_skipped(history)
     if as_json:
         print(json.dumps(d, indent=1, default=str))
         return

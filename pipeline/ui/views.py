@@ -46,11 +46,14 @@ class Damaged(LookupError):
 
 
 def _recent_runs(p: Pipeline, limit: int | None = None) -> tuple[list[RunRecord], str | None]:
-    """The pipeline's runs and None, or no runs and why (a damaged or unreadable history)."""
+    """The pipeline's runs and None; or no runs and why (a damaged or unreadable history); or the
+    runs that parse and which rows were skipped."""
+    history = History(p.cache_dir)
     try:
-        return History(p.cache_dir).runs(p.name, limit=limit), None
+        runs = history.runs(p.name, limit=limit)
     except HistoryError as exc:
         return [], str(exc)
+    return runs, "; ".join(history.problems) or None
 
 
 @dataclass
