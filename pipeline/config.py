@@ -32,6 +32,7 @@ from __future__ import annotations
 import difflib
 import graphlib
 import itertools
+import json
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -241,9 +242,30 @@ def _stage_params(spec: StageSpec, raw: dict, with_: dict, variables: Mapping[st
         params = _validate_params(spec, merged, spath + ("with",), sid, c)
         if params is not None:
             sweep.append((combo, params))
-    if len(sweep) < len(combos):
+    if len(sweep) < len(combos) or not _distinct_variants(grid, sweep, spath, sid, c):
         return None, None
     return sweep[0][1], sweep
+
+
+def _distinct_variants(grid: dict, sweep: list[tuple[dict, Params]], spath: tuple, sid: str, c: _Collector) -> bool:
+    """False (with a problem at the later value) when two combinations validate to the same parameters.
+
+    Such values (``[1, "1"]`` for an integer, ``[2, 2.0]``) are one variant listed twice: they would
+    share a cache key and an id. Compared as the cache key compares them (``runner.canonical_params``).
+    """
+    seen: dict[str, tuple[int, ...]] = {}
+    ok = True
+    for (_, params), index in zip(sweep, itertools.product(*(range(len(v)) for v in grid.values())), strict=True):
+        typed = json.dumps(params.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+        if typed not in seen:
+            seen[typed] = index
+            continue
+        first = seen[typed]
+        name, i, j = next((k, a, b) for k, a, b in zip(grid, first, index, strict=True) if a != b)
+        c.add(f"matrix {name!r} lists one value twice: {grid[name][i]!r} (item {i + 1}) and {grid[name][j]!r} "
+              f"(item {j + 1}) are the same parameter value once validated; keep one", spath + ("matrix", name, j), sid)
+        ok = False
+    return ok
 
 
 def load_pipeline(path: str | Path, pm: PluginManager, *, cache_dir: str | Path | None = None,
@@ -390,7 +412,12 @@ def _build_pipeline(doc: Any, c: _Collector, path: Path, base_dir: Path, pm: Plu
     order = _order(nodes, list(raw_inputs), c)  # pass 3
     if c.problems:
         raise ConfigError(c.problems)
-    nodes, order, variants = matrix_.expand(nodes, order, sweeps)
+    known = list(raw_inputs)
+    nodes, order, variants = matrix_.expand(nodes, order, sweeps, on_collision=lambda sid, vid: c.add(
+        f"two variants share the id {vid!r}: their values have the same text in ids; write one differently",
+        ("stages", known.index(sid), "matrix") if sid in sweeps else ("stages", known.index(sid)), sid))
+    if c.problems:
+        raise ConfigError(c.problems)
     cache, output = _locations(doc, name, project_root(base_dir), cache_dir)
     return Pipeline(name, path, cache, output, nodes, order, loaded, str(doc.get("description") or ""),
                     variants, {".".join(o.keys): o.value for o in parsed},

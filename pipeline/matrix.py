@@ -20,22 +20,34 @@ tables carry ``Table.variant``), which is how sweeps are compared.
 Expansion happens on the validated graph, so every combination's parameters
 are checked before anything runs, and a variant is an ordinary stage: its
 cache key depends on its own parameters only.
+
+Variant ids are injective (:func:`value_texts`): a value whose readable text loses
+nothing (``2``, ``aic``, ``0.5``) appears as it is; one whose text is lossy (a mapping,
+a list, ``./a.csv`` with its ``/``) always carries ``-`` and 8 hex digits of a hash of
+the value, and so does a plain value whose text another value of the same key shares
+(``1`` and ``"1"``, ``true`` and ``"true"``). Two values that validate to the same
+parameters are one variant listed twice: the config loader refuses them, as it refuses
+an id that still collides.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import itertools
 import json
 import re
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from pipeline.graph import Ref, StageNode
 
 #: source stage id -> the parameter values of its variant, in matrix order
 Assignment = dict[str, tuple[tuple[str, Any], ...]]
+#: swept stage id -> matrix key -> canonical form of a value -> its text in variant ids
+Texts = dict[str, dict[str, dict[str, str]]]
 _UNSAFE = re.compile(r"[^A-Za-z0-9_.+\-]")
+HASH_DIGITS = 8  # of sha256: 1,000 lossy values of one key collide with odds of about 1 in 10,000
 
 
 def combinations(matrix: Mapping[str, list]) -> list[dict[str, Any]]:
@@ -79,8 +91,51 @@ def format_value(value: Any) -> str:
     return _UNSAFE.sub("_", text) or "_"
 
 
-def variant_id(base: str, assignment: Assignment) -> str:
-    """``base[name=value,...]``; a parameter swept by two stages is qualified with its stage."""
+def canonical(value: Any) -> str:
+    """A YAML value as text that tells every two values apart: ``1``, ``1.0``, ``"1"`` and ``true`` differ."""
+    return json.dumps(value, sort_keys=True, separators=(",", ":"),
+                      default=lambda v: {"__type__": type(v).__name__, "value": str(v)})
+
+
+def is_simple(value: Any) -> bool:
+    """A scalar whose text in an id loses nothing: a number, a boolean, null or a string of safe characters."""
+    if isinstance(value, str):
+        return bool(value) and format_value(value) == value
+    return value is None or isinstance(value, bool | int | float)
+
+
+def value_texts(values: list[Any]) -> dict[str, str]:
+    """The text of each value of one matrix key in variant ids, by :func:`canonical` form.
+
+    A simple value appears as it is, unless another value of the key has the same text; every
+    other value carries ``-`` and a short hash of its canonical form (also when it collides with
+    nothing, so that an id does not change when a value is added to the matrix).
+    """
+    distinct = {canonical(v): v for v in values}
+    readable = {c: format_value(v) for c, v in distinct.items()}
+    counts: dict[str, int] = {}
+    for text in readable.values():
+        counts[text] = counts.get(text, 0) + 1
+    return {c: text if is_simple(distinct[c]) and counts[text] == 1
+            else f"{text}-{hashlib.sha256(c.encode()).hexdigest()[:HASH_DIGITS]}"
+            for c, text in readable.items()}
+
+
+def sweep_texts(sweeps: Mapping[str, list[tuple[dict, Any]]]) -> Texts:
+    """:func:`value_texts` of every key of every swept stage."""
+    out: Texts = {}
+    for sid, combos in sweeps.items():
+        keys = dict.fromkeys(k for combo, _ in combos for k in combo)
+        out[sid] = {k: value_texts([combo[k] for combo, _ in combos if k in combo]) for k in keys}
+    return out
+
+
+def variant_id(base: str, assignment: Assignment, texts: Texts | None = None) -> str:
+    """``base[name=value,...]``; a parameter swept by two stages is qualified with its stage.
+
+    ``texts`` (:func:`sweep_texts`) gives each value's text; without it a value is shown by
+    :func:`format_value` alone, which two values can share.
+    """
     if not assignment:
         return base
     names = [name for pairs in assignment.values() for name, _ in pairs]
@@ -88,7 +143,8 @@ def variant_id(base: str, assignment: Assignment) -> str:
     for source, pairs in assignment.items():
         for name, value in pairs:
             label = name if names.count(name) == 1 else f"{source}.{name}"
-            parts.append(f"{label}={format_value(value)}")
+            known = (texts or {}).get(source, {}).get(name, {})
+            parts.append(f"{label}={known.get(canonical(value)) or format_value(value)}")
     return f"{base}[{','.join(parts)}]"
 
 
@@ -118,7 +174,8 @@ def _consistent(variant: Assignment, assignment: Assignment) -> bool:
     return all(assignment[s] == v for s, v in variant.items() if s in assignment)
 
 
-def expand(nodes: dict[str, StageNode], order: list[str], sweeps: Mapping[str, list[tuple[dict, Any]]]
+def expand(nodes: dict[str, StageNode], order: list[str], sweeps: Mapping[str, list[tuple[dict, Any]]],
+           on_collision: Callable[[str, str], None] | None = None,
            ) -> tuple[dict[str, StageNode], list[str], dict[str, list[str]]]:
     """Expand swept stages and everything downstream of them.
 
@@ -128,6 +185,9 @@ def expand(nodes: dict[str, StageNode], order: list[str], sweeps: Mapping[str, l
         The validated graph and a topological order of it.
     sweeps:
         stage id -> ``[(combination, validated params), ...]`` for stages with a ``matrix``.
+    on_collision:
+        Called with (base stage id, variant id) when two variants would share an id (the
+        second is then not made); by default a ``ValueError``.
 
     Returns
     -------
@@ -135,6 +195,7 @@ def expand(nodes: dict[str, StageNode], order: list[str], sweeps: Mapping[str, l
     """
     if not sweeps:
         return nodes, order, {}
+    texts = sweep_texts(sweeps)
     out: dict[str, StageNode] = {}
     new_order: list[str] = []
     variants: dict[str, list[str]] = {}
@@ -159,7 +220,12 @@ def expand(nodes: dict[str, StageNode], order: list[str], sweeps: Mapping[str, l
         for a in options:
             for combo, params in own:
                 assignment = {**a, sid: tuple(combo.items())} if combo else a
-                vid = variant_id(sid, assignment)
+                vid = variant_id(sid, assignment, texts)
+                if vid in out:
+                    if on_collision is None:
+                        raise ValueError(f"two variants of {sid!r} share the id {vid!r}")
+                    on_collision(sid, vid)
+                    continue
                 inputs = {name: _rebind(bound, assignment, assigned, name in gathers)
                           for name, bound in node.inputs.items()}
                 flat = {name: value for pairs in assignment.values() for name, value in pairs}
