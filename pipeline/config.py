@@ -48,7 +48,7 @@ from pipeline.overrides import apply_overrides, param_path, parse_overrides
 from pipeline.plugins import PluginManager
 from pipeline.project import ROOT_MARKERS, project_root  # noqa: F401 - re-exported: their old home
 from pipeline.stage import Input, Params, StageSpec
-from pipeline.yamlpos import Marks, load_yaml
+from pipeline.yamlpos import Marks, load_yaml, read_config
 
 TOP_KEYS = ("name", "description", "cache", "output", "plugins", "vars", "executor", "stages")
 STAGE_KEYS = ("id", "uses", "inputs", "with", "matrix", "description")
@@ -277,11 +277,7 @@ def load_pipeline(path: str | Path, pm: PluginManager, *, cache_dir: str | Path 
     """
     path = Path(path)
     file = str(path)
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise ConfigError(Problem(f"cannot read the pipeline file: {exc.strerror or exc}", file)) from None
-    doc, marks, key_marks = load_yaml(data, file)
+    doc, marks, key_marks = load_yaml(read_config(path), file)
     return _build_pipeline(doc, _Collector(file, marks, key_marks), path, path.resolve().parent, pm,
                            cache_dir, overrides)
 

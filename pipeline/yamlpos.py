@@ -8,6 +8,9 @@ can be reported as ``file:line:column``.
 
 from __future__ import annotations
 
+import os
+import stat
+from pathlib import Path
 from typing import Any
 
 import yaml
@@ -144,6 +147,43 @@ def _build_collection(node: yaml.Node, loader: _Loader, path: Path_, marks: Mark
     return [
         _build(item, loader, path + (i,), marks, key_marks, file, budget) for i, item in enumerate(node.value)
     ]
+
+
+_KINDS = {stat.S_IFDIR: "a folder", stat.S_IFIFO: "a FIFO (named pipe)", stat.S_IFCHR: "a character device",
+          stat.S_IFBLK: "a block device", stat.S_IFSOCK: "a socket"}
+
+
+def read_config(path: str | Path, limit: int = MAX_BYTES) -> bytes:
+    """The bytes of a config file: a regular file of at most ``limit`` bytes, else a ``ConfigError``.
+
+    The file is opened without blocking (a FIFO with no writer would wait forever) and its type
+    checked on the open descriptor, not on the name, so nothing can be swapped in between; the
+    limit is checked while reading, so ``/dev/zero`` or a file that grows costs at most ``limit``.
+    """
+    file = str(path)
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+    except OSError as exc:
+        raise ConfigError(Problem(f"cannot read the pipeline file: {exc.strerror or exc}", file)) from None
+    try:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):
+            kind = _KINDS.get(stat.S_IFMT(mode), "not a regular file")
+            raise ConfigError(Problem(f"the pipeline file must be a regular file, got {kind}", file))
+        os.set_blocking(fd, True)
+        chunks: list[bytes] = []
+        size = 0
+        while chunk := os.read(fd, 1 << 20):
+            size += len(chunk)
+            if size > limit:
+                raise ConfigError(Problem(f"the file has more than {limit / 1e6:.0f} MB; a pipeline config may "
+                                          f"have at most {limit / 1e6:.0f} MB", file))
+            chunks.append(chunk)
+        return b"".join(chunks)
+    except OSError as exc:
+        raise ConfigError(Problem(f"cannot read the pipeline file: {exc.strerror or exc}", file)) from None
+    finally:
+        os.close(fd)
 
 
 def load_yaml(data: bytes | str, file: str) -> tuple[Any, Marks, Marks]:

@@ -24,7 +24,7 @@ from pipeline.history import History, HistoryError, RunRecord
 from pipeline.plugins import PluginManager, get_plugin_manager
 from pipeline.runner import Runner
 from pipeline.ui.svg import dag_svg, line_plot
-from pipeline.yamlpos import load_yaml
+from pipeline.yamlpos import load_yaml, read_config
 
 KEY = re.compile(r"[0-9a-f]{32}")
 RUN_ID = re.compile(r"[0-9a-f-]{1,64}")  # a run id or a prefix of one (20261215-132701-a3f9)
@@ -77,8 +77,8 @@ class Workspace:
     def _load(self, path: Path) -> Pipeline:
         manager = self.pm
         try:
-            registers = b"plugins" in path.read_bytes()  # a key, or a word in a comment: then take turns too
-        except OSError:
+            registers = b"plugins" in read_config(path)  # a key, or a word in a comment: then take turns too
+        except ConfigError:
             registers = False  # load_pipeline reports the unreadable file
         if not registers:
             return load_pipeline(path, manager)
@@ -97,7 +97,7 @@ class Workspace:
         out = []
         for path in self.configs:
             try:
-                doc = load_yaml(path.read_bytes(), str(path))[0]
+                doc = load_yaml(read_config(path), str(path))[0]
                 if not isinstance(doc, dict):
                     raise ConfigError(f"{path}: not a mapping")
                 stages = doc.get("stages") if isinstance(doc.get("stages"), list) else []
