@@ -32,12 +32,15 @@ from __future__ import annotations
 
 import ast
 import contextlib
+import contextvars
 import hashlib
 import importlib.util
 import inspect
 import json
 import os
+import secrets
 import sys
+import threading
 import time
 import types
 from collections.abc import Callable, Iterable, Iterator
@@ -133,7 +136,9 @@ def _tree(name: str) -> ast.Module | None:
 #: a file changed this recently may change again within the file system's timestamp tick, unseen:
 #: what parsing it gave is not remembered (git's "racily clean" rule)
 RACY_SECONDS = 2.0
-_MEMO: ParseMemo | None = None
+#: the memo of the ``remembered`` block this thread (or task) is in: a context variable, not a global,
+#: so that concurrent blocks (``pipe ui`` plans pages in a thread pool) never see or end each other's
+_MEMO: contextvars.ContextVar[ParseMemo | None] = contextvars.ContextVar("parse_memo", default=None)
 
 
 def _signature(path: Path) -> list[int] | None:
@@ -185,7 +190,8 @@ class ParseMemo:
         """Write the memo if it learnt something: a temporary file renamed over it (concurrent runs: last wins)."""
         if not self.changed:
             return
-        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        # a name of this writer's own: threads of one process save at once too
+        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.{threading.get_ident()}.{secrets.token_hex(4)}.tmp")
         with contextlib.suppress(OSError):
             self.path.parent.mkdir(parents=True, exist_ok=True)
             tmp.write_text(json.dumps({"version": self.version, "files": self.records}, separators=(",", ":")))
@@ -201,12 +207,12 @@ def remembered(path: Path) -> Iterator[ParseMemo]:
 
     Code hashes come out the same with or without it (``tests/pipeline/test_codehash_memo.py``).
     """
-    global _MEMO
-    previous, _MEMO = _MEMO, ParseMemo(path)
+    memo = ParseMemo(path)
+    token = _MEMO.set(memo)
     try:
-        yield _MEMO
+        yield memo
     finally:
-        memo, _MEMO = _MEMO, previous
+        _MEMO.reset(token)
         memo.save()
 
 
@@ -215,7 +221,7 @@ def _parsed(name: str, kind: str, analyse: Callable[[str, ast.Module], Any]) -> 
     path = _origin(name)
     if path is None:
         return None
-    memo, key = _MEMO, f"{kind}:{name}:{path}"
+    memo, key = _MEMO.get(), f"{kind}:{name}:{path}"
     signature = _signature(path) if memo is not None else None  # taken before the file is read
     if memo is not None and (value := memo.get(key, signature)) is not None:
         return value

@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib
 import os
 import sys
+import threading
 import time
 
 import pytest
@@ -167,3 +168,63 @@ def test_runs_keep_the_memo_in_their_cache_and_an_edited_stage_still_reruns(tmp_
     os.utime(plugin, ns=(stat.st_atime_ns, stat.st_mtime_ns))
     assert plugin.stat().st_size == stat.st_size
     assert status() == "run"
+
+
+def test_blocks_in_two_threads_that_overlap_keep_their_own_memo(tmp_path):
+    """Thread A enters, B enters, A leaves while B is inside, then B leaves (issue 29 weak 13).
+
+    With one module-global memo, A's exit put back None under B, and B's exit called
+    ``None.save()``: the sporadic 500s of ``pipe ui`` under concurrent page loads.
+    """
+    a_in, b_in, a_out = threading.Event(), threading.Event(), threading.Event()
+    seen: dict[str, object] = {}
+    errors: list[BaseException] = []
+
+    def thread_a():
+        with codehash.remembered(tmp_path / "a.json") as memo:
+            seen["a"] = memo
+            a_in.set()
+            b_in.wait(10)
+        a_out.set()
+
+    def thread_b():
+        try:
+            a_in.wait(10)
+            with codehash.remembered(tmp_path / "b.json") as memo:
+                b_in.set()
+                a_out.wait(10)
+                seen["b inside after a left"] = codehash._MEMO.get() is memo
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=thread_a), threading.Thread(target=thread_b)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(30)
+    assert errors == [] and seen["b inside after a left"] is True
+    assert codehash._MEMO.get() is None  # this thread never entered a block
+
+
+def test_many_threads_hashing_at_once_agree_with_one(tmp_path):
+    fresh = builtin_keys()
+    memo_file = tmp_path / "codehash.json"
+    results: list[dict[str, str]] = []
+    errors: list[BaseException] = []
+
+    def work():
+        try:
+            for _ in range(3):
+                with codehash.remembered(memo_file):
+                    manager = PluginManager(load_entry_points=False)
+                    results.append({n: codehash.code_hash(s) for n, s in manager.stages.items()})
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=work) for _ in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(120)
+    assert errors == [] and len(results) == 24 and all(r == fresh for r in results)
+    assert not list(tmp_path.glob(".*.tmp"))  # every writer's temporary file renamed or removed

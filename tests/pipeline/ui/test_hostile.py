@@ -155,6 +155,15 @@ def test_requests_are_served_concurrently(copy, monkeypatch):
     json.dumps(results)  # plain data
 
 
+def test_concurrent_page_loads_all_answer(copy):
+    """48 pages planned at once in the threadpool (issue 29 weak 13: the code-hash memo was one
+    module global, and overlapping plans ended each other's: 1 to 4 of 240 requests failed)."""
+    app = _app(copy)
+    pages = ["/p/uitest", "/p/uitest/runs", "/p/uitest/stage/model", "/p/uitest/stage/terms"] * 12
+    codes = [code for code, _ in asgi_get_all(app, pages)]
+    assert codes == [200] * len(pages)
+
+
 def test_the_first_answer_imports_no_plugin_and_validates_nothing(copy):
     """`pipe ui` answers at once: the index reads YAML only; the plugins are imported on first need."""
     code = (
