@@ -576,13 +576,19 @@ def runs_diff(
 @app.command()
 def ui(
     config: Annotated[list[Path] | None, typer.Argument(help="Pipeline YAML files to show (default: configs/*.yaml).")] = None,
-    port: Annotated[int, typer.Option(help="Port on 127.0.0.1.")] = 8765,
+    port: Annotated[int, typer.Option(help="Port to listen on.", min=1, max=65535)] = 8765,
     host: Annotated[str, typer.Option(help="Address to bind; other than loopback exposes the view to the network.")] = "127.0.0.1",
 ) -> None:
     """Serve a read-only local web view of pipelines, stages, cached outputs, run history and reports."""
-    from pipeline.ui.app import find_configs, serve
+    from pipeline.ui.app import check_bind, find_configs, serve
 
     try:
+        try:
+            warning = check_bind(host, port)
+        except ValueError as exc:
+            raise typer.BadParameter(str(exc)) from None
+        if warning:
+            err.print(f"[yellow]warning[/] {escape(warning)}", highlight=False, soft_wrap=True)
         configs = list(config or []) or find_configs(project_root(Path.cwd()))
         if not configs:
             raise ConfigError("no pipeline configs given and none found under configs/")

@@ -10,6 +10,7 @@ the pages use no JavaScript at all, the DAG and plots are server-side SVG.
 
 from __future__ import annotations
 
+import ipaddress
 import threading
 import time
 from collections.abc import AsyncIterator, Callable, Sequence
@@ -175,11 +176,32 @@ async def _read_only(request: Request, exc: Exception) -> Response:
     return _page("error.html", 405, title="read-only", message="this view is read-only: GET only")
 
 
+def check_bind(host: str, port: int) -> str | None:
+    """A ``ValueError`` for a port outside 1-65535 or an empty host (``pipe ui`` checks its options
+    itself); a warning (else None) for a host that is not loopback, since the view has no login and
+    shows everything the configs reach."""
+    if isinstance(port, bool) or not isinstance(port, int) or not 1 <= port <= 65535:
+        raise ValueError(f"port must be a TCP port from 1 to 65535, got {port!r}")
+    if not isinstance(host, str) or not host.strip():
+        raise ValueError(f"host must be an address to bind, such as 127.0.0.1, got {host!r}")
+    try:
+        loopback = ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        loopback = host.lower() == "localhost"
+    if loopback:
+        return None
+    everywhere = host in ("0.0.0.0", "::", "[::]")
+    return (f"--host {host} exposes the view to {'every network this machine is on' if everywhere else 'the network'}: "
+            f"anyone who can reach port {port} may read the configs, cached tables, figures and run history it "
+            "shows (it has no login); keep the default 127.0.0.1 unless that is what you want")
+
+
 def serve(configs: Sequence[Path], *, host: str = "127.0.0.1", port: int = 8765,
           echo: Callable[[str], Any] = print) -> None:
     """Serve the view until interrupted (Ctrl-C)."""
     import uvicorn
 
+    check_bind(host, port)
     hosts = LOOPBACK if host in LOOPBACK else [*LOOPBACK, host]
     app = create_app(configs, allowed_hosts=hosts, warm=True)
     echo(f"narmax-pipe view of {len(configs)} pipeline(s) on http://{host}:{port}/ (Ctrl-C stops it)")
