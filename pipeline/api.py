@@ -17,6 +17,7 @@ override, ``StageError`` for a failing stage, both ``PipeError``).
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,6 +36,57 @@ from pipeline.table import Table
 Overrides = Mapping[str, Any] | Iterable[str] | None
 
 
+def _got(value: Any) -> str:
+    return f"{type(value).__name__} {value!r}"[:120]
+
+
+def _check_type(name: str, value: Any, types: tuple[type, ...], expected: str) -> None:
+    """A ``TypeError`` naming the argument, what it takes and what it got (``True`` is not an int here)."""
+    if value is not None and (not isinstance(value, types) or (isinstance(value, bool) and bool not in types)):
+        raise TypeError(f"{name} must be {expected}, got {_got(value)}")
+
+
+def _overrides(set_: Any) -> Mapping[str, Any] | list[str] | None:
+    """``set`` as ``load_pipeline`` takes it: one ``"a.b=c"`` string is one override, not one per character."""
+    if set_ is None:
+        return None
+    if isinstance(set_, str):
+        return [set_]
+    if isinstance(set_, Mapping):
+        bad = [k for k in set_ if not isinstance(k, str)]
+        if bad:
+            raise TypeError(f"set: the keys of a mapping must be 'stage.param' strings, got {_got(bad[0])}")
+        return set_
+    if isinstance(set_, bytes | bytearray) or not isinstance(set_, Iterable):
+        raise TypeError(f"set must be a mapping, a 'stage.param=value' string or a list of them, got {_got(set_)}")
+    items = list(set_)
+    bad = [i for i in items if not isinstance(i, str)]
+    if bad:
+        raise TypeError(f"set: each override must be a 'stage.param=value' string, got {_got(bad[0])}")
+    return items
+
+
+def _forced(force: Any) -> list[str]:
+    """``force`` as stage ids (``["*"]``: every stage)."""
+    if force is True:
+        return ["*"]
+    if force is None or force is False:
+        return []
+    if isinstance(force, str):
+        return [force]
+    if isinstance(force, Iterable) and not isinstance(force, bytes | bytearray | Mapping):
+        items = list(force)
+        if all(isinstance(i, str) for i in items):
+            return items
+    raise TypeError(f"force must be True, a stage id or a list of stage ids, got {_got(force)}")
+
+
+def _check_common(cache: Any, pm: Any) -> None:
+    """(A config that is neither a path nor a mapping is the loader's ``ConfigError``.)"""
+    _check_type("cache", cache, (str, os.PathLike), "a folder path")
+    _check_type("pm", pm, (PluginManager,), "a pipeline.plugins.PluginManager")
+
+
 def load(config: str | Path | Mapping[str, Any], *, set: Overrides = None, cache: str | Path | None = None,
          pm: PluginManager | None = None) -> Pipeline:
     """Validate a pipeline (a YAML path or a dict of its shape) with overrides applied; nothing runs.
@@ -43,9 +95,10 @@ def load(config: str | Path | Mapping[str, Any], *, set: Overrides = None, cache
     pipeline's own (``Pipeline.plugin_manager``), never on ``pm``: loading one
     config does not change how another validates.
     """
+    _check_common(cache, pm)
+    overrides = _overrides(set)
     pm = pm or get_plugin_manager()
-    overrides = set if isinstance(set, Mapping) or set is None else list(set)
-    if isinstance(config, str | Path):
+    if isinstance(config, str | os.PathLike):
         return load_pipeline(config, pm, cache_dir=cache, overrides=overrides)
     return pipeline_from_dict(config, pm, cache_dir=cache, overrides=overrides)
 
@@ -69,15 +122,25 @@ def run(config: str | Path | Mapping[str, Any], *, set: Overrides = None, until:
         None takes the config's ``executor:`` (default ``process``).
     pm:
         A plugin manager (default: built-ins and installed plugins).
+
+    Every argument is checked before anything loads: a wrong type is a ``TypeError`` and a
+    negative ``jobs`` a ``ValueError``, each naming the argument; ``jobs=0`` means one per core.
     """
+    _check_common(cache, pm)
+    overrides = _overrides(set)
+    forced = _forced(force)
+    _check_type("jobs", jobs, (int,), "an integer (0: one worker per core)")
+    if jobs is None or jobs < 0:
+        raise ValueError(f"jobs must be 0 (one worker per core) or more, got {jobs!r}")
+    _check_type("until", until, (str,), "a stage id")
+    _check_type("executor", executor, (str,), "an executor name (serial, process, dask)")
+    _check_type("progress", progress, (bool,), "True or False")
     pm = pm or get_plugin_manager()
-    pipe = load(config, set=set, cache=cache, pm=pm)
-    if force is True:
-        forced: list[str] = ["*"]
-    elif isinstance(force, str):
-        forced = [force]
-    else:
-        forced = list(force or ())
+    pipe = load(config, set=overrides, cache=cache, pm=pm)
+    if jobs == 0:
+        from pipeline.executors import default_jobs
+
+        jobs = default_jobs()
     pm = pipe.plugin_manager or pm  # with the config's own plugins
     runner = Runner(pipe, pm, jobs=jobs, executor=executor, force=forced, until=until,
                     progress=progress)

@@ -131,3 +131,34 @@ def test_shell_completion_is_on_and_completes_stage_ids(pm, write_config, monkey
     assert cli.complete_stage(ctx, "sc") == ["scaled", "scaled[factor=1]", "scaled[factor=2]"]
     ctx.params["config"] = "missing.yaml"
     assert cli.complete_stage(ctx, "") == []
+
+
+# -- arguments checked up front (issue 29 weak 17) ----------------------------------------------------
+def test_one_override_string_is_one_override(pm, tmp_path):
+    run = pipeline.run(DOC, pm=pm, cache=tmp_path / "cache", set="scaled.factor=3", until="scaled")
+    assert run.summary["overrides"] == {"scaled.factor": 3}
+    assert pipeline.load(DOC, pm=pm, set="nums.n=2").overrides == {"nums.n": 2}
+
+
+@pytest.mark.parametrize(("kwargs", "error", "message"), [
+    ({"force": 123}, TypeError, "force must be True, a stage id or a list of stage ids, got int 123"),
+    ({"force": ["nums", 1]}, TypeError, "force must be True, a stage id or a list of stage ids, got list"),
+    ({"jobs": "2"}, TypeError, "jobs must be an integer (0: one worker per core), got str '2'"),
+    ({"jobs": True}, TypeError, "jobs must be an integer (0: one worker per core), got bool True"),
+    ({"jobs": -1}, ValueError, "jobs must be 0 (one worker per core) or more, got -1"),
+    ({"pm": 1}, TypeError, "pm must be a pipeline.plugins.PluginManager, got int 1"),
+    ({"set": 5}, TypeError, "set must be a mapping, a 'stage.param=value' string or a list of them, got int 5"),
+    ({"set": ["a.b=1", 2]}, TypeError, "set: each override must be a 'stage.param=value' string, got int 2"),
+    ({"set": {1: 2}}, TypeError, "set: the keys of a mapping must be 'stage.param' strings, got int 1"),
+    ({"until": 3}, TypeError, "until must be a stage id, got int 3"),
+    ({"executor": ["serial"]}, TypeError, "executor must be an executor name"),
+    ({"cache": 7}, TypeError, "cache must be a folder path, got int 7"),
+    ({"progress": "yes"}, TypeError, "progress must be True or False, got str 'yes'"),
+])
+def test_wrong_arguments_name_themselves_before_anything_runs(pm, tmp_path, monkeypatch, kwargs, error, message):
+    monkeypatch.chdir(tmp_path)
+    kwargs = {"pm": pm, "cache": tmp_path / "cache", **kwargs}
+    with pytest.raises(error) as info:
+        pipeline.run(DOC, **kwargs)
+    assert message in str(info.value)
+    assert not (tmp_path / "cache").exists()  # refused before the cache was touched
