@@ -96,6 +96,29 @@ def default_jobs() -> int:
     return max(1, min(os.cpu_count() or 1, 8))
 
 
+def usable_cpus() -> int:
+    """The CPUs this process may run on (its affinity mask, e.g. a container's share), at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # macOS, Windows
+        return max(1, os.cpu_count() or 1)
+
+
+def cap_jobs(jobs: int) -> tuple[int, str | None]:
+    """``--jobs N`` as a worker count: at most the usable CPUs, and a note saying so when it cuts.
+
+    More worker processes than CPUs only add start-up time and memory (each imports numpy and
+    polars; ``--jobs 1000`` started a thousand). The count per stage is bounded by its items too:
+    the process pool starts a worker only for an item no idle worker can take.
+    """
+    jobs = max(1, jobs)
+    cpus = usable_cpus()
+    if jobs <= cpus:
+        return jobs, None
+    return cpus, (f"--jobs {jobs} is more than the {cpus} CPUs this process may use: running at most {cpus} "
+                  "workers at once")
+
+
 def _no_options(kind: str, options: dict[str, Any]) -> None:
     if options:
         raise ConfigError(f"executor {kind!r} takes no options, got {', '.join(sorted(options))}")

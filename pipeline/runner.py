@@ -31,6 +31,7 @@ from pipeline.cache import CODE_MEMO, TAG, Cache, Staging, damage_message
 from pipeline.codehash import code_hash, remembered
 from pipeline.config import Pipeline, Ref, StageNode, _hint, project_root
 from pipeline.errors import ConfigError, PipeError, Problem, StageError
+from pipeline.executors import cap_jobs
 from pipeline.history import History
 from pipeline.parts import Parts, map_parts
 from pipeline.plugins import PluginManager
@@ -120,7 +121,8 @@ class Runner:
         self.pm = pipeline.plugin_manager or pm  # the manager holding the config's own plugins
         self.cache = Cache(pipeline.cache_dir)
         self.cache.check_root()  # a folder that is not a cache is refused before anything is read or written
-        self.jobs = max(1, jobs)
+        self.jobs, jobs_note = cap_jobs(jobs)
+        self.notes = [jobs_note] if jobs_note else []  # the run's own warnings, besides the history's
         # --executor / --scheduler win over the config's ``executor:`` mapping
         configured = dict(getattr(pipeline, "executor", None) or {})
         kind = configured.pop("kind", "process")
@@ -245,6 +247,7 @@ class Runner:
             "overrides": dict(self.pipeline.overrides),  # always there ({} without --set): summary["overrides"]
             "ok": False,
             "stages": [],
+            **({"warnings": list(self.notes)} if self.notes else {}),
         }
         results: dict[str, dict[str, Any]] = {}
         # refuse a foreign output folder before anything runs (stages that run are checked when linked)

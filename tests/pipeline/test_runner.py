@@ -193,3 +193,23 @@ def test_fingerprint_of_outside_data_is_part_of_the_key(pm, write_config, tmp_pa
         assert statuses(run(pm, path)) == {"a": "run"}
     finally:
         pm.unregister(name)
+
+
+def test_jobs_beyond_the_cpus_are_capped_with_a_note(pm, write_config):
+    """`--jobs 1000` started one worker process per item (issue 29 weak 18)."""
+    from pipeline.executors import ProcessExecutor, usable_cpus
+    from tests.pipeline.toy_plugin import _row
+
+    path = write_config(CHAIN)
+    summary = run(pm, path, jobs=1000)
+    cpus = usable_cpus()
+    assert summary["jobs"] == cpus
+    assert f"--jobs 1000 is more than the {cpus} CPUs this process may use: running at most {cpus}" in \
+        summary["warnings"][0]
+    assert "warnings" not in run(pm, path, jobs=cpus, force=["*"])  # no note when nothing is cut
+    pool = ProcessExecutor(1000)  # as a plugin might build it: workers start per item, never beyond
+    try:
+        pids = {r["pid"] for r in pool.map(_row, [(i, 0.0, 0.2) for i in range(3)])}
+    finally:
+        pool.close()
+    assert 1 <= len(pids) <= 3
