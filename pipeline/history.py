@@ -51,6 +51,7 @@ from pipeline.history_rows import (
     SUSPECT_RUNS,
     SUSPECT_STAGES,
     BadRow,
+    add_functions,
     decode_text,
     row_label,
     run_fields,
@@ -205,9 +206,11 @@ class History:
             except (sqlite3.Error, OSError) as exc:
                 if attempt == 0 and isinstance(exc, sqlite3.DatabaseError) and is_damage(exc):
                     aside = self._set_aside(identity)
+                    kept = self._salvage(aside) if aside else 0
                     self._warn(f"the run history {self.path} was damaged ({exc}); "
                                + (f"moved it to {aside.name} and started a new one" if aside else
-                                  "another run already replaced it"))
+                                  "another run already replaced it")
+                               + (f" with the {kept} run(s) still readable in it" if kept else ""))
                     continue
                 self._warn(f"the run history {self.path} could not be written ({type(exc).__name__}: {exc}); "
                            f"{action} is not recorded")
@@ -233,6 +236,47 @@ class History:
                 os.rename(side, f"{aside}{suffix}")
         return aside
 
+    def _salvage(self, aside: Path) -> int:
+        """Copy the runs (and their stages) still readable and parsing in the damaged file ``aside``
+        into a new history; the number of runs copied (0 when nothing could be read).
+
+        A damaged page hides the rows on it and, in a table scan, those after it: each table is
+        read from both ends, so only the rows between the first and the last damage are lost.
+        """
+        try:
+            src = sqlite3.connect(f"{aside.resolve().as_uri()}?mode=ro", uri=True, timeout=5.0)
+        except sqlite3.Error:
+            return 0
+        try:
+            src.row_factory = sqlite3.Row
+            src.text_factory = decode_text
+            runs = {}
+            for row in _readable(src, "runs"):
+                with suppress(BadRow):
+                    runs[row["id"]] = (row, run_fields(row))
+            stages = []
+            for row in _readable(src, "stages"):
+                with suppress(BadRow):
+                    stage_fields(row)
+                    if row["run_id"] in runs:
+                        stages.append(row)
+        finally:
+            src.close()
+        if not runs:
+            return 0
+        try:
+            with self._connect() as con:
+                con.execute("BEGIN IMMEDIATE")
+                for table, rows in (("runs", [r for r, _ in runs.values()]), ("stages", stages)):
+                    for row in rows:
+                        names = [k for k in row.keys() if k != "rowid"]  # noqa: SIM118 - a Row iterates values
+                        con.execute(f"INSERT OR IGNORE INTO {table} ({', '.join(names)}) VALUES "
+                                    f"({', '.join('?' * len(names))})", [row[k] for k in names])
+                con.execute("COMMIT")
+        except (sqlite3.Error, OSError):
+            return 0
+        return len(runs)
+
     def _aside_name(self) -> Path:
         stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
         return self.path.with_name(f"{HISTORY_FILE}.damaged-{stamp}-{secrets.token_hex(3)}")
@@ -243,7 +287,14 @@ class History:
         The copy (``VACUUM INTO``) is made first, then the rows are found again and removed in one
         write transaction: a second run healing at once finds none left and drops its copy. A run
         row's stages go with it. Cheap when nothing is wrong: SQLite's own scan of two filters.
+
+        It first has SQLite check the file's structure (``PRAGMA quick_check``): damage where no
+        read of ours goes (a page of an index) is raised as damage too, so that the file is set
+        aside and its readable rows salvaged, rather than failing ``pipe runs`` on every call.
         """
+        verdict = [row[0] for row in con.execute("PRAGMA quick_check(3)")]
+        if verdict != ["ok"]:
+            raise sqlite3.DatabaseError(f"database disk image is malformed ({'; '.join(verdict)[:200]})")
         if not _bad_rows(con):
             return 0
         aside = self._aside_name()
@@ -428,6 +479,7 @@ def _bad_rows(con: sqlite3.Connection) -> list[tuple[str, int, str, str | None]]
     """(table, rowid, what is wrong, run id when readable) of every row that does not parse."""
     con.row_factory = sqlite3.Row
     con.text_factory = decode_text
+    add_functions(con)
     bad = []
     for table, sql, parse in (("runs", SUSPECT_RUNS, run_fields), ("stages", SUSPECT_STAGES, stage_fields)):
         try:
@@ -444,6 +496,20 @@ def _bad_rows(con: sqlite3.Connection) -> list[tuple[str, int, str, str | None]]
                 readable = isinstance(rid, str) and rid == rid.encode("utf-8", "replace").decode()
                 bad.append((table, row["rowid"], f"{row_label(row, table)}: {exc}", rid if readable else None))
     return bad
+
+
+def _readable(con: sqlite3.Connection, table: str) -> list[sqlite3.Row]:
+    """The rows of ``table`` a scan can reach in a damaged file: from the first rowid up, then from the last down."""
+    rows: dict[int, sqlite3.Row] = {}
+    for order in ("ASC", "DESC"):
+        try:
+            for row in con.execute(f"SELECT rowid, * FROM {table} ORDER BY rowid {order}"):
+                if row["rowid"] in rows:
+                    break
+                rows[row["rowid"]] = row
+        except sqlite3.DatabaseError:
+            continue
+    return list(rows.values())
 
 
 def _identity(path: Path) -> tuple[int, int] | None:

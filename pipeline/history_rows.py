@@ -10,15 +10,16 @@ Finding bad rows must be cheap, because every run looks for them (``History.heal
 every row in Python would cost a run time that grows with the history. :data:`SUSPECT_RUNS`
 and :data:`SUSPECT_STAGES` are SQL filters, evaluated inside SQLite, that are *broader* than the
 parsers: every row a parser refuses is selected (each check below has its SQL twin, and a
-non-ASCII character anywhere selects a row, since ``json.dumps`` writes ASCII and bytes that are
-not UTF-8 show up as non-ASCII), while most selected rows are fine and are then confirmed, or
-cleared, by the parsers. ``tests/pipeline/test_history_heal.py`` holds the two to each other.
+byte that is not ASCII anywhere selects a row, since ``json.dumps`` writes ASCII and bytes that
+are not UTF-8 are never ASCII), while most selected rows are fine and are then confirmed, or
+cleared, by the parsers (:func:`add_functions` registers the one Python function they call). ``tests/pipeline/test_history_heal.py`` holds the two to each other.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import sqlite3
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -142,11 +143,16 @@ def _kind(value: Any) -> str:
 
 
 # -- the SQL twins: broader than the parsers ----------------------------------
-# One conjunction per table, cheapest tests first: the types, then one GLOB over all text
-# columns joined (any byte outside printable ASCII, tab and newline: JSON is written as ASCII,
-# and text that is not UTF-8 is never ASCII), then the JSON columns and the ranges. About 4 us a
-# row on the loaded 2-core project machine: 47 ms for 1,000 runs of 10 stages (bench/bench_history.py).
-_ANY_BYTE_NOT_ASCII = "GLOB '*[^\t\n\r -~]*'"
+# One conjunction per table: the types, then one test of all text columns joined as bytes (any
+# byte that is not ASCII: JSON is written as ASCII, and text that is not UTF-8 is never ASCII;
+# a Python function, 5x faster than SQLite's GLOB with a character class), then the JSON columns
+# and the ranges. bench/bench_history.py measures it.
+ASCII_FUNCTION = "pipe_history_is_ascii"
+
+
+def add_functions(con: sqlite3.Connection) -> None:
+    """Register what :data:`SUSPECT_RUNS` and :data:`SUSPECT_STAGES` call on ``con``."""
+    con.create_function(ASCII_FUNCTION, 1, lambda b: isinstance(b, bytes) and b.isascii(), deterministic=True)
 
 
 def _suspect(table: str, text: list[str], nullable_text: list[str], numbers: list[str], integers: list[str],
@@ -156,7 +162,7 @@ def _suspect(table: str, text: list[str], nullable_text: list[str], numbers: lis
              + [f"typeof({c}) = 'integer'" for c in integers])
     joined = " || ".join([*text, *(f"coalesce({c}, '')" for c in nullable_text)])
     parsed = [f"json_valid({c}) AND substr({c}, 1, 1) = '{first}'" for c, first in json_columns.items()]
-    ok = " AND ".join([*types, f"NOT (({joined}) {_ANY_BYTE_NOT_ASCII})", *parsed, *ranges])
+    ok = " AND ".join([*types, f"{ASCII_FUNCTION}(CAST({joined} AS BLOB))", *parsed, *ranges])
     return f"SELECT rowid, * FROM {table} WHERE NOT ({ok})"
 
 
@@ -174,5 +180,5 @@ SUSPECT_STAGES = _suspect(
     ["position >= 0", "(seconds IS NULL OR (seconds > -1e300 AND seconds < 1e300))"])
 
 
-__all__ = ["BadRow", "RUN_COLUMNS", "STAGE_COLUMNS", "SUSPECT_RUNS", "SUSPECT_STAGES", "decode_text",
+__all__ = ["ASCII_FUNCTION", "BadRow", "add_functions", "RUN_COLUMNS", "STAGE_COLUMNS", "SUSPECT_RUNS", "SUSPECT_STAGES", "decode_text",
            "row_label", "run_fields", "stage_fields"]

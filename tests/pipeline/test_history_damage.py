@@ -60,15 +60,20 @@ def test_a_random_bytes_history_is_set_aside_and_the_run_completes(pm, write_con
 def test_a_damaged_page_is_set_aside_and_the_run_is_recorded_anew(pm, write_config, tmp_path):
     path = write_config(CONFIG)
     history = History(_cache(tmp_path))
+    fillers = set()
     for _ in range(150):  # enough runs for a file of many pages
         rid = history.begin(pipeline="filler", config=path)
         history.finish(rid, {"ok": True, "stages": [{"id": f"s{j}", "type": "t", "status": "run",
                                                      "metrics": {"m": "x" * 100}} for j in range(5)]})
+        fillers.add(rid)
     _damage_a_page(history.path)
     summary = _run(pm, path)
     assert summary["ok"]
     assert any("database disk image is malformed" in w for w in summary["warnings"])
-    assert [r.id for r in History(_cache(tmp_path)).runs()] == [summary["run_id"]]
+    runs = [r.id for r in History(_cache(tmp_path)).runs()]
+    # the new file holds this run and the runs still readable in the damaged one (issue 29: rebuilt
+    # from the rows that parse, not started empty)
+    assert runs[0] == summary["run_id"] and set(runs[1:]) <= fillers
 
 
 def test_an_unwritable_history_is_a_warning_not_a_failure(pm, write_config, tmp_path, monkeypatch):

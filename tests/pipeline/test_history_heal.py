@@ -16,7 +16,14 @@ from typer.testing import CliRunner
 from pipeline import cli
 from pipeline.config import load_pipeline
 from pipeline.history import History, HistoryError
-from pipeline.history_rows import SUSPECT_RUNS, SUSPECT_STAGES, BadRow, run_fields, stage_fields
+from pipeline.history_rows import (
+    SUSPECT_RUNS,
+    SUSPECT_STAGES,
+    BadRow,
+    add_functions,
+    run_fields,
+    stage_fields,
+)
 from pipeline.runner import Runner
 from pipeline.ui.app import create_app
 from tests.pipeline.ui.asgi import asgi_get
@@ -167,6 +174,7 @@ def test_the_sql_filter_selects_every_row_the_parser_refuses_and_clears_the_rest
         _run(cfg, pm)
     con = sqlite3.connect(cache / "history.sqlite")
     con.row_factory = sqlite3.Row
+    add_functions(con)
     damage = [("runs", "overrides", "'{'"), ("runs", "pid", "'7'||'x'"), ("runs", "host", "x'00ff'"),
               ("runs", "finished", "-1"), ("runs", "git_rev", "x'41'"), ("stages", "rows", "'[]'"),
               ("stages", "warnings", "'{}'"), ("stages", "position", "'p'"), ("stages", "seconds", "'1s'"),
@@ -207,3 +215,43 @@ def test_a_history_damaged_beyond_sqlite_is_still_a_history_error(tmp_path):
     (tmp_path / "history.sqlite").write_bytes(b"\xc1" * 5000)
     with pytest.raises(HistoryError, match="is damaged"):
         History(tmp_path).runs()
+
+
+@pytest.mark.parametrize("btree", ["runs", "stages", "runs_by_pipeline", "sqlite_autoindex_runs_1",
+                                   "sqlite_autoindex_stages_1"])
+def test_a_damaged_page_anywhere_is_set_aside_by_the_next_run_and_the_readable_runs_kept(tmp_path, pm, btree):
+    """Pages of tables and of indexes: a damaged index page was read by `pipe runs` only (its ORDER BY),
+    so runs never set the file aside and `pipe runs` failed for good."""
+    import random
+
+    cfg, cache = _project(tmp_path)
+    history = History(cache)
+    first = history.begin(pipeline="heal", config=cfg)
+    history.finish(first, {"ok": True, "stages": [{"id": f"s{j}", "type": "t", "status": "run",
+                                                   "metrics": {"m": "x" * 100}} for j in range(5)]})
+    con = sqlite3.connect(history.path)
+    fillers = {first} | {f"{first}-{i:03d}" for i in range(149)}  # copies of the first run, in one transaction
+    with con:
+        for rid in sorted(fillers - {first}):
+            con.execute("INSERT INTO runs SELECT ?, pipeline, config, config_hash, overrides, git_rev, started, finished, "
+                        "status, host, pid, seconds, error FROM runs WHERE id = ?", (rid, first))
+            con.execute("INSERT INTO stages SELECT ?, position, stage_id, type, status, seconds, key, rows, metrics, "
+                        "warnings, error FROM stages WHERE run_id = ?", (rid, first))
+    con.execute("PRAGMA wal_checkpoint(TRUNCATE)")
+    try:  # the last page of the b-tree: a leaf when it has several
+        (page,) = con.execute("SELECT max(pageno) FROM dbstat WHERE name = ?", (btree,)).fetchone()
+    except sqlite3.OperationalError:
+        pytest.skip("this SQLite has no dbstat table")
+    finally:
+        con.close()
+    data = bytearray(history.path.read_bytes())
+    data[(page - 1) * 4096:page * 4096] = random.Random(page).randbytes(4096)  # pages count from 1
+    history.path.write_bytes(bytes(data))
+    summary = _run(cfg, pm)
+    assert summary["ok"] and "still readable in it" in summary["warnings"][0], summary.get("warnings")
+    (aside,) = [p for p in cache.glob("history.sqlite.damaged-*") if not p.name.endswith(("-wal", "-shm"))]
+    assert aside.stat().st_size >= len(data) // 2  # kept (with this run's start, written before the check)
+    runs = History(cache).runs("heal")  # no HistoryError: the new file is whole
+    assert runs[0].id == summary["run_id"] and {r.id for r in runs[1:]} <= fillers and len(runs) > 100
+    assert _run(cfg, pm).get("warnings", []) == []
+
