@@ -2,8 +2,9 @@
 
 Fills a history with ``--runs`` runs of ``--stages`` stages each, then times, in this run and on
 this machine, the record of a run's start without the check (the baseline: one insert) and the
-check alone (SQLite's scan of both tables through ``SUSPECT_RUNS`` and ``SUSPECT_STAGES``, plus
-Python's confirmation of the rows they select), as medians of ``--repeat``.
+check alone (``PRAGMA quick_check``, then SQLite's scan of both tables through ``SUSPECT_RUNS``
+and ``SUSPECT_STAGES`` plus Python's confirmation of the rows they select), as medians of
+``--repeat``. The check runs in a thread while the run's stages compute.
 
     python bench/bench_history.py [--runs 1000] [--stages 10] [--repeat 5]
 """
@@ -62,10 +63,12 @@ def main() -> None:
                     "VALUES (?, 'b', 'c', 'h', '{}', ?, 'running', 'x', 1)", (f"bench-{time.time_ns()}", time.time()))
 
     baseline = median_ms(insert_only, args.repeat)
-    check = median_ms(lambda: _bad_rows(con), args.repeat)
-    print(f"{args.runs} runs x {args.stages} stages: recording a start {baseline:.2f} ms, "
-          f"the check {check:.1f} ms ({check / baseline:.0f}x the record, {check * 1000 / (args.runs * (args.stages + 1)):.2f} "
-          f"us a row)")
+    structure = median_ms(lambda: con.execute("PRAGMA quick_check(3)").fetchall(), args.repeat)
+    rows = median_ms(lambda: _bad_rows(con), args.repeat)
+    check = structure + rows
+    print(f"{args.runs} runs x {args.stages} stages: recording a start {baseline:.2f} ms; the check "
+          f"{check:.1f} ms = quick_check {structure:.1f} + rows {rows:.1f} ({check / baseline:.0f}x the record, "
+          f"{check * 1000 / (args.runs * (args.stages + 1)):.2f} us a row), in a thread while the run computes")
 
 
 if __name__ == "__main__":
