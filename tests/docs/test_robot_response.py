@@ -7,12 +7,14 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import numpy as np
 import polars as pl
 import pytest
+from rosbags.rosbag1 import Reader
 
 import pipeline
 from pipeline.plugins import PluginManager
-from tests.data.own_robot.make_response_bag import true_arx, write_response_bag
+from tests.data.own_robot.make_response_bag import STORE, true_arx, write_response_bag
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "configs" / "examples" / "robot_response.yaml"
@@ -37,9 +39,36 @@ def run(tmp_path_factory):
         mp.undo()
 
 
+def _messages(path: Path) -> list[tuple[str, str, int, np.ndarray]]:
+    """Every message of a ROS 1 bag as (topic, type, log time, its numbers in field order)."""
+    with Reader(path) as reader:
+        return [(c.topic, c.msgtype, t, _numbers(STORE.deserialize_ros1(raw, c.msgtype)))
+                for c, t, raw in reader.messages()]
+
+
+def _numbers(msg) -> np.ndarray:
+    """The numeric fields of a message, depth first (frame ids are checked by the type and topic)."""
+    out: list[float] = []
+    stack = [msg]
+    while stack:
+        value = stack.pop()
+        if isinstance(value, int | float):
+            out.append(float(value))
+        elif isinstance(value, np.ndarray):
+            out.extend(value.astype(float).tolist())
+        elif hasattr(value, "__dataclass_fields__"):
+            stack.extend(reversed([getattr(value, f) for f in value.__dataclass_fields__]))
+    return np.array(out)
+
+
 def test_the_committed_bag_is_what_the_script_writes(run):
+    """The same messages at the same times, numbers equal to the last bits of the maths library:
+    the container's bytes (bz2 chunks) and the last bit of exp/cos vary with library versions."""
     bag, _ = run
-    assert bag.read_bytes() == COMMITTED.read_bytes()
+    fresh, committed = _messages(bag), _messages(COMMITTED)
+    assert [m[:3] for m in fresh] == [m[:3] for m in committed]
+    for (topic, _, t, a), (_, _, _, b) in zip(fresh, committed, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12, err_msg=f"{topic} at {t}")
 
 
 def test_the_recording_is_split_in_time_not_validated_on_its_training_rows(run):

@@ -17,7 +17,8 @@ The second worked path of docs/own-logs.md identifies how a base responds to
   wheel base off by a few percent), and the pose integrated from it.
 
 Log times equal the header stamps. ``python tests/data/own_robot/make_response_bag.py``
-rewrites the committed ``response.bag`` (the same bytes for the same library versions).
+rewrites the committed ``response.bag`` (the same messages; the bytes, and the last bit of a
+float, can vary with the versions of numpy and of the bz2 library).
 """
 
 from __future__ import annotations
