@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import polars as pl
+import pytest
 
 from pipeline.config import load_pipeline
 from pipeline.plugins import PluginManager
@@ -68,6 +69,7 @@ def test_stage_reference_is_current():
         "docs/stages.md is stale: regenerate it with `pipe stages --markdown > docs/stages.md`")
 
 
+@pytest.mark.slow
 def test_readme_error_example_is_what_pipe_run_prints():
     """The README's error example is regenerated: `pipe run` on the committed broken config, from the root."""
     block = block_after("<!-- error example: docs/tutorial/broken.yaml -->")

@@ -61,6 +61,7 @@ def _numbers(msg) -> np.ndarray:
     return np.array(out)
 
 
+@pytest.mark.slow
 def test_the_committed_bag_is_what_the_script_writes(run):
     """The same messages at the same times, numbers equal to the last bits of the maths library:
     the container's bytes (bz2 chunks) and the last bit of exp/cos vary with library versions."""

@@ -214,6 +214,7 @@ def test_parquet_page_checksums_catch_a_flip_without_the_manifest(pm, write_conf
         parquet.read(table)
 
 
+@pytest.mark.slow
 def test_two_runs_at_once_on_a_damaged_entry_both_succeed_and_agree(tmp_path):
     import os
     import subprocess

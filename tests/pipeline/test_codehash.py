@@ -168,6 +168,7 @@ def builtin_keys() -> dict[str, str]:
     return {name: codehash.code_hash(spec) for name, spec in manager.stages.items()}
 
 
+@pytest.mark.slow
 def test_editing_a_builtin_plot_module_changes_only_the_stages_that_reach_it(monkeypatch):
     """On the real built-in stages: no module path is named, the plot modules are found by file name."""
     manager = PluginManager(load_entry_points=False)

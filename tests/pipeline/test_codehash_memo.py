@@ -19,6 +19,8 @@ from pipeline import StageSpec, codehash
 from pipeline.cache import CODE_MEMO
 from pipeline.plugins import PluginManager
 
+pytestmark = pytest.mark.slow  # the fast subset: pytest -m "not slow"
+
 
 def builtin_keys() -> dict[str, str]:
     codehash.clear_caches()

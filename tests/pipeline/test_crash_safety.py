@@ -12,7 +12,11 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from tests.robustness.helpers import output_digests
+
+pytestmark = pytest.mark.slow  # the fast subset: pytest -m "not slow"
 
 TOY = Path(__file__).with_name("toy_plugin.py")
 

@@ -23,6 +23,8 @@ pytest.importorskip("distributed")
 from pipeline.dask_executor import DaskExecutor, ExecutorError  # noqa: E402
 from tests.robustness.helpers import REAL_PIPELINE  # noqa: E402
 
+pytestmark = pytest.mark.slow  # the fast subset: pytest -m "not slow"
+
 REAL = REAL_PIPELINE.replace("name: robust", "name: dask")  # the robustness suite's real chain
 
 

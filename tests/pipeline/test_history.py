@@ -80,6 +80,7 @@ def _append(args: tuple[str, int]) -> None:
         h.finish(rid, {"ok": True, "seconds": i, "stages": [{"id": "s", "type": "t", "status": "run"}]})
 
 
+@pytest.mark.slow
 def test_concurrent_runs_append_safely(tmp_path):
     # 8 processes creating the same new file at once: the journal-mode switch is the race
     for trial in range(3):

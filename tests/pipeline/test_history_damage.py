@@ -57,6 +57,7 @@ def test_a_random_bytes_history_is_set_aside_and_the_run_completes(pm, write_con
     assert rec.id == summary["run_id"] and rec.status == "ok"
 
 
+@pytest.mark.slow
 def test_a_damaged_page_is_set_aside_and_the_run_is_recorded_anew(pm, write_config, tmp_path):
     path = write_config(CONFIG)
     history = History(_cache(tmp_path))

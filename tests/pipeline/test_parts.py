@@ -49,6 +49,7 @@ def test_run_lengths_join_runs_across_read_chunks():
     assert run_lengths(lf.head(0), "e") == []
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_a_partitioned_stage_stores_the_rows_of_a_whole_run(pm, write_config, jobs):
     path = write_config(GROUPED)
@@ -63,6 +64,7 @@ def test_a_partitioned_stage_stores_the_rows_of_a_whole_run(pm, write_config, jo
     assert pq.read_metadata(entry).num_rows == 28
 
 
+@pytest.mark.slow
 def test_map_parts_streams_parts_into_the_entry(pm, write_config):
     path = write_config(GROUPED)
     summary, table, entry = stored(pm, path, "parts", jobs=2)

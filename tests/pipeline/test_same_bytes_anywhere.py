@@ -21,6 +21,8 @@ from pipeline.config import load_pipeline
 from pipeline.plugins import PluginManager
 from pipeline.runner import Runner
 
+pytestmark = pytest.mark.slow  # the fast subset: pytest -m "not slow"
+
 CONFIG = """name: anywhere
 stages:
   - id: runs

@@ -18,6 +18,8 @@ import pytest
 
 from tests.pipeline.test_crash_safety import make_project
 
+pytestmark = pytest.mark.slow  # the fast subset: pytest -m "not slow"
+
 psutil = pytest.importorskip("psutil")
 
 

@@ -34,6 +34,7 @@ def test_an_oversized_file_is_refused_before_parsing():
         load_yaml(data, "big.yaml")
 
 
+@pytest.mark.slow
 def test_a_file_of_too_many_keys_is_refused_where_the_limit_is_passed():
     text = "".join(f"k{i}: 0\n" for i in range(MAX_VALUES // 2 + 10))  # two values a line
     assert len(text) < MAX_BYTES

@@ -123,6 +123,7 @@ def test_the_payloads_are_live_and_the_parser_does_not_run_them(tmp_path, monkey
     assert (tmp_path / MARK).exists()
 
 
+@pytest.mark.slow
 def test_limits_against_denial_of_service():
     with pytest.raises(ExpressionError, match=f"larger than {MAX_EXPONENT}"):
         parse("3^3^3^3")
@@ -152,6 +153,7 @@ def test_expansions_beyond_the_limits_are_refused_at_their_operator_before_anyth
     assert info.value.column == column
 
 
+@pytest.mark.slow
 def test_expansion_bounds_are_never_below_the_truth():
     import sympy as sp
 
@@ -191,6 +193,7 @@ GRAMMAR_CHARS = set("0123456789.eE+-*/^(), \t\r\n_") | set("abcdefghijklmnopqrst
 _python_chars = "xyz0123456789.eE+-*/^(),_ \t\n[]'\"@%:;=<>!~&|{}#\\$`?"
 
 
+@pytest.mark.slow
 @given(st.text(max_size=40) | st.text(alphabet=_python_chars, max_size=40))
 @fuzz_settings(400)
 def test_any_text_parses_or_fails_with_a_column_inside_it(text):

@@ -13,6 +13,8 @@ from pipeline.plugins import PluginManager
 from pipeline.runner import Runner
 from pipeline.stage import SimpleContext
 
+pytestmark = pytest.mark.slow  # the fast subset: pytest -m "not slow"
+
 CHAIN = """name: sliced
 plugins: [plugins.scitos.plugin, plugins.ingest.plugin, plugins.laser.plugin, plugins.narmax.plugin]
 stages:

@@ -9,10 +9,10 @@ import pytest
 from tests.robustness.conftest import RUN_TIMEOUT_S
 from tests.robustness.helpers import has_stages, output_digests, pipe_run
 
-pytestmark = pytest.mark.skipif(
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(
     not has_stages("scitos.simulate", "ingest.mcap", "door.features", "narmax.regressors", "narmax.ope"),
     reason="the built-in stages of the pipeline are not all registered yet",
-)
+)]
 
 
 def test_two_concurrent_runs_of_a_real_pipeline_agree(reference, fresh_project):

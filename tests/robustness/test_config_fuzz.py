@@ -264,6 +264,7 @@ def test_base_config_is_valid():
 @given(tree_mutation())
 @example(("cycle", dump({**BASE, "stages": [*BASE["stages"][:2], {**BASE["stages"][2], "inputs": ["ope.model"]},
                                             *BASE["stages"][3:]]}), True))
+@pytest.mark.slow
 def test_tree_mutations_give_config_errors_with_positions(case):
     kind, text, must_fail = case
     COUNT["tree"] += 1
@@ -272,6 +273,7 @@ def test_tree_mutations_give_config_errors_with_positions(case):
         assert isinstance(outcome, ConfigError) and any("cycle" in p.message for p in outcome.problems)
 
 
+@pytest.mark.slow
 @fuzz_settings(80)
 @given(byte_mutation())
 def test_byte_mutations_give_config_errors_with_positions(case):

@@ -80,6 +80,7 @@ def identify(df: pl.DataFrame, reg: dict, ope: dict):
     return narmax_ope({"regressors": regs}, OpeParams(**ope), ctx), regs, ctx
 
 
+@pytest.mark.slow
 @fuzz_settings(80)
 @given(degenerate_case())
 def test_degenerate_data_never_gives_nan_coefficients(case):

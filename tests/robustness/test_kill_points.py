@@ -23,10 +23,10 @@ import pytest
 from tests.robustness.conftest import RUN_TIMEOUT_S, STAGES
 from tests.robustness.helpers import SCALE, has_stages, kill_group, output_digests, pipe_run
 
-pytestmark = pytest.mark.skipif(
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(
     not has_stages("scitos.simulate", "ingest.mcap", "door.features", "narmax.regressors", "narmax.ope"),
     reason="the built-in stages of the pipeline are not all registered yet",
-)
+)]
 
 KILL_POINTS = len(STAGES) * SCALE  # every stage once at scale 1, then random ones
 COUNT = {"kill_points": 0, "killed": 0}

@@ -155,6 +155,7 @@ def test_requests_are_served_concurrently(copy, monkeypatch):
     json.dumps(results)  # plain data
 
 
+@pytest.mark.slow
 def test_the_first_answer_imports_no_plugin_and_validates_nothing(copy):
     """`pipe ui` answers at once: the index reads YAML only; the plugins are imported on first need."""
     code = (

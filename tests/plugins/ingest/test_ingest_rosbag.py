@@ -170,6 +170,7 @@ def test_upstream_files_table(tmp_path):
     assert dict(df.group_by("source").len().iter_rows()) == {"recorder/a.bag": 2, "recorder/b": 3}
 
 
+@pytest.mark.slow
 def test_bags_are_read_in_worker_processes_and_fingerprinted_whole(tmp_path):
     import concurrent.futures
     import multiprocessing

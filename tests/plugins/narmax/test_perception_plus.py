@@ -21,6 +21,8 @@ from plugins.narmax.stages import (
     narmax_validate,
 )
 
+pytestmark = pytest.mark.slow  # the fast subset: pytest -m "not slow"
+
 scitos = pytest.importorskip("plugins.scitos.stages")
 CONFIG = Path(__file__).resolve().parents[3] / "configs" / "door_perception.yaml"
 

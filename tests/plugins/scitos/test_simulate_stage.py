@@ -32,6 +32,7 @@ def optimised_models(k: float = 10.0):
     )
 
 
+@pytest.mark.slow
 def test_hardwired_controller_passes_the_door_from_every_region_a_start(hardwired):
     out, ctx = hardwired
     ep = out["episodes"].df

@@ -50,6 +50,7 @@ def _run(with_: dict, reference: bool, values: tuple[float, ...], grid: int):
     return analyse(build_loop(p.plant, PAPER_CONTROLLER), p.candidate, s)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("stage", ["lyapunov_paper", "lyapunov_paper_tol", "lyapunov_exact"])
 def test_batched_certificates_equal_the_reference_on_the_main_jobs_setups(stage):
     with_ = _main_job_setups()[stage]

@@ -88,6 +88,7 @@ def test_the_v_dot_bound_blames_the_biggest_formula_and_keeps_reasonable_ones(tm
                    controller={"v": "d/K", "omega": "beta/2 - alpha/4 + (d+alpha+beta)^12/100"})
 
 
+@pytest.mark.slow
 def test_undefined_constants_and_long_payloads_are_short_positioned_errors(tmp_path):
     text = str(load(tmp_path, '      controller: {v: "0*(1/0)", omega: beta/2}\n'))
     assert "s.yaml:6:23: [stage 'lyap'] parameter 'controller.v': division by zero at column 5" in text, text

@@ -74,6 +74,7 @@ def test_separable_split_equals_direct_evaluation():
     np.testing.assert_allclose(split, direct, rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_grid_sweep_matches_brute_force_per_point_evaluation():
     loop = closed_loop(plant_from_spec("paper"), PAPER_CONTROLLER)
     c = make_candidate("paper", loop)

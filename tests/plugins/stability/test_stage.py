@@ -11,6 +11,7 @@ from plugins.narmax.model import Model, models_from_table, models_to_frame
 from plugins.stability.stages import LyapunovParams, stability_lyapunov
 
 
+@pytest.mark.slow
 def test_stage_on_the_exact_unicycle_certifies_and_writes_table4(tmp_path):
     params = LyapunovParams(
         plant="unicycle", candidate="linearised", grid=21, sweep={"K": {"values": [3.0, 5.5, 6.0, 10.0]}},

@@ -60,6 +60,7 @@ def within(model: Model, truth: dict[str, float], k: float = 3.0) -> dict[str, f
     return {t: abs(model.coefficients[index[key(t)]] - c) / model.std_errors[index[key(t)]] for t, c in truth.items()}
 
 
+@pytest.mark.slow
 def test_literature_system_recovered_with_its_noise_terms():
     model, ctx = identify(literature(), noise_lags=2, noise_degree=2)
     proc, noise = model.process(), model.noise()
@@ -81,6 +82,7 @@ def test_coloured_noise_biases_narx_and_not_narmax():
     assert abs(narmax.coefficient("e(k-1)") - 0.8) < 3 * narmax.std_errors[list(narmax.terms).index("e(k-1)")]
 
 
+@pytest.mark.slow
 def test_coloured_noise_exact_structure_more_often_with_the_noise_model():
     """The first five seeds (not chosen): exact process structures, NARX vs NARMAX, both by BIC."""
     truth = {key(t) for t in QUICKSTART}
@@ -93,6 +95,7 @@ def test_coloured_noise_exact_structure_more_often_with_the_noise_model():
     assert exact[2] >= 4 and exact[0] <= 1, exact
 
 
+@pytest.mark.slow
 def test_residual_tests_pass_with_the_noise_model_and_fail_without():
     """Billings' tests on fresh data: NARX residuals keep the coloured noise (a spike at lag 1), NARMAX's do not.
 
@@ -121,6 +124,7 @@ def test_default_is_narx_unchanged_and_all_process():
     assert "noise_iterations" not in default.meta
 
 
+@pytest.mark.slow
 def test_tsqr_and_direct_agree_on_the_noise_model():
     df = literature(n=1500)
     a, _ = identify(df, noise_lags=2, noise_degree=2, algorithm="tsqr")
@@ -218,6 +222,7 @@ def test_a_diverging_noise_model_stops_with_a_warning():
     assert any("diverge" in w for w in sel.warnings)
 
 
+@pytest.mark.slow
 def test_mimo_each_output_gets_its_own_noise_model_and_validate_stage_uses_it():
     from plugins.narmax.stages import ValidateParams, narmax_validate
 

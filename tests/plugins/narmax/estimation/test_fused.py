@@ -45,6 +45,7 @@ def separate(df: pl.DataFrame, ope: dict) -> dict:
     return narmax_ope({"regressors": regs}, OpeParams(algorithm="tsqr", **ope), ctx)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ope", [{"criterion": "bic"}, {"criterion": "n_terms", "n_terms": 4, "prune": "backward"}])
 def test_fused_equals_regressors_then_tsqr(ope):
     df = episodes()
@@ -70,6 +71,7 @@ def test_rejects_what_the_sliced_tsqr_cannot_do():
                      IdentifyParams(regressors=REG), SimpleContext())
 
 
+@pytest.mark.slow
 def test_in_a_pipeline_with_worker_processes(tmp_path):
     """The slices are pickled to forkserver workers; results equal the separate stages of the same run."""
     df = episodes(5, 200)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import polars as pl
+import pytest
 
 from pipeline import SimpleContext, Table
 from plugins.narmax.model import Model, format_models, models_from_table
@@ -22,6 +23,7 @@ def regressors(n: int = 1000, seed: int = 0) -> Table:
     return narmax_regressors({"data": Table(pl.DataFrame({"u": u, "y": y}))}, spec, SimpleContext())
 
 
+@pytest.mark.slow
 def test_true_terms_are_kept_in_nearly_every_resample_and_spurious_ones_rarely():
     regs = regressors()
     spurious = ["u(k-2)", "y(k-1)*u(k-1)", "u(k-2)^2"]

@@ -79,6 +79,7 @@ def assert_same(out):
         {"criterion": "bic", "prune": "backward"},
     ],
 )
+@pytest.mark.slow
 def test_correlated_sectors(ope):
     assert_same(both(sectors(), SECTORS, ope))
 

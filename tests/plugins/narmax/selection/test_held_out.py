@@ -53,6 +53,7 @@ def test_held_out_recovers_a_known_structure_and_records_its_choice():
     assert ctx.metrics["held_out.n_terms"] == 4
 
 
+@pytest.mark.slow
 def test_held_out_deals_episodes_to_folds_when_there_are_enough():
     m, _, _ = ope(regressors(narx(900, 1, episodes=3)), selection="held_out", generators=["one_step"])
     assert m.meta["held_out_holdout"] == "episodes"
@@ -94,6 +95,7 @@ def test_a_diverging_run_has_a_finite_score_and_a_later_divergence_scores_better
     np.testing.assert_allclose(scores.batches.sum(axis=1), scores.pooled)
 
 
+@pytest.mark.slow
 def test_the_simulation_search_cannot_collapse_on_the_aircraft_data():
     """Issue 21: on the F-16 data the search from one term ended at y(n) = 0.97 y(n-1) (free-run error ~1)."""
     df = pl.read_parquet(F16).head(1200).select("x1", "x2", "y")

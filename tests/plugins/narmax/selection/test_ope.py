@@ -176,6 +176,7 @@ class PoolContext(SimpleContext):
             ex.close()
 
 
+@pytest.mark.slow
 def test_tsqr_chunks_on_the_process_executor(narx, true_narx, tmp_path):
     regs = narmax_regressors({"data": Table(narx)}, RegressorsParams(**NARX), SimpleContext())
     out = narmax_ope({"regressors": regs}, OpeParams(criterion="bic", chunk_rows=100), PoolContext())
