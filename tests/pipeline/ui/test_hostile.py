@@ -164,6 +164,7 @@ def test_concurrent_page_loads_all_answer(copy):
     assert codes == [200] * len(pages)
 
 
+@pytest.mark.slow
 def test_the_first_answer_imports_no_plugin_and_validates_nothing(copy):
     """`pipe ui` answers at once: the index reads YAML only; the plugins are imported on first need."""
     code = (
