@@ -195,6 +195,7 @@ def test_fingerprint_of_outside_data_is_part_of_the_key(pm, write_config, tmp_pa
         pm.unregister(name)
 
 
+@pytest.mark.slow
 def test_jobs_beyond_the_cpus_are_capped_with_a_note(pm, write_config):
     """`--jobs 1000` started one worker process per item (issue 29 weak 18)."""
     from pipeline.executors import ProcessExecutor, usable_cpus
@@ -209,7 +210,7 @@ def test_jobs_beyond_the_cpus_are_capped_with_a_note(pm, write_config):
     assert "warnings" not in run(pm, path, jobs=cpus, force=["*"])  # no note when nothing is cut
     pool = ProcessExecutor(1000)  # as a plugin might build it: workers start per item, never beyond
     try:
-        pids = {r["pid"] for r in pool.map(_row, [(i, 0.0, 0.2) for i in range(3)])}
+        pids = {r["pid"] for r in pool.map(_row, [(i, 0.0, 0.05) for i in range(3)])}
     finally:
         pool.close()
     assert 1 <= len(pids) <= 3

@@ -43,6 +43,7 @@ def _config(path, cache, terms_matrix=None, logs_matrix=None):
     ]}
 
 
+@pytest.mark.slow
 def test_two_functions_with_one_readable_id_are_two_variants_in_the_comparison(tmp_path, pm):
     narx_series(300, seed=4).write_csv(tmp_path / "narx.csv")
     run = pipeline.run(_config(tmp_path / "narx.csv", tmp_path / "cache",
