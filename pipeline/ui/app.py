@@ -141,8 +141,8 @@ def create_app(configs: Sequence[Path], allowed_hosts: Sequence[str] | None = No
         return _page("compare.html", title=f"compare · {v['pipeline'].name}", **v)
 
     def run_page(request: Request) -> Response:
-        r = views.run_view(ws, request.path_params["run_id"])
-        return _page("run.html", title=f"run {r.id}", run=r)
+        v = views.run_view(ws, request.path_params["run_id"])
+        return _page("run.html", title=f"run {v['run'].id}", **v)
 
     def report_page(request: Request) -> Response:
         v = views.report_view(ws, request.path_params["name"])

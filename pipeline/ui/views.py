@@ -198,13 +198,15 @@ def runs_view(ws: Workspace, name: str) -> dict[str, Any]:
     return {"pipeline": p, "runs": runs, "runs_error": runs_error}
 
 
-def run_view(ws: Workspace, run_id: str) -> RunRecord:
-    """One run, looked up in every cache of the workspace (a damaged history there raises HistoryError)."""
+def run_view(ws: Workspace, run_id: str) -> dict[str, Any]:
+    """One run, looked up in every cache of the workspace (a damaged history there raises HistoryError),
+    and the stage rows of it that were skipped because they do not parse."""
     if not RUN_ID.fullmatch(run_id):
         raise NotFound(f"no run {run_id[:40]!r}" + ("…" if len(run_id) > 40 else ""))
     for root in ws.caches():
+        history = History(root)
         try:
-            return History(root).get(run_id)
+            return {"run": history.get(run_id), "skipped": "; ".join(history.problems) or None}
         except KeyError:
             continue
     raise NotFound(f"no run {run_id!r}")

@@ -162,6 +162,8 @@ def test_a_stage_row_that_does_not_parse_is_skipped_and_removed_alone(tmp_path, 
     history = History(cache)
     assert [s["id"] for s in history.get(rid).stages] == ["scaled"]
     assert "a stage of run" in history.problems[0] and "column 'metrics': not JSON" in history.problems[0]
+    code, html = asgi_get(create_app([cfg]), f"/runs/{rid}")  # the run's page: its good stage and a note
+    assert code == 200 and "scaled" in html and "column &#39;metrics&#39;: not JSON" in html
     summary = _run(cfg, pm)
     assert "had 1 row(s) that do not parse" in summary["warnings"][0]
     assert [s["id"] for s in History(cache).get(rid).stages] == ["scaled"]  # the run stays, its good stage too
