@@ -105,7 +105,8 @@ def usable_cpus() -> int:
 
 
 def cap_jobs(jobs: int) -> tuple[int, str | None]:
-    """``--jobs N`` as a worker count: at most the usable CPUs, and a note saying so when it cuts.
+    """``--jobs N`` as a worker count: at most the usable CPUs (but 2 allowed on one CPU, so that
+    ``--jobs 2`` still means a process pool), and a note saying so when it cuts.
 
     More worker processes than CPUs only add start-up time and memory (each imports numpy and
     polars; ``--jobs 1000`` started a thousand). The count per stage is bounded by its items too:
@@ -113,9 +114,10 @@ def cap_jobs(jobs: int) -> tuple[int, str | None]:
     """
     jobs = max(1, jobs)
     cpus = usable_cpus()
-    if jobs <= cpus:
+    most = max(cpus, 2)
+    if jobs <= most:
         return jobs, None
-    return cpus, (f"--jobs {jobs} is more than the {cpus} CPUs this process may use: running at most {cpus} "
+    return most, (f"--jobs {jobs} is more than the {cpus} CPU(s) this process may use: running at most {most} "
                   "workers at once")
 
 

@@ -204,10 +204,11 @@ def test_jobs_beyond_the_cpus_are_capped_with_a_note(pm, write_config):
     path = write_config(CHAIN)
     summary = run(pm, path, jobs=1000)
     cpus = usable_cpus()
-    assert summary["jobs"] == cpus
-    assert f"--jobs 1000 is more than the {cpus} CPUs this process may use: running at most {cpus}" in \
+    most = max(cpus, 2)
+    assert summary["jobs"] == most
+    assert f"--jobs 1000 is more than the {cpus} CPU(s) this process may use: running at most {most}" in \
         summary["warnings"][0]
-    assert "warnings" not in run(pm, path, jobs=cpus, force=["*"])  # no note when nothing is cut
+    assert "warnings" not in run(pm, path, jobs=most, force=["*"])  # no note when nothing is cut
     pool = ProcessExecutor(1000)  # as a plugin might build it: workers start per item, never beyond
     try:
         pids = {r["pid"] for r in pool.map(_row, [(i, 0.0, 0.05) for i in range(3)])}
