@@ -24,7 +24,7 @@ from pipeline.history import History, HistoryError, RunRecord
 from pipeline.plugins import PluginManager, get_plugin_manager
 from pipeline.runner import Runner
 from pipeline.ui.svg import dag_svg, line_plot
-from pipeline.yamlpos import load_yaml
+from pipeline.yamlpos import load_yaml, read_config
 
 KEY = re.compile(r"[0-9a-f]{32}")
 RUN_ID = re.compile(r"[0-9a-f-]{1,64}")  # a run id or a prefix of one (20261215-132701-a3f9)
@@ -46,11 +46,14 @@ class Damaged(LookupError):
 
 
 def _recent_runs(p: Pipeline, limit: int | None = None) -> tuple[list[RunRecord], str | None]:
-    """The pipeline's runs and None, or no runs and why (a damaged or unreadable history)."""
+    """The pipeline's runs and None; or no runs and why (a damaged or unreadable history); or the
+    runs that parse and which rows were skipped."""
+    history = History(p.cache_dir)
     try:
-        return History(p.cache_dir).runs(p.name, limit=limit), None
+        runs = history.runs(p.name, limit=limit)
     except HistoryError as exc:
         return [], str(exc)
+    return runs, "; ".join(history.problems) or None
 
 
 @dataclass
@@ -74,8 +77,8 @@ class Workspace:
     def _load(self, path: Path) -> Pipeline:
         manager = self.pm
         try:
-            registers = b"plugins" in path.read_bytes()  # a key, or a word in a comment: then take turns too
-        except OSError:
+            registers = b"plugins" in read_config(path)  # a key, or a word in a comment: then take turns too
+        except ConfigError:
             registers = False  # load_pipeline reports the unreadable file
         if not registers:
             return load_pipeline(path, manager)
@@ -94,7 +97,7 @@ class Workspace:
         out = []
         for path in self.configs:
             try:
-                doc = load_yaml(path.read_bytes(), str(path))[0]
+                doc = load_yaml(read_config(path), str(path))[0]
                 if not isinstance(doc, dict):
                     raise ConfigError(f"{path}: not a mapping")
                 stages = doc.get("stages") if isinstance(doc.get("stages"), list) else []
@@ -195,13 +198,15 @@ def runs_view(ws: Workspace, name: str) -> dict[str, Any]:
     return {"pipeline": p, "runs": runs, "runs_error": runs_error}
 
 
-def run_view(ws: Workspace, run_id: str) -> RunRecord:
-    """One run, looked up in every cache of the workspace (a damaged history there raises HistoryError)."""
+def run_view(ws: Workspace, run_id: str) -> dict[str, Any]:
+    """One run, looked up in every cache of the workspace (a damaged history there raises HistoryError),
+    and the stage rows of it that were skipped because they do not parse."""
     if not RUN_ID.fullmatch(run_id):
         raise NotFound(f"no run {run_id[:40]!r}" + ("…" if len(run_id) > 40 else ""))
     for root in ws.caches():
+        history = History(root)
         try:
-            return History(root).get(run_id)
+            return {"run": history.get(run_id), "skipped": "; ".join(history.problems) or None}
         except KeyError:
             continue
     raise NotFound(f"no run {run_id!r}")
