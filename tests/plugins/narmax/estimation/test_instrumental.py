@@ -98,7 +98,7 @@ def test_iv_settings_that_cannot_work_say_what_to_change():
     from pipeline import DataError, SimpleContext, Table
     from plugins.narmax.stages import OpeParams, RegressorsParams, narmax_ope, narmax_regressors
 
-    with pytest.raises(ValidationError, match="selection: one_step and noise_lags: 0"):
+    with pytest.raises(ValidationError, match="selection: one_step and no noise"):
         OpeParams(estimator="iv", noise_lags=2)
     data = _closed_loop_frame(2, 200)
     reg = {"inputs": ["u"], "output": "y", "degree": 1, "input_lags": [1], "output_lags": 1}
