@@ -215,11 +215,11 @@ def stage_hashes() -> dict[str, str]:
     return out
 
 
-def config_hashes(cache: Path) -> dict[str, str]:
+def config_hashes(cache: Path, configs: tuple[str, ...] = CONFIGS) -> dict[str, str]:
     import pipeline
 
     out = {}
-    for config in CONFIGS:
+    for config in configs:
         run = pipeline.run(ROOT / config, cache=cache)
         assert run.ok, config
         for node in run.pipeline.stages.values():
@@ -239,18 +239,21 @@ def main() -> int:
     ap.add_argument("file", type=Path)
     ap.add_argument("--configs", action="store_true", help="also run the committed configs (minutes)")
     ap.add_argument("--cache", type=Path, default=ROOT / "datasets" / "check-identical")
+    ap.add_argument("--only", nargs="+", metavar="CONFIG", help="with --configs: these configs only (and only "
+                    "their hashes are compared)")
     args = ap.parse_args()
     hashes = {**select_model_hashes(), **stage_hashes()}
+    configs = tuple(args.only) if args.only else CONFIGS
     if args.configs:
-        hashes.update(config_hashes(args.cache))
+        hashes.update(config_hashes(args.cache, configs))
     n_sel = sum(k.startswith("select_model/") for k in hashes)
     if args.mode == "record":
         args.file.write_text(json.dumps(hashes, indent=1, sort_keys=True))
         print(f"recorded {len(hashes)} hashes ({n_sel} select_model results) in {args.file}")
         return 0
     before = json.loads(args.file.read_text())
-    if not args.configs:
-        before = {k: v for k, v in before.items() if not k.startswith("config/")}
+    before = {k: v for k, v in before.items()
+              if not k.startswith("config/") or (args.configs and any(k.startswith(f"config/{c}/") for c in configs))}
     diffs = sorted(k for k in before.keys() | hashes.keys() if before.get(k) != hashes.get(k))
     for k in diffs:
         print(f"DIFFERS {k}: before {before.get(k, 'absent')[:12]}, after {hashes.get(k, 'absent')[:12]}")
