@@ -50,20 +50,10 @@ def choose(data: CandidateTable, spec: IdentSpec, map_fn: MapFn | None = None) -
     return Chosen(selections, metrics=metrics)
 
 
-def simulation_selection(
-    data: CandidateTable, selections: Sequence[Selection], how: FreeRunSearch, *, chunk_rows: int = 50_000,
-    max_terms: int = 30,
-) -> tuple[list[Selection], dict]:
-    """Re-select one-step ``selections`` (one per output, a coupled set) by the joint free-run error.
-
-    Returns the new selections (``chosen_from = "free_run"``, coefficients by least
-    squares or refined) and a summary: the errors of the one-step and the chosen
-    structures, the number of free runs, and the search's log.
-    """
-    df, meta, episode, folds = data.df, data.meta, data.episode, how.folds
-    min_improvement = how.min_improvement
+def scorer(data: CandidateTable, outputs: list[str], folds: int, chunk_rows: int) -> FreeRunScorer:
+    """The free-run scorer of ``outputs`` over the training episodes (with ``folds`` R factors), loop models checked."""
+    df, meta, episode = data.df, data.meta, data.episode
     candidates = list(meta["candidates"])
-    outputs = [s.output for s in selections]
     seg = training_segments(df, candidates, outputs, meta.get(META_KEY), episode)
     columns = [*candidates, *outputs]
     R = r_factor(df, columns, chunk_rows)
@@ -76,6 +66,21 @@ def simulation_selection(
         raise InputError(f"loop models read {unknown}, which the regressor table does not provide", source="loop")
     if folds > 1:
         search.fold_R, search.fold_of = fold_factors(df, columns, seg, folds, episode, chunk_rows)
+    return search
+
+
+def simulation_selection(
+    data: CandidateTable, selections: Sequence[Selection], how: FreeRunSearch, *, chunk_rows: int = 50_000,
+    max_terms: int = 30,
+) -> tuple[list[Selection], dict]:
+    """Re-select one-step ``selections`` (one per output, a coupled set) by the joint free-run error.
+
+    Returns the new selections (``chosen_from = "free_run"``, coefficients by least
+    squares or refined) and a summary: the errors of the one-step and the chosen
+    structures, the number of free runs, and the search's log.
+    """
+    search = scorer(data, [s.output for s in selections], how.folds, chunk_rows)
+    min_improvement = how.min_improvement
     paths = {s.output: [r["term"] for r in s.path if r["pass"] == "forward"] or list(s.terms) for s in selections}
     one_step_error = search.score({s.output: list(s.terms) for s in selections}) if all(s.terms for s in selections) else np.inf
     warnings: list[str] = []
