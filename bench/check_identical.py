@@ -28,6 +28,7 @@ import argparse
 import hashlib
 import io
 import json
+import re
 import sys
 import warnings
 from pathlib import Path
@@ -233,6 +234,11 @@ def config_hashes(cache: Path, configs: tuple[str, ...] = CONFIGS) -> dict[str, 
     return out
 
 
+def _variant_free(key: str) -> str:
+    """A config key without the value hashes that sweep variant ids carry since issue 29 (``_0.45_-24ba7e44``)."""
+    return re.sub(r"(_)-[0-9a-f]{8}(?=[,\]])", r"\1", key) if key.startswith("config/") else key
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("mode", choices=("record", "compare"))
@@ -251,7 +257,8 @@ def main() -> int:
         args.file.write_text(json.dumps(hashes, indent=1, sort_keys=True))
         print(f"recorded {len(hashes)} hashes ({n_sel} select_model results) in {args.file}")
         return 0
-    before = json.loads(args.file.read_text())
+    before = {_variant_free(k): v for k, v in json.loads(args.file.read_text()).items()}
+    hashes = {_variant_free(k): v for k, v in hashes.items()}
     before = {k: v for k, v in before.items()
               if not k.startswith("config/") or (args.configs and any(k.startswith(f"config/{c}/") for c in configs))}
     diffs = sorted(k for k in before.keys() | hashes.keys() if before.get(k) != hashes.get(k))
