@@ -17,7 +17,10 @@ Usage::
     python bench/check_identical.py record BEFORE.json [--configs] [--cache DIR]
     python bench/check_identical.py compare BEFORE.json [--configs] [--cache DIR]
 
-``compare`` prints each difference and exits 1 if there is one. The sub-package move of
+``compare`` prints each difference and exits 1 if there is one. ``bench/check_identical_before.json``
+holds the hashes recorded on main at 8718ea2, before issue 30's move (the 288 selections, the
+stage cases, and the narmax outputs of door_raw, door_simplified and the two examples;
+door_perception's simulations did not finish on the loaded machine that session). The sub-package move of
 December 2026 was checked this way (the 288 selections and the configs' narmax stages);
 issue 30's identification layer reuses it.
 """
