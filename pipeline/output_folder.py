@@ -1,38 +1,52 @@
 """The run's output folder: stage folders of hard links to cache files, and ``summary.json``.
 
 The output folder is the user's (``output: .`` is the project itself), so a run
-replaces only what narmax-pipe wrote there:
+touches only the files narmax-pipe wrote there, as git's index or DVC's ``outs``
+list what they track:
 
-- every stage folder it writes carries a marker file (:data:`MARKER`), written
-  inside the folder before the folder is renamed into place, so a folder and
-  its marker appear together;
-- an existing ``<output>/<stage>`` is replaced only if it carries the marker, is
-  empty, or was written by a version before markers (it is named in the
-  folder's own ``summary.json``); anything else is refused with
-  :class:`ForeignOutput`, naming the folder, and nothing is removed;
+- every stage folder it writes carries a marker file (:data:`MARKER`) that
+  lists, by relative path, the files the stage wrote there. Only those are
+  ever replaced or removed; every other file in the folder is the user's and
+  stays, a rerun included. A file of the user's where the stage now writes
+  one of its own is refused with :class:`ForeignOutput`, naming it, before
+  anything changes;
+- a folder without the marker is never touched, whatever ``summary.json``
+  says: unless it is empty it is refused, naming the folder and its files. A
+  marker written before markers listed files (``{"stage", "key"}``) counts as
+  listing the files that are hard links to its entry's files;
 - ``summary.json`` is replaced only if it is a run summary (a JSON object with
-  the keys every summary has).
+  the keys every summary has);
+- the output folder is never the cache or inside it (:func:`check_place`),
+  and a path that is not a folder is refused, naming it.
 
-Replacing renames the old folder aside, the new one in, then removes the old
-one, so the folder is the old one, briefly absent, or the new one.
+A new stage folder is built aside and renamed into place, with its marker. An
+existing one is updated file by file: the marker first lists the old and new
+files together, each new file is linked under a temporary name and renamed
+over its place, the files no longer written are removed, and the marker then
+lists the new files alone; a run killed in between leaves a marker that still
+lists every file of the tool's there.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import shutil
 import tempfile
-from collections.abc import Iterable
+import uuid
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pipeline.errors import PipeError
+from pipeline.errors import ConfigError, PipeError, Problem
 
 MARKER = ".narmax-pipe-output"
 SUMMARY = "summary.json"
 SUMMARY_KEYS = frozenset({"pipeline", "config", "cache", "output", "stages"})
+SHOWN = 5  # foreign files named in an error; the rest are counted
 
 
 class ForeignOutput(PipeError):
@@ -41,6 +55,150 @@ class ForeignOutput(PipeError):
     def __init__(self, path: Path, what: str):
         super().__init__(f"output folder: {path} was not written by narmax-pipe ({what}); refusing to replace "
                          "it: set `output:` to a folder of its own, or move this one away")
+
+
+class ForeignFiles(ForeignOutput):
+    """Files of the user's in a stage folder, where the stage writes files of its own."""
+
+    def __init__(self, folder: Path, names: list[str]):
+        self.names = names
+        PipeError.__init__(self, f"output folder: {folder} holds {_listing(names)}, which narmax-pipe did not write, "
+                         "where this run writes files of its own; refusing to replace them: move them away, "
+                         "or set `output:` to a folder of its own")
+
+
+def _listing(names: list[str]) -> str:
+    shown = ", ".join(names[:SHOWN])
+    return shown + (f" and {len(names) - SHOWN} more" if len(names) > SHOWN else "")
+
+
+@dataclass(frozen=True)
+class Owned:
+    """What a stage folder's marker says: the entry it was linked from and the files that are ours."""
+
+    key: str | None
+    files: frozenset[str]
+
+
+# -- where the output folder may be ------------------------------------------------------------
+def check_place(out: Path, cache_root: Path) -> None:
+    """Refuse an output folder that is the cache, lies inside it, or is not a folder."""
+    o, c = Path(os.path.abspath(out)), Path(os.path.abspath(cache_root))
+    with contextlib.suppress(OSError):
+        o, c = o.resolve(), c.resolve()
+    if o == c or c in o.parents:
+        raise ConfigError([Problem(f"`output:` {out} is inside the cache folder {cache_root}: the cache's own "
+                                   "folders would become stage folders; name a folder outside the cache")])
+    _check_folder(out)
+
+
+def _check_folder(out: Path) -> None:
+    if os.path.lexists(out) and not out.is_dir():
+        raise ForeignOutput(out, "it is a file, not a folder")
+
+
+# -- what is ours ---------------------------------------------------------------------------------
+def _files(folder: Path) -> set[str]:
+    """Every non-folder under ``folder`` (symbolic links included, never followed) but the marker."""
+    found: set[str] = set()
+
+    def fail(exc: OSError) -> None:
+        raise exc
+
+    for root, dirs, names in os.walk(folder, onerror=fail):
+        base = Path(root)
+        links = [d for d in dirs if (base / d).is_symlink()]
+        for name in [*names, *links]:
+            rel = (base / name).relative_to(folder).as_posix()
+            if rel != MARKER:
+                found.add(rel)
+    return found
+
+
+def _read_marker(folder: Path) -> dict[str, Any] | None:
+    try:
+        marker = json.loads((folder / MARKER).read_text())
+    except (OSError, ValueError):
+        return None
+    return marker if isinstance(marker, dict) else None
+
+
+def owned(folder: Path, files_of: Callable[[str], Path] | None = None) -> Owned:
+    """What of ``folder`` is ours; :class:`ForeignOutput` for a folder that is not ours at all.
+
+    A missing or empty folder owns nothing and may be written. A marker of the
+    first format (no ``files``) owns the files that are hard links to the
+    files of its entry (``files_of(key)``), as that version linked them.
+    """
+    if not os.path.lexists(folder):
+        return Owned(None, frozenset())
+    if folder.is_symlink() or not folder.is_dir():
+        raise ForeignOutput(folder, "it is a link or a file, not a folder")
+    marker = _read_marker(folder)
+    try:
+        present = sorted(_files(folder))
+    except OSError as exc:
+        raise ForeignOutput(folder, f"it cannot be read: {exc.strerror or exc}") from exc
+    if marker is None:
+        if present:
+            raise ForeignOutput(folder, f"it has no {MARKER} marker and holds {_listing(present)}")
+        return Owned(None, frozenset())
+    key = marker.get("key") if isinstance(marker.get("key"), str) else None
+    listed = marker.get("files")
+    if isinstance(listed, list):
+        return Owned(key, frozenset(f for f in listed if isinstance(f, str) and _safe(f)))
+    if key is None or files_of is None:
+        return Owned(key, frozenset())
+    return Owned(key, frozenset(rel for rel in present if _same_file(folder / rel, files_of(key) / rel)))
+
+
+def _safe(rel: str) -> bool:
+    """A listed path that stays inside its folder (a hand-edited marker names nothing outside)."""
+    parts = Path(rel).parts
+    return bool(parts) and not Path(rel).is_absolute() and ".." not in parts and rel != MARKER
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        sa, sb = os.lstat(a), os.stat(b)
+    except OSError:
+        return False
+    return (sa.st_dev, sa.st_ino) == (sb.st_dev, sb.st_ino)
+
+
+def _clashes(folder: Path, own: Owned, want: Iterable[str]) -> list[str]:
+    """The user's paths that this stage's files ``want`` would replace or write through."""
+    clashes: set[str] = set()
+    for rel in want:
+        path = folder / rel
+        if os.path.lexists(path) and (rel not in own.files or path.is_symlink() or path.is_dir()):
+            clashes.add(rel)
+        for parent in Path(rel).parents:
+            if parent == Path("."):
+                continue
+            p = folder / parent
+            if os.path.lexists(p) and (p.is_symlink() or not p.is_dir()):
+                clashes.add(parent.as_posix())  # a file or a link where the stage needs a folder
+    return sorted(clashes)
+
+
+def check(out: Path, stages: Iterable[str] | Mapping[str, Path],
+          files_of: Callable[[str], Path] | None = None) -> None:
+    """Refuse, before anything changes, a ``summary.json`` or a stage folder that is not ours.
+
+    ``stages`` maps stage ids to the entry folders their files come from (the
+    user's files where those would go are then refused too), or lists ids.
+    """
+    _check_folder(out)
+    summary = out / SUMMARY
+    if os.path.lexists(summary) and _summary_stages(out) is None:
+        raise ForeignOutput(summary, "it is not a run summary")
+    for sid in stages:
+        own = owned(out / sid, files_of)
+        if isinstance(stages, Mapping):
+            clashes = _clashes(out / sid, own, _entry_files(stages[sid]))
+            if clashes:
+                raise ForeignFiles(out / sid, clashes)
 
 
 def _summary_stages(out: Path) -> set[str] | None:
@@ -54,95 +212,116 @@ def _summary_stages(out: Path) -> set[str] | None:
     return {s.get("id") for s in summary.get("stages", ()) if isinstance(s, dict)}
 
 
-def owned(out: Path, stage_id: str) -> bool:
-    """Whether ``out/stage_id`` is absent or may be replaced (marked, empty, or an unmarked older run's)."""
-    target = out / stage_id
-    if not os.path.lexists(target):
-        return True
-    if target.is_symlink() or not target.is_dir():
-        return False
-    if (target / MARKER).is_file() or not any(target.iterdir()):
-        return True
-    return stage_id in (_summary_stages(out) or ())
+def _entry_files(entry_files: Path) -> list[str]:
+    return sorted(p.relative_to(entry_files).as_posix() for p in entry_files.rglob("*") if p.is_file())
 
 
-def check(out: Path, stage_ids: Iterable[str]) -> None:
-    """Raise :class:`ForeignOutput` for the first of these stage folders, or ``summary.json``, not ours."""
-    summary = out / SUMMARY
-    if os.path.lexists(summary) and _summary_stages(out) is None:
-        raise ForeignOutput(summary, "it is not a run summary")
-    for sid in stage_ids:
-        if not owned(out, sid):
-            raise ForeignOutput(out / sid, f"it has no {MARKER} marker")
+# -- writing --------------------------------------------------------------------------------------
+def link_stage(out: Path, stage_id: str, key: str, entry_files: Path,
+               files_of: Callable[[str], Path] | None = None) -> None:
+    """Make ``out/stage_id`` hold hard links (copies across file systems) to the files of ``entry_files``.
 
-
-def link_stage(out: Path, stage_id: str, key: str, entry_files: Path) -> None:
-    """Make ``out/stage_id`` a folder of hard links (copies across file systems) to ``entry_files``."""
-    check(out, [stage_id])
-    if _linked(out / stage_id, key, entry_files):
-        return  # a rerun: the folder already holds exactly these files
+    Files of the stage's earlier runs that this one does not write are
+    removed; the user's files stay where they are.
+    """
+    _check_folder(out)
+    folder = out / stage_id
+    own = owned(folder, files_of)
+    want = _entry_files(entry_files)
+    clashes = _clashes(folder, own, want)
+    if clashes:
+        raise ForeignFiles(folder, clashes)
+    if own.key == key and own.files == set(want) and _marker_lists(folder, want) and all(
+            _same_file(folder / rel, entry_files / rel) for rel in want):
+        return  # a rerun: the folder already holds exactly these files, and the marker says so
     out.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{stage_id}.", dir=out))
+    if not os.path.lexists(folder):
+        _create(folder, stage_id, key, entry_files, want)
+        return
+    _write_marker(folder, stage_id, key, sorted(own.files | set(want)))  # a kill from here on orphans nothing
+    for rel in want:
+        if not _same_file(folder / rel, entry_files / rel):
+            _place(entry_files / rel, folder / rel)
+    for rel in sorted(own.files - set(want)):
+        _remove(folder, rel)
+    _write_marker(folder, stage_id, key, want)
+
+
+def _marker_lists(folder: Path, want: list[str]) -> bool:
+    marker = _read_marker(folder)
+    return marker is not None and marker.get("files") == want
+
+
+def _create(folder: Path, stage_id: str, key: str, entry_files: Path, want: list[str]) -> None:
+    """Build the stage folder aside, marker included, and rename it into place."""
+    tmp = Path(tempfile.mkdtemp(prefix=f".{stage_id[:40]}.", dir=folder.parent))
     try:
-        for src in entry_files.rglob("*"):
-            if src.is_file():
-                dst = tmp / src.relative_to(entry_files)
-                dst.parent.mkdir(parents=True, exist_ok=True)
-                try:
-                    os.link(src, dst)
-                except OSError:
-                    shutil.copy2(src, dst)
-        (tmp / MARKER).write_text(json.dumps({"stage": stage_id, "key": key}) + "\n")
-        _swap_in(tmp, out / stage_id)
+        for rel in want:
+            _link(entry_files / rel, tmp / rel)
+        _write_marker(tmp, stage_id, key, want)
+        try:
+            os.rename(tmp, folder)
+        except OSError:  # a concurrent run of the same pipeline put its folder in first: keep theirs
+            if _read_marker(folder) is None:
+                raise
     finally:
         shutil.rmtree(tmp, ignore_errors=True)  # gone when it was renamed into place
 
 
-def _linked(target: Path, key: str, entry_files: Path) -> bool:
-    """Whether ``target`` is ours for entry ``key`` and holds hard links to exactly the files of ``entry_files``.
-
-    A warm rerun then leaves the folder as it is instead of linking every file again; a file
-    removed, added or replaced there (or copied, across file systems) makes it relink.
-    """
+def _link(src: Path, dst: Path) -> None:
+    dst.parent.mkdir(parents=True, exist_ok=True)
     try:
-        marker = json.loads((target / MARKER).read_text())
-        if not isinstance(marker, dict) or marker.get("key") != key:
-            return False
-        want = {p.relative_to(entry_files): p.stat() for p in entry_files.rglob("*") if p.is_file()}
-        have = {p.relative_to(target): p.stat() for p in target.rglob("*")
-                if p.is_file() and p != target / MARKER}
-    except (OSError, ValueError):
-        return False
-    return want.keys() == have.keys() and all(
-        (w.st_dev, w.st_ino) == (have[rel].st_dev, have[rel].st_ino) for rel, w in want.items())
+        os.link(src, dst)
+    except OSError:
+        shutil.copy2(src, dst)
 
 
-def _swap_in(new: Path, target: Path) -> None:
-    """Rename ``new`` to ``target``, the old ``target`` (ours, checked) renamed aside first."""
-    aside = None
-    if os.path.lexists(target):
-        aside = Path(tempfile.mkdtemp(prefix=f".{target.name}.old.", dir=target.parent))
-        with contextlib.suppress(FileNotFoundError):  # a concurrent run of the same pipeline moved it first
-            os.rename(target, aside / target.name)
+def _place(src: Path, dst: Path) -> None:
+    """Link ``src`` under a temporary name beside ``dst``, then rename it over ``dst``."""
+    tmp = dst.with_name(f".{dst.name[:40]}.{uuid.uuid4().hex[:8]}.tmp")
     try:
-        os.rename(new, target)
-    except OSError:  # a concurrent run put the same files in first: keep theirs
-        if not (target / MARKER).is_file():
-            raise
+        _link(src, tmp)
+        os.replace(tmp, dst)
     finally:
-        if aside is not None:
-            shutil.rmtree(aside, ignore_errors=True)
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+
+
+def _remove(folder: Path, rel: str) -> None:
+    """Remove a listed file, then the folders above it that it leaves empty (never a non-empty one)."""
+    path = folder / rel
+    with contextlib.suppress(FileNotFoundError):
+        if path.is_dir() and not path.is_symlink():
+            return  # listed as a file, now a folder: someone else's, left alone
+        path.unlink()
+    for parent in Path(rel).parents:
+        if parent == Path("."):
+            break
+        try:
+            (folder / parent).rmdir()
+        except OSError as exc:
+            if exc.errno not in (errno.ENOTEMPTY, errno.EEXIST, errno.ENOENT, errno.ENOTDIR):
+                raise
+            break
+
+
+def _write_marker(folder: Path, stage_id: str, key: str, files: list[str]) -> None:
+    _write_atomic(folder, MARKER, json.dumps({"stage": stage_id, "key": key, "files": files}) + "\n")
+
+
+def _write_atomic(folder: Path, name: str, text: str) -> None:
+    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", dir=folder)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, folder / name)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
 
 
 def write_summary(out: Path, summary: dict[str, Any]) -> None:
     """Write ``out/summary.json`` atomically; refused over a file that is not a run summary."""
     check(out, [])
     out.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{SUMMARY}.", dir=out)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(json.dumps(summary, indent=1, default=str))
-        os.replace(tmp, out / SUMMARY)
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
+    _write_atomic(out, SUMMARY, json.dumps(summary, indent=1, default=str))

@@ -120,6 +120,7 @@ class Runner:
         self.pm = pipeline.plugin_manager or pm  # the manager holding the config's own plugins
         self.cache = Cache(pipeline.cache_dir)
         self.cache.check_root()  # a folder that is not a cache is refused before anything is read or written
+        output_folder.check_place(pipeline.output_dir, pipeline.cache_dir)
         self.jobs = max(1, jobs)
         # --executor / --scheduler win over the config's ``executor:`` mapping
         configured = dict(getattr(pipeline, "executor", None) or {})
@@ -248,8 +249,9 @@ class Runner:
         }
         results: dict[str, dict[str, Any]] = {}
         # refuse a foreign output folder before anything runs (stages that run are checked when linked)
-        output_folder.check(self.pipeline.output_dir, [
-            p.stage_id for p in plan if p.action == "hit" and os.path.isdir(self.cache.entry_dir(p.key) / "files")])
+        output_folder.check(self.pipeline.output_dir, {
+            p.stage_id: files for p in plan if p.action == "hit" and os.path.isdir(files := self._files_of(p.key))},
+            self._files_of)
         self.pm.hook.pipe_before_run(pipeline=self.pipeline, plan=plan)
         factory = self.pm.executors().get(self.executor_name)
         if factory is None:
@@ -466,9 +468,13 @@ class Runner:
     def _materialise(self, plan: list[PlannedStage]) -> None:
         """Link the files stages produced into the run's output folder, for users to open.
 
-        Only folders the tool wrote are replaced (``pipeline/output_folder.py``).
+        Only files the tool wrote there are replaced or removed (``pipeline/output_folder.py``).
         """
         for p in plan:
-            entry_files = self.cache.entry_dir(p.key) / "files"
+            entry_files = self._files_of(p.key)
             if os.path.isdir(entry_files):
-                output_folder.link_stage(self.pipeline.output_dir, p.stage_id, p.key, entry_files)
+                output_folder.link_stage(self.pipeline.output_dir, p.stage_id, p.key, entry_files, self._files_of)
+
+    def _files_of(self, key: str) -> Path:
+        """The folder of the files entry ``key``'s stage wrote (the output folder links them)."""
+        return self.cache.entry_dir(key) / "files"

@@ -4,6 +4,10 @@ A config's ``output:`` may name a user's folder, or the project itself (``output
 id may equal a folder that is there (``important``, ``docs``). The run must refuse, naming the
 folder, and remove nothing; its own folders (marked, or named in an older run's summary) are
 replaced as before.
+
+Issue 29: a folder is the tool's only where the tool wrote it. A marker lists the files each stage
+wrote and only those are replaced or removed; a folder without one is never touched, whatever
+``summary.json`` says.
 """
 
 from __future__ import annotations
@@ -72,18 +76,17 @@ def test_output_dot_with_a_stage_called_docs_keeps_the_projects_docs(pm, tmp_pat
     assert (root / "docs" / "design.md").read_text() == "# design" and not (root / "summary.json").exists()
 
 
-def test_its_own_folders_are_replaced_and_older_unmarked_ones_adopted(pm, tmp_path):
+def test_its_own_folders_are_replaced_and_list_what_they_hold(pm, tmp_path):
     cfg = config(tmp_path / "p", "runs")
     out = tmp_path / "p" / "runs"
     run(pm, cfg)
     assert sorted(tree(out / "important")) == [MARKER, "part0.txt", "part1.txt", "part2.txt"]
+    marker = json.loads((out / "important" / MARKER).read_text())
+    assert marker["files"] == ["part0.txt", "part1.txt", "part2.txt"] and marker["stage"] == "important"
     config(tmp_path / "p", "runs", count=1)
     run(pm, cfg)
     assert sorted(tree(out / "important")) == [MARKER, "part0.txt"]
-    (out / "important" / MARKER).unlink()  # as a version before markers left it; its summary names the stage
-    config(tmp_path / "p", "runs", count=2)
-    run(pm, cfg)
-    assert sorted(tree(out / "important")) == [MARKER, "part0.txt", "part1.txt"]
+    assert json.loads((out / "important" / MARKER).read_text())["files"] == ["part0.txt"]
     assert json.loads((out / "summary.json").read_text())["ok"] is True
     assert sorted(p.name for p in out.iterdir()) == ["important", "summary.json"]  # no leftovers
 
@@ -98,12 +101,119 @@ def test_a_rerun_leaves_a_linked_folder_alone_and_relinks_one_that_changed(pm, t
     (folder / "part1.txt").unlink()
     (folder / "notes.txt").write_text("mine")
     run(pm, cfg)
-    assert sorted(tree(folder)) == [MARKER, "part0.txt", "part1.txt", "part2.txt"]
+    assert sorted(tree(folder)) == [MARKER, "notes.txt", "part0.txt", "part1.txt", "part2.txt"]
     (folder / "part2.txt").unlink()
-    (folder / "part2.txt").write_text("a copy, not a link")  # same name, another file
+    (folder / "part2.txt").write_text("a copy, not a link")  # same name, another file: the name is ours
     run(pm, cfg)
     entry = next((tmp_path / "p" / "datasets" / "cache" / "objects").glob("*/*/files"))
     assert (folder / "part2.txt").stat().st_ino == (entry / "part2.txt").stat().st_ino
+    assert (folder / "notes.txt").read_text() == "mine"
+
+
+# -- issue 29: the manifest of an output folder lists what each stage wrote ---------------------
+def test_an_unmarked_folder_named_in_the_summary_is_still_not_ours(pm, invoke_cli, tmp_path):
+    """Issue 29, broken 1: a stage that wrote no files is named in summary.json; its folder stays the user's."""
+    root = tmp_path / "p"
+    (root / "out" / "figures").mkdir(parents=True)
+    (root / "out" / "figures" / "thesis.png").write_text("mine")
+    cfg = config(root, "out", stage="figures", count=0)
+    first = invoke_cli("run", str(cfg))
+    assert first.exit_code == 0, first.output
+    assert "figures" in {s["id"] for s in json.loads((root / "out" / "summary.json").read_text())["stages"]}
+    second = invoke_cli("run", str(cfg), "--set", "figures.count=3")
+    assert second.exit_code == 1 and "figures was not written by narmax-pipe" in second.output, second.output
+    assert "thesis.png" in second.output and "Traceback" not in second.output
+    assert tree(root / "out" / "figures") == {"thesis.png": b"mine"}
+    assert invoke_cli("run", str(cfg), "--set", "figures.count=3").exit_code == 1  # cached now: still refused
+    assert tree(root / "out" / "figures") == {"thesis.png": b"mine"}
+
+
+def test_output_dot_keeps_the_projects_docs_after_a_run_that_named_the_stage(pm, invoke_cli, tmp_path):
+    """Issue 29, broken 1 with ``output: .``: a stage ``docs`` that wrote nothing, then files."""
+    root = tmp_path / "p"
+    (root / "docs").mkdir(parents=True)
+    (root / "docs" / "index.md").write_text("# the project")
+    cfg = config(root, ".", stage="docs", count=0)
+    assert invoke_cli("run", str(cfg)).exit_code == 0
+    result = invoke_cli("run", str(cfg), "--set", "docs.count=2")
+    assert result.exit_code == 1 and "docs was not written by narmax-pipe" in result.output, result.output
+    assert tree(root / "docs") == {"index.md": b"# the project"}
+
+
+def test_a_users_file_in_a_marked_folder_survives_a_cached_rerun(pm, invoke_cli, tmp_path):
+    """Issue 29, weak 19: ``out/runs/NOTES.txt`` beside the stage's files, then a fully cached rerun."""
+    cfg = config(tmp_path / "p", "out", stage="runs")
+    folder = tmp_path / "p" / "out" / "runs"
+    assert invoke_cli("run", str(cfg)).exit_code == 0
+    (folder / "NOTES.txt").write_text("my notes")
+    (folder / "mine").mkdir()
+    (folder / "mine" / "plot.png").write_text("png")
+    again = invoke_cli("run", str(cfg), "--json")
+    assert again.exit_code == 0 and [s["status"] for s in json.loads(again.stdout)["stages"]] == ["hit"]
+    assert (folder / "NOTES.txt").read_text() == "my notes" and (folder / "mine" / "plot.png").read_text() == "png"
+    config(tmp_path / "p", "out", stage="runs", count=1)  # fewer files: only the tool's are removed
+    assert invoke_cli("run", str(cfg)).exit_code == 0
+    assert sorted(tree(folder)) == [MARKER, "NOTES.txt", "mine/plot.png", "part0.txt"]
+
+
+def test_a_users_file_where_the_stage_writes_is_refused_naming_it(pm, invoke_cli, tmp_path):
+    cfg = config(tmp_path / "p", "out", stage="runs", count=2)
+    folder = tmp_path / "p" / "out" / "runs"
+    assert invoke_cli("run", str(cfg)).exit_code == 0
+    (folder / "part2.txt").write_text("mine, not the tool's")
+    before = tree(folder)
+    config(tmp_path / "p", "out", stage="runs", count=3)
+    result = invoke_cli("run", str(cfg))
+    assert result.exit_code == 1 and f"{folder} holds part2.txt, which narmax-pipe did not write" in result.output
+    assert tree(folder) == before and "Traceback" not in result.output
+
+
+def test_a_marker_of_the_first_format_owns_only_the_links_to_its_entry(pm, tmp_path):
+    """Folders written by the last version (a marker without ``files``) are updated; the user's files stay."""
+    cfg = config(tmp_path / "p", "out")
+    folder = tmp_path / "p" / "out" / "important"
+    run(pm, cfg)
+    marker = json.loads((folder / MARKER).read_text())
+    (folder / MARKER).write_text(json.dumps({"stage": "important", "key": marker["key"]}) + "\n")
+    (folder / "thesis.tex").write_text("mine")
+    config(tmp_path / "p", "out", count=1)
+    run(pm, cfg)
+    assert sorted(tree(folder)) == [MARKER, "part0.txt", "thesis.tex"]
+
+
+def test_a_symlink_in_a_stage_folder_is_not_written_through(pm, tmp_path):
+    cfg = config(tmp_path / "p", "out", count=2)
+    folder = tmp_path / "p" / "out" / "important"
+    run(pm, cfg)
+    elsewhere = tmp_path / "elsewhere.txt"
+    elsewhere.write_text("not yours")
+    (folder / "part1.txt").unlink()
+    (folder / "part1.txt").symlink_to(elsewhere)
+    with pytest.raises(ForeignOutput, match="holds part1.txt"):
+        run(pm, cfg)
+    assert elsewhere.read_text() == "not yours" and (folder / "part1.txt").is_symlink()
+
+
+def test_output_at_the_cache_root_is_a_config_error(pm, invoke_cli, tmp_path):
+    """Issue 29, weak 1: ``output:`` naming the cache (a stage ``tmp`` would be the cache's tmp/)."""
+    for output in ("datasets/cache", "datasets/cache/objects"):
+        cfg = config(tmp_path / "p", output, stage="tmp")
+        result = invoke_cli("run", str(cfg))
+        assert result.exit_code == 2 and "is inside the cache folder" in result.output, result.output
+        assert "Traceback" not in result.output
+    cache = tmp_path / "p" / "datasets" / "cache"
+    assert not (cache / "tmp").exists() and not (cache / "summary.json").exists()
+
+
+def test_output_naming_a_regular_file_is_a_clear_error(pm, invoke_cli, tmp_path):
+    """Issue 29, weak 2: was a 47-line FileExistsError traceback."""
+    root = tmp_path / "p"
+    root.mkdir()
+    (root / "results.txt").write_text("mine")
+    cfg = config(root, "results.txt")
+    result = invoke_cli("run", str(cfg))
+    assert result.exit_code == 1 and "results.txt was not written by narmax-pipe (it is a file" in result.output
+    assert "Traceback" not in result.output and (root / "results.txt").read_text() == "mine"
 
 
 @pytest.fixture
