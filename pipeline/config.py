@@ -52,6 +52,12 @@ from pipeline.yamlpos import Marks, load_yaml
 TOP_KEYS = ("name", "description", "cache", "output", "plugins", "vars", "executor", "stages")
 STAGE_KEYS = ("id", "uses", "inputs", "with", "matrix", "description")
 ID_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
+# a stage id names its folder in the output folder, and a name the default output folder
+# (datasets/runs/<name>): both stay well inside the 255 bytes a file name may have, with room for
+# the temporary names beside them (issue 29, weak 7 and 8)
+MAX_ID = 100
+MAX_EXPANDED_ID = 200  # a swept stage's variant ids add the swept values to the id
+MAX_NAME = 100
 VAR_RE = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}")
 
 
@@ -313,7 +319,11 @@ def _read_stages(raw_stages: list, registry: Mapping[str, StageSpec], variables:
                       spath + (key,), label, key=True)
         if not isinstance(sid, str) or not ID_RE.match(sid):
             c.add(f"stage 'id' is required and must be a name like 'v_model' (letters, digits, _ and -), "
-                  f"got {sid!r}", spath + ("id",) if "id" in raw else spath, label)
+                  f"got {_shorten(repr(sid))}", spath + ("id",) if "id" in raw else spath, _shorten(label, 40))
+            continue
+        if len(sid) > MAX_ID:
+            c.add(f"stage 'id' has {len(sid)} characters, at most {MAX_ID}: it names the stage's folder in the "
+                  "output folder", spath + ("id",), _shorten(sid, 40))
             continue
         if sid in nodes or sid in raw_inputs:
             c.add(f"duplicate stage id {sid!r}", spath + ("id",), sid)
@@ -391,6 +401,9 @@ def _build_pipeline(doc: Any, c: _Collector, path: Path, base_dir: Path, pm: Plu
     if c.problems:
         raise ConfigError(c.problems)
     nodes, order, variants = matrix_.expand(nodes, order, sweeps)
+    _check_expanded_ids(nodes, c)
+    if c.problems:
+        raise ConfigError(c.problems)
     cache, output = _locations(doc, name, project_root(base_dir), cache_dir)
     return Pipeline(name, path, cache, output, nodes, order, loaded, str(doc.get("description") or ""),
                     variants, {".".join(o.keys): o.value for o in parsed},
@@ -407,7 +420,31 @@ def _check_top(doc: dict, path: Path, c: _Collector) -> str:
     if not isinstance(name, str) or not name.strip():
         c.add("'name' is required and must be a non-empty string", ("name",) if "name" in doc else ())
         return path.stem
+    problem = _name_problem(name)
+    if problem:
+        c.add(f"'name' {problem}, got {_shorten(repr(name))}: it names the default output folder "
+              "datasets/runs/<name>", ("name",))
+        return path.stem
     return name
+
+
+def _name_problem(name: str) -> str | None:
+    """Why ``name`` cannot be one folder's name inside ``datasets/runs``; None if it can."""
+    if len(name) > MAX_NAME:
+        return f"has {len(name)} characters, at most {MAX_NAME}"
+    if name in (".", "..") or any(ch in name for ch in "/\\\0") or name != name.strip():
+        return "must be a plain name (no '/', '\\', NUL, surrounding spaces, and not '.' or '..')"
+    return None
+
+
+def _check_expanded_ids(nodes: Mapping[str, StageNode], c: _Collector) -> None:
+    """Variant ids of swept stages (the id plus the swept values) must fit a folder name too."""
+    for sid, node in nodes.items():
+        if len(sid.encode()) > MAX_EXPANDED_ID:
+            c.problems.append(Problem(
+                f"stage id {_shorten(sid, 60)!r} (a variant of {node.base or sid!r}) has {len(sid.encode())} "
+                f"bytes, at most {MAX_EXPANDED_ID}: it names the stage's folder in the output folder; shorten the "
+                "id or the swept values", c.file, node.line, node.column, node.base or sid))
 
 
 def _register_plugins(doc: dict, base_dir: Path, pm: PluginManager, c: _Collector

@@ -153,3 +153,28 @@ def test_a_long_bad_value_is_cut_in_the_message(pm, write_config):
     (msg,) = problems(pm, path)
     assert msg.startswith(f"{path}:5:15: [stage 'a'] parameter 'n':")
     assert "(10,002 characters)" in msg and len(msg) < 1000
+
+
+def test_a_stage_id_too_long_for_a_folder_name_is_a_config_error(pm, write_config):
+    """Issue 29, weak 7: a 300-character id passed, then every run ended in OSError after computing."""
+    sid = "a" * 300
+    path = write_config(f"name: x\nstages:\n  - id: {sid}\n    uses: toy.files\n")
+    (msg,) = problems(pm, path)
+    assert msg.startswith(f"{path}:3:9: [stage 'aaaa") and "'id' has 300 characters, at most 100" in msg
+    assert len(msg) < 400
+
+
+def test_a_variant_id_too_long_for_a_folder_name_is_a_config_error(pm, write_config):
+    values = ", ".join(str(10**220 + i) for i in range(2))  # each id is nums[n=<221 digits>]
+    path = write_config(f"name: x\nstages:\n  - id: nums\n    uses: toy.numbers\n    matrix: {{n: [{values}]}}\n")
+    msgs = problems(pm, path)
+    assert msgs and all(m.startswith(f"{path}:3:5: [stage 'nums'] stage id 'nums[") for m in msgs), msgs
+    assert "at most 200: it names the stage's folder" in msgs[0]
+
+
+@pytest.mark.parametrize("name", ["../../x", "/tmp/elsewhere", "..", "a/b", "x" * 101])
+def test_a_name_that_is_not_one_folder_name_is_a_config_error(pm, write_config, name):
+    """Issue 29, weak 8: ``name: ../../x`` sent the default output folder outside datasets/runs."""
+    path = write_config(f"name: '{name}'\nstages:\n  - {{id: a, uses: toy.numbers}}\n")
+    (msg,) = problems(pm, path)
+    assert msg.startswith(f"{path}:1:7: 'name' ") and "datasets/runs/<name>" in msg, msg
