@@ -35,6 +35,7 @@ gives (a key or a fixed prefix, the writer's pid and a random token).
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import json
 import os
@@ -169,11 +170,17 @@ class Cache:
             return True
         except NotADirectoryError:
             return False
+        except OSError as exc:
+            raise CacheAccessError(self.root, "read", exc) from exc
+        if not names:
+            return True
         if TAG in names:
             with contextlib.suppress(OSError):
                 return (self.root / TAG).read_text(errors="replace").startswith(TAG_SIGNATURE)
             return False
-        return all(n in LAYOUT or n.startswith("history.sqlite") for n in names)
+        # an untagged cache of an earlier version holds cache folders; a folder holding only a
+        # history.sqlite is a user's database, which a run would switch to WAL and write into
+        return bool(names & LAYOUT) and all(n in LAYOUT or n.startswith("history.sqlite") for n in names)
 
     def check_root(self) -> None:
         """Raise :class:`NotACache` unless the folder may be used (and cleaned) as a cache."""
@@ -185,26 +192,73 @@ class Cache:
         self.check_root()
         tag = self.root / TAG
         if not tag.is_file():
-            self.root.mkdir(parents=True, exist_ok=True)
             tmp = self.root / f".{TAG}.{os.getpid()}.{uuid.uuid4().hex[:8]}"
-            tmp.write_text(TAG_TEXT)
-            os.replace(tmp, tag)
+            try:
+                self.root.mkdir(parents=True, exist_ok=True)
+                tmp.write_text(TAG_TEXT)
+                os.replace(tmp, tag)
+            except OSError as exc:
+                if not (self.root.is_dir() and _read_only(exc)):
+                    raise CacheAccessError(self.root, "write", exc) from exc
+                # an untagged older cache on a read-only disk is still read; whatever writes fails clearly
 
     def entries(self) -> Iterator[Entry]:
+        """Every entry with a readable manifest, by key (:meth:`unlisted` names the folders skipped)."""
+        for key in self.entry_keys():
+            if (self.entry_dir(key) / "manifest.json").is_file():
+                with contextlib.suppress(DataError):
+                    yield self.entry(key)
+
+    def unlisted(self) -> list[tuple[str, str]]:
+        """The folders of ``objects/`` that cannot be listed (``chmod 000``): ``(folder, problem)`` pairs.
+
+        Their entries are missing from :meth:`entry_keys` and :meth:`entries`, so ``pipe cache
+        ls`` and ``verify`` report these instead of counting nothing (issue 29, weak 4).
+        """
+        return self._listing()[1]
+
+    def _listing(self) -> tuple[list[str], list[tuple[str, str]]]:
         objects = self.root / "objects"
-        if not objects.is_dir():
-            return
-        for manifest in sorted(objects.glob("*/*/manifest.json")):
-            with contextlib.suppress(DataError):
-                yield self.entry(manifest.parent.name)
+        keys: list[str] = []
+        problems: list[tuple[str, str]] = []
+        try:
+            with os.scandir(objects) as it:
+                prefixes = sorted(e.name for e in it if e.is_dir())
+        except (FileNotFoundError, NotADirectoryError):
+            return [], []
+        except OSError as exc:
+            return [], [("objects", f"cannot be listed ({exc.strerror or exc})")]
+        for prefix in prefixes:
+            try:
+                with os.scandir(objects / prefix) as it:
+                    keys += [e.name for e in it if e.is_dir()]
+            except OSError as exc:
+                problems.append((f"objects/{prefix}", f"cannot be listed ({exc.strerror or exc}): "
+                                 "its entries cannot be read, checked or removed; fix its permissions"))
+        return sorted(keys), problems
 
     @contextlib.contextmanager
-    def lock(self, key: str) -> Iterator[None]:
-        """Hold the writer lock of ``key`` (blocks while another process builds it)."""
-        self.claim()
-        locks = self.root / "locks"
-        locks.mkdir(parents=True, exist_ok=True)
-        with open(locks / f"{key}.lock", "a+") as fh:
+    def lock(self, key: str, *, reading: bool = False) -> Iterator[None]:
+        """Hold the writer lock of ``key`` (blocks while another process builds it).
+
+        A lock that cannot be opened (a read-only cache, a ``chmod 000`` lock file or
+        ``locks/``) is a :class:`CacheAccessError` naming it; with ``reading`` (checking a
+        cache hit, which writes nothing unless the entry is damaged) the block runs
+        unlocked instead, so a read-only cache still serves its entries.
+        """
+        path = self.root / "locks" / f"{key}.lock"
+        try:
+            self.claim()
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fh = open(path, "a+")  # noqa: SIM115 - closed below, after the block
+        except OSError as exc:
+            if not reading:
+                raise CacheAccessError(path, "open", exc) from exc
+            fh = None
+        if fh is None:
+            yield
+            return
+        with fh:
             fcntl.flock(fh, fcntl.LOCK_EX)
             try:
                 yield
@@ -218,8 +272,11 @@ class Cache:
         tmp = self.root / "tmp" / f"{key}.{os.getpid()}.{uuid.uuid4().hex[:8]}"
         files = tmp / "files"
         scratch = self.root / "tmp" / f"scratch.{tmp.name}"
-        files.mkdir(parents=True)
-        scratch.mkdir(parents=True)
+        try:
+            files.mkdir(parents=True)
+            scratch.mkdir(parents=True)
+        except OSError as exc:
+            raise CacheAccessError(self.root / "tmp", "write into", exc) from exc
         return Staging(key, tmp, files, scratch)
 
     def abort(self, staging: Staging) -> None:
@@ -385,8 +442,7 @@ class Cache:
 
     def entry_keys(self) -> list[str]:
         """Every entry folder's key, readable manifest or not (for ``pipe cache verify``)."""
-        objects = self.root / "objects"
-        return sorted(p.name for p in objects.glob("*/*") if p.is_dir()) if objects.is_dir() else []
+        return self._listing()[0]
 
     def describe(self, key: str) -> str:
         """``entry 3fa2c1d0e9ab (stage features, door.features)``, or less when the manifest is unreadable."""
@@ -433,7 +489,11 @@ class Cache:
             return 0
         self.check_root()
         removed = 0
-        for child in tmp.iterdir():
+        try:
+            children = list(tmp.iterdir())
+        except OSError as exc:
+            raise CacheAccessError(tmp, "read", exc) from exc
+        for child in children:
             match = STAGED.fullmatch(child.name)
             if match is None:
                 continue
@@ -471,6 +531,21 @@ class DamagedEntry(DataError):
         self.problems = problems
         self.description = cache.describe(key)
         super().__init__(damage_message(self.description, problems), source=str(cache.entry_dir(key)))
+
+
+class CacheAccessError(DataError):
+    """A folder or file of the cache that the cache may not read or write (permissions, a read-only disk)."""
+
+    def __init__(self, path: Path, action: str, exc: OSError):
+        why = exc.strerror or str(exc)
+        hint = ("the cache is on a read-only disk: runs that are fully cached still work"
+                if exc.errno == errno.EROFS else
+                "fix its permissions (a cache made read-only on purpose serves only runs that are fully cached)")
+        super().__init__(f"cannot {action} the cache's {path} ({why}); {hint}", source=str(path))
+
+
+def _read_only(exc: OSError) -> bool:
+    return exc.errno in (errno.EROFS, errno.EACCES, errno.EPERM)
 
 
 class NotACache(PipeError):

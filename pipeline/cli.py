@@ -344,7 +344,9 @@ def cache_ls(
 
     try:
         root = _cache_root(config, cache)
-        entries = list(Cache(root).entries())
+        store = Cache(root)
+        entries = list(store.entries())
+        unlisted = store.unlisted()
     except PipeError as exc:
         _fail(exc)
         return
@@ -360,6 +362,15 @@ def cache_ls(
                       ", ".join(f"{k}={v}" for k, v in (r["rows"] or {}).items()), f"{r['bytes'] / 1e6:.2f} MB")
     out.print(table)
     out.print(f"{len(rows)} entries, {sum(r['bytes'] for r in rows) / 1e6:.2f} MB")
+    _report_unlisted(root, unlisted)
+
+
+def _report_unlisted(root: Path, unlisted: list[tuple[str, str]]) -> None:
+    """Folders of ``objects/`` that could not be listed: named on stderr, exit 1 (the listing is incomplete)."""
+    for folder, problem in unlisted:
+        err.print(f"Error: {root / folder} {problem}", markup=False, highlight=False)
+    if unlisted:
+        raise typer.Exit(1)
 
 
 @cache_app.command("clear")
@@ -419,6 +430,7 @@ def cache_verify(
             store = Cache(_cache_root(None, cache))
             store.check_root()
             keys = store.entry_keys()
+        unlisted = store.unlisted() if config is None else []
         report = [{"key": k, "entry": store.describe(k), "problems": store.verify(k)} for k in keys]
     except PipeError as exc:
         _fail(exc)
@@ -436,7 +448,8 @@ def cache_verify(
         r["quarantined"] = str(where) if where else None
     if as_json:
         print(json.dumps({"root": str(store.root), "checked": len(report), "damaged": damaged,
-                          "unverifiable": [r["key"] for r in legacy]}, indent=1))
+                          "unverifiable": [r["key"] for r in legacy],
+                          "unlisted": [{"folder": f, "problem": p} for f, p in unlisted]}, indent=1))
     else:
         for r in damaged:
             err.print(damage_message(r["entry"], r["problems"]), markup=False, highlight=False)
@@ -447,9 +460,13 @@ def cache_verify(
         for r in legacy:
             err.print(f"unverifiable: {r['entry']} {NO_HASHES}; no run of this version uses it "
                       "(`pipe cache clear --keep CONFIG` removes it)", markup=False, highlight=False)
+        for folder, problem in unlisted:
+            err.print(f"{store.root / folder} {problem}", markup=False, highlight=False)
         out.print(f"checked {len(report)} entries in {store.root}: {len(damaged)} damaged"
-                  + (", moved to quarantine" if repair and damaged else ""), highlight=False)
-    if damaged:
+                  + (", moved to quarantine" if repair and damaged else "")
+                  + (f"; {len(unlisted)} folders of objects/ could not be listed, their entries unchecked"
+                     if unlisted else ""), highlight=False)
+    if damaged or unlisted:
         raise typer.Exit(1)
 
 

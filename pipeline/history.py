@@ -272,9 +272,12 @@ class History:
     def _reading(self) -> Iterator[sqlite3.Connection]:
         """A connection for reading; a damaged or unreadable file is a :class:`HistoryError` naming it."""
         try:
-            with self._connect() as con:
+            con = _read_only(self.path)
+            try:
                 con.row_factory = sqlite3.Row
                 yield con
+            finally:
+                con.close()
         except (sqlite3.Error, OSError) as exc:
             if isinstance(exc, sqlite3.DatabaseError) and is_damage(exc):
                 raise HistoryError(f"the run history {self.path} is damaged ({exc}); the next 'pipe run' moves "
@@ -334,6 +337,33 @@ class History:
             for r in dead:
                 r.status = "interrupted"
         return records
+
+
+def _read_only(path: Path) -> sqlite3.Connection:
+    """A connection that cannot write: readers never change the file (a user's database named as a cache's
+    history stays as it was), and a read-only cache folder or disk can still be read (issue 29, weak 3, 6).
+
+    A WAL file needs its shared-memory file beside it, writable; where it cannot be (a read-only
+    folder or file) the file is opened as immutable, which no writer can then be changing.
+    """
+    uri = path.resolve().as_uri()
+    for mode in ("mode=ro", "immutable=1"):
+        con = sqlite3.connect(f"{uri}?{mode}", uri=True, timeout=30.0, isolation_level=None)
+        try:
+            tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        except sqlite3.OperationalError as exc:
+            con.close()
+            if mode == "mode=ro" and ("unable to open" in str(exc) or "readonly" in str(exc)):
+                continue
+            raise
+        except BaseException:
+            con.close()
+            raise
+        if "runs" not in tables or "stages" not in tables:
+            con.close()
+            raise sqlite3.DatabaseError("it is not a narmax-pipe run history (no runs and stages tables)")
+        return con
+    raise sqlite3.OperationalError("unable to open database file")  # not reached: immutable opens or raises
 
 
 def _identity(path: Path) -> tuple[int, int] | None:

@@ -393,7 +393,7 @@ class Runner:
         Checked under the key's lock, so two runs never quarantine each other's
         fresh rebuild.
         """
-        with self.cache.lock(p.key):
+        with self.cache.lock(p.key, reading=True):  # unlocked on a read-only cache: it serves, never quarantines
             if not self.cache.present(p.key):
                 return ""
             problems = self.cache.verify(p.key)

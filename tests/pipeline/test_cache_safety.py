@@ -271,37 +271,23 @@ def test_an_unreadable_entry_is_an_error_naming_it_or_damaged(pm, invoke, tmp_pa
         assert result.exception is None or isinstance(result.exception, SystemExit), result.exception
 
 
-def as_nobody() -> None:
-    os.setgid(65534)
-    os.setuid(65534)
-
-
-def test_a_real_chmod_000_entry_as_an_unprivileged_user():
-    """With a real ``chmod 000``; as root (who ignores permissions) the runs drop to user nobody."""
-    import contextlib
+def test_a_real_chmod_000_entry_as_an_unprivileged_user(tmp_path):
+    """With a real ``chmod 000``; as root (who ignores permissions) the runs drop the capabilities that do."""
     import shutil
-    import tempfile
 
+    from tests.pipeline import permissions
     from tests.pipeline.conftest import TOY
 
-    root_user = os.geteuid() == 0
-    root = Path(tempfile.mkdtemp(prefix="chmod-"))  # under /tmp, which nobody can reach
+    root = tmp_path
     try:
         cfg = project(root / "p", CONFIG.replace("name: safety\n", "name: safety\nplugins: [toy_plugin.py]\n"))
         shutil.copy(TOY, root / "p" / "toy_plugin.py")
-        for path in [root, *root.rglob("*")] if root_user else ():
-            os.chown(path, 65534, 65534)
-        env = {**os.environ, "PIPE_NO_BUILTINS": "1", "HOME": str(root)}
-        cmd = [sys.executable, "-m", "pipeline"]
+        env = {"PIPE_NO_BUILTINS": "1", "HOME": str(root)}
 
-        def pipe(*args: str) -> subprocess.CompletedProcess:
-            return subprocess.run([*cmd, *args], cwd=root / "p", env=env, preexec_fn=as_nobody if root_user else None,
-                                  capture_output=True, text=True, timeout=120)
+        def pipe(*args: str):
+            return permissions.pipe(*args, cwd=root / "p", env=env)
 
-        try:
-            first = pipe("run", str(cfg), "--json")
-        except PermissionError:  # e.g. an interpreter under /root
-            pytest.skip(f"user nobody cannot execute {sys.executable}")
+        first = pipe("run", str(cfg), "--json")
         assert first.returncode == 0, first.stderr
         key = json.loads(first.stdout)["stages"][0]["key"]
         os.chmod(Cache(root / "p" / "datasets" / "cache").entry_dir(key), 0)
@@ -312,7 +298,4 @@ def test_a_real_chmod_000_entry_as_an_unprivileged_user():
         plan = pipe("run", str(cfg), "--dry-run")
         assert plan.returncode == 0 and "damaged" in plan.stdout and "Traceback" not in plan.stderr, plan
     finally:
-        for path in root.rglob("*"):
-            with contextlib.suppress(OSError):
-                os.chmod(path, 0o755)
-        shutil.rmtree(root, ignore_errors=True)
+        permissions.restore(root)
