@@ -11,6 +11,7 @@ import pytest
 from typer.testing import CliRunner
 
 from pipeline import cli
+from pipeline.cache import Cache
 from pipeline.config import load_pipeline
 from pipeline.history import History, HistoryError
 from pipeline.runner import Runner
@@ -45,7 +46,7 @@ def _damage_a_page(path: Path, page: int = 3, seed: int = 0) -> None:
 def test_a_random_bytes_history_is_set_aside_and_the_run_completes(pm, write_config, tmp_path):
     path = write_config(CONFIG)
     hist = _cache(tmp_path) / "history.sqlite"
-    hist.parent.mkdir(parents=True)
+    Cache(hist.parent).claim()  # a cache (tagged) whose history is damaged: a lone history.sqlite is not one
     hist.write_bytes(random.Random(1).randbytes(20_000))
     summary = _run(pm, path)
     assert summary["ok"] and [s["status"] for s in summary["stages"]] == ["run", "run"]
@@ -59,6 +60,7 @@ def test_a_random_bytes_history_is_set_aside_and_the_run_completes(pm, write_con
 
 def test_a_damaged_page_is_set_aside_and_the_run_is_recorded_anew(pm, write_config, tmp_path):
     path = write_config(CONFIG)
+    Cache(_cache(tmp_path)).claim()  # the history of a cache (tagged)
     history = History(_cache(tmp_path))
     for _ in range(150):  # enough runs for a file of many pages
         rid = history.begin(pipeline="filler", config=path)
