@@ -128,6 +128,9 @@ def run(
     cache: Annotated[Path | None, typer.Option(help="Cache folder (overrides the config).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a machine-readable run summary.")] = False,
     set_: Annotated[list[str] | None, typer.Option("--set", help=SET_HELP)] = None,
+    rehash: Annotated[bool, typer.Option("--rehash", help="Hash the content of the files ingest stages read "
+                                         "and rerun those whose content changed, even with the same size and "
+                                         "mtime (config: `inputs: hash`).")] = False,
 ) -> None:
     """Run a pipeline, reusing every cached stage whose code, params and inputs are unchanged."""
     from pipeline.cache import damage_message
@@ -140,7 +143,7 @@ def run(
                         executor=executor or ("dask" if scheduler else None),
                         executor_options={"scheduler": scheduler} if scheduler else None,
                         force=[("*" if f == "*" else f) for f in (force or [])], until=until,
-                        progress=(not as_json) and sys.stderr.isatty())
+                        progress=(not as_json) and sys.stderr.isatty(), rehash=rehash)
         if dry_run:
             plan = runner.plan(verify=True)
             if as_json:
@@ -365,6 +368,12 @@ def cache_ls(
     _report_unlisted(root, unlisted)
 
 
+def _report_unlisted_warning(root: Path, unlisted: list[tuple[str, str]]) -> None:
+    for folder, problem in unlisted:
+        err.print(f"warning: {root / folder} {problem}; its entries are left as they are",
+                  markup=False, highlight=False)
+
+
 def _report_unlisted(root: Path, unlisted: list[tuple[str, str]]) -> None:
     """Folders of ``objects/`` that could not be listed: named on stderr, exit 1 (the listing is incomplete)."""
     for folder, problem in unlisted:
@@ -390,10 +399,19 @@ def cache_clear(
         for cfg in keep or []:
             pm, pipeline = _load(cfg, cache)
             root = root or pipeline.cache_dir
-            keep_keys |= {p.key for p in Runner(pipeline, pm).plan()}
+            runner = Runner(pipeline, pm)
+            keep_keys |= {p.key for p in runner.plan()}
+            if runner.unavailable:  # its keys are not those of its entries: keeping "them" would keep nothing
+                sid, why = next(iter(runner.unavailable.items()))
+                raise PipeError(f"--keep {cfg}: cannot tell which entries it uses, because stage {sid!r} cannot "
+                                f"read its inputs ({why}); nothing removed: restore them, or clear without "
+                                f"--keep {cfg}")
         root = root or _cache_root(None, None)
         store = Cache(root)
-        doomed = [e for e in store.entries() if e.key not in keep_keys]
+        entries = list(store.entries())
+        doomed = [e for e in entries if e.key not in keep_keys]
+        kept = len(entries) - len(doomed)
+        _report_unlisted_warning(root, store.unlisted())
         if not doomed:
             out.print("nothing to remove")
             return
@@ -405,7 +423,7 @@ def cache_clear(
     except PipeError as exc:
         _fail(exc)
         return
-    out.print(f"removed {len(doomed)} entries from {root}; kept {len(keep_keys)}")
+    out.print(f"removed {len(doomed)} entries from {root}; kept {kept}")
 
 
 @cache_app.command("verify")

@@ -49,7 +49,8 @@ from pipeline.project import ROOT_MARKERS, project_root  # noqa: F401 - re-expor
 from pipeline.stage import Input, Params, StageSpec
 from pipeline.yamlpos import Marks, load_yaml
 
-TOP_KEYS = ("name", "description", "cache", "output", "plugins", "vars", "executor", "stages")
+TOP_KEYS = ("name", "description", "cache", "output", "inputs", "plugins", "vars", "executor", "stages")
+INPUT_MODES = ("stat", "hash")  # pipeline/inputs.py: key outside files by stat, or also check their content
 STAGE_KEYS = ("id", "uses", "inputs", "with", "matrix", "description")
 ID_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
 # a stage id names its folder in the output folder, and a name the default output folder
@@ -407,7 +408,16 @@ def _build_pipeline(doc: Any, c: _Collector, path: Path, base_dir: Path, pm: Plu
     cache, output = _locations(doc, name, project_root(base_dir), cache_dir)
     return Pipeline(name, path, cache, output, nodes, order, loaded, str(doc.get("description") or ""),
                     variants, {".".join(o.keys): o.value for o in parsed},
-                    executor=_executor(doc, c), plugin_manager=pm)
+                    executor=_executor(doc, c), plugin_manager=pm, inputs=_inputs_mode(doc, c))
+
+
+def _inputs_mode(doc: dict, c: _Collector) -> str:
+    """``inputs: stat`` (the default) or ``inputs: hash`` (check outside files' content on every run)."""
+    mode = doc.get("inputs", "stat")
+    if mode not in INPUT_MODES:
+        c.add(f"'inputs' must be one of {', '.join(INPUT_MODES)}, got {_shorten(repr(mode))}", ("inputs",))
+        raise ConfigError(c.problems)
+    return mode
 
 
 def _check_top(doc: dict, path: Path, c: _Collector) -> str:

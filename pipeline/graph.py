@@ -64,6 +64,7 @@ class Pipeline:
     variants: dict[str, list[str]] = field(default_factory=dict)  # swept stage id -> its variants' ids
     overrides: dict[str, Any] = field(default_factory=dict)  # the ``--set`` overrides applied: key -> value
     executor: dict[str, Any] = field(default_factory=dict)  # the config's ``executor:`` (kind + options)
+    inputs: str = "stat"  # the config's ``inputs:``: "hash" checks outside files' content every run (pipeline/inputs.py)
     #: the plugins this pipeline was validated with, and runs with: the manager it was loaded with,
     #: or one derived from it with the config's ``plugins:`` added (``PluginManager.derive``)
     plugin_manager: PluginManager | None = field(default=None, repr=False, compare=False)

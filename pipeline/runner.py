@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pipeline import inputs as outside  # the files stages read from outside the cache
 from pipeline import output_folder
 from pipeline.cache import CODE_MEMO, TAG, Cache, Staging, damage_message
 from pipeline.codehash import code_hash, remembered
@@ -113,6 +114,7 @@ class Runner:
         until: str | None = None,
         progress: bool = False,
         record: bool = True,
+        rehash: bool = False,
     ):
         self.pipeline = pipeline
         self.history = History(pipeline.cache_dir) if record else None
@@ -130,6 +132,10 @@ class Runner:
         self.executor_name = executor or kind
         self.executor_options = {**configured, **(executor_options or {})}
         self.force = set(force or ())
+        # hash the content of every cached stage's input files and rerun those that changed (pipeline/inputs.py)
+        self.rehash = rehash or getattr(pipeline, "inputs", "stat") == "hash"
+        self.unavailable: dict[str, str] = {}  # stage id -> why its outside inputs could not be fingerprinted
+        self._rehashed: dict[str, str] = {}  # stage id -> why --rehash reruns it
         self.until = until
         self.progress_ui = Progress(enabled=progress)
         self._tables: dict[tuple[str, str], Table] = {}
@@ -173,6 +179,9 @@ class Runner:
                 node = self.pipeline.stages[sid]
                 keys[sid] = self.stage_key(node, keys)
                 cached = self.cache.present(keys[sid])
+                if self.rehash and cached and sid not in forced and (why := self._inputs_changed(node, keys[sid])):
+                    self._rehashed[sid] = why
+                    forced |= {sid} | self.pipeline.downstream(sid)
                 damage = tuple(self.cache.verify(keys[sid])) if verify and cached and sid not in forced else ()
                 plan.append(PlannedStage(sid, node.type, keys[sid], cached, sid in forced, damage))
         return plan
@@ -191,6 +200,7 @@ class Runner:
                 external = node.spec.fingerprint(node.params)
             except PipeError as exc:  # e.g. no files match: the stage runs and reports it
                 external = f"unavailable: {exc}"
+                self.unavailable[node.id] = str(exc)
         recipe = {
             "format": CACHE_FORMAT,
             "external": external,
@@ -201,6 +211,16 @@ class Runner:
             "inputs": inputs,
         }
         return hashlib.sha256(json.dumps(recipe, sort_keys=True).encode()).hexdigest()[:32]
+
+    def _inputs_changed(self, node: StageNode, key: str) -> str | None:
+        """Why ``--rehash`` reruns a cached stage (its input files' content changed), or None."""
+        if node.spec.input_files is None:
+            return None
+        try:
+            recorded = self.cache.entry(key).manifest.get(outside.FIELD)
+        except PipeError:
+            return None  # a damaged entry: the run finds it, quarantines and rebuilds it anyway
+        return outside.changed(recorded, outside.of_stage(node.spec, node.params))
 
     # -- running ------------------------------------------------------------
     def run(self) -> dict[str, Any]:
@@ -378,7 +398,10 @@ class Runner:
                 for name in entry.manifest["outputs"]
             },
             "metrics": entry.manifest.get("metrics", {}),
-            "warnings": [*([damage] if damage else []), *entry.manifest.get("warnings", [])],
+            "warnings": [*([damage] if damage else []),
+                         *([f"--rehash: {self._rehashed[p.stage_id]}; recomputed"] if p.stage_id in self._rehashed
+                           else []),
+                         *entry.manifest.get("warnings", [])],
         }
         if cached:
             result["run_seconds"] = entry.manifest.get("seconds")
@@ -413,6 +436,7 @@ class Runner:
                 inputs[name] = [self._load(r, keys, name in lazy) for r in bound]
             else:
                 inputs[name] = self._load(bound, keys, name in lazy)
+        content = outside.of_stage(node.spec, node.params)  # before the stage reads them: a later edit is seen
         staging: Staging = self.cache.begin(p.key)
         ctx = RunContext(node.id, staging.files_dir.resolve(), staging.scratch_dir.resolve(), executor,
                          self.progress_ui)
@@ -446,6 +470,7 @@ class Runner:
                 "metrics": ctx.metrics,
                 "warnings": ctx.warnings,
                 "seconds": round(time.perf_counter() - t0, 3),
+                **({outside.FIELD: content} if content is not None else {}),
             }
             self.cache.commit(staging, outputs, manifest, replace=p.forced)
         except BaseException:

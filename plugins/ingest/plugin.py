@@ -6,7 +6,9 @@ from plugins.ingest.stages import (
     IngestMcapParams,
     IngestRosbagParams,
     IngestTopicsParams,
+    bags_read,
     files_fingerprint,
+    files_read,
     ingest_csv,
     ingest_mcap,
     ingest_rosbag,
@@ -31,6 +33,7 @@ def pipe_register_stages(register):
             version="1",
             doc="Read ROS 2 MCAP logs into one row per scan: episode, t, ranges, v, omega, x, y, theta.",
             fingerprint=files_fingerprint,
+            input_files=files_read,
         )
     )
     register(
@@ -46,6 +49,7 @@ def pipe_register_stages(register):
             doc="Read ROS 1 bags, ROS 2 bags (sqlite3 or MCAP) and MCAP files into one row per "
             "scan: episode, t, ranges, v, omega, x, y, theta.",
             fingerprint=rosbag_fingerprint,
+            input_files=bags_read,
         )
     )
     register(
@@ -58,6 +62,7 @@ def pipe_register_stages(register):
             doc="Read any fields of any topics of bags into columns, on the messages of a clock "
             "topic or a fixed-rate grid (latest, nearest or linear; nulls counted).",
             fingerprint=topics_fingerprint,
+            input_files=bags_read,
         )
     )
     register(
@@ -69,6 +74,7 @@ def pipe_register_stages(register):
             version="1",
             doc="Read CSV logs into a table; ranges as a list column or wide per-beam columns.",
             fingerprint=files_fingerprint,
+            input_files=files_read,
         )
     )
 

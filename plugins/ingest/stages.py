@@ -83,6 +83,12 @@ def files_fingerprint(params) -> str:
     return fingerprint_paths(params.path, params.pattern)
 
 
+@data_errors(InputError)
+def files_read(params) -> list[Path]:
+    """The files ``files_fingerprint`` describes (the engine hashes their content on request)."""
+    return [] if params.path is None else resolve_paths(params.path, params.pattern)
+
+
 class Topics(Params):
     """Which topics carry the scans, the commands and the pose."""
 
@@ -410,6 +416,13 @@ class IngestTopicsParams(Params):
 def topics_fingerprint(params: IngestTopicsParams) -> str:
     """The bags ingest.topics reads, for its cache key."""
     return fingerprint_bags(resolve_bags(params.path))
+
+
+@data_errors(InputError)
+def bags_read(params) -> list[Path]:
+    """Every file of the bags ingest.rosbag or ingest.topics reads (the engine hashes them on request)."""
+    bags = [] if params.path is None else resolve_bags(params.path)
+    return [f for bag in bags for f in (sorted(bag.rglob("*")) if bag.is_dir() else [bag]) if f.is_file()]
 
 
 @data_errors(InputError)
