@@ -359,6 +359,10 @@ def _read_only(path: Path) -> sqlite3.Connection:
         except BaseException:
             con.close()
             raise
+        if not tables:  # an empty file (a run stopped as it created it): no runs, read as such, unchanged
+            con.executescript(";".join(stmt.replace("CREATE TABLE", "CREATE TEMP TABLE")
+                                       for stmt in _SCHEMA.split(";") if "CREATE TABLE" in stmt))
+            return con
         if "runs" not in tables or "stages" not in tables:
             con.close()
             raise sqlite3.DatabaseError("it is not a narmax-pipe run history (no runs and stages tables)")

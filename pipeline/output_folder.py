@@ -67,6 +67,14 @@ class ForeignFiles(ForeignOutput):
                          "or set `output:` to a folder of its own")
 
 
+class OutputWriteError(PipeError):
+    """The output folder could not be written (permissions, a full disk): the cache keeps the results."""
+
+    def __init__(self, path: Path, exc: OSError):
+        super().__init__(f"output folder: cannot write {exc.filename or path} ({exc.strerror or exc}); the "
+                         "results are cached: fix the folder and run again, or set `output:` elsewhere")
+
+
 def _listing(names: list[str]) -> str:
     shown = ", ".join(names[:SHOWN])
     return shown + (f" and {len(names) - SHOWN} more" if len(names) > SHOWN else "")
@@ -224,6 +232,14 @@ def link_stage(out: Path, stage_id: str, key: str, entry_files: Path,
     Files of the stage's earlier runs that this one does not write are
     removed; the user's files stay where they are.
     """
+    try:
+        _link_stage(out, stage_id, key, entry_files, files_of)
+    except OSError as exc:
+        raise OutputWriteError(out / stage_id, exc) from exc
+
+
+def _link_stage(out: Path, stage_id: str, key: str, entry_files: Path,
+                files_of: Callable[[str], Path] | None) -> None:
     _check_folder(out)
     folder = out / stage_id
     own = owned(folder, files_of)
@@ -323,5 +339,8 @@ def _write_atomic(folder: Path, name: str, text: str) -> None:
 def write_summary(out: Path, summary: dict[str, Any]) -> None:
     """Write ``out/summary.json`` atomically; refused over a file that is not a run summary."""
     check(out, [])
-    out.mkdir(parents=True, exist_ok=True)
-    _write_atomic(out, SUMMARY, json.dumps(summary, indent=1, default=str))
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        _write_atomic(out, SUMMARY, json.dumps(summary, indent=1, default=str))
+    except OSError as exc:
+        raise OutputWriteError(out / SUMMARY, exc) from exc

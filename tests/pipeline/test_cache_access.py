@@ -120,6 +120,14 @@ def test_a_folder_with_only_a_users_history_sqlite_is_not_adopted(pm, invoke, tm
     con.close()
 
 
+def test_readers_leave_an_empty_history_file_as_it_is(tmp_path):
+    """Readers open the history read-only: an empty file (a run stopped as it created it) is no runs."""
+    from pipeline.history import History
+
+    (tmp_path / "history.sqlite").touch()
+    assert History(tmp_path).runs() == [] and (tmp_path / "history.sqlite").stat().st_size == 0
+
+
 # -- weak 4: an unlistable objects/<xx> --------------------------------------------------------
 def test_an_unlistable_objects_folder_is_reported_by_verify_and_ls(pm, invoke, tmp_path, denied):
     cfg = project(tmp_path / "p")

@@ -216,6 +216,20 @@ def test_output_naming_a_regular_file_is_a_clear_error(pm, invoke_cli, tmp_path)
     assert "Traceback" not in result.output and (root / "results.txt").read_text() == "mine"
 
 
+def test_an_output_folder_that_cannot_be_written_is_one_clear_error(pm, invoke_cli, tmp_path, monkeypatch):
+    from pipeline import output_folder
+
+    def full(src, dst):
+        raise OSError(28, "No space left on device", str(dst))
+
+    monkeypatch.setattr(output_folder, "_link", full)
+    cfg = config(tmp_path / "p", "out")
+    result = invoke_cli("run", str(cfg))
+    assert result.exit_code == 1 and "output folder: cannot write" in result.output, result.output
+    assert "No space left on device" in result.output and "the results are cached" in result.output
+    assert "Traceback" not in result.output
+
+
 @pytest.fixture
 def invoke_cli(pm, monkeypatch):
     monkeypatch.setattr(cli, "get_plugin_manager", lambda: pm)
