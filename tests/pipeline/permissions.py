@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 CAPS = "-dac_override,-dac_read_search,-fowner"
+REPO = Path(__file__).resolve().parents[2]
 
 
 def prefix() -> list[str]:
@@ -37,8 +38,9 @@ def prefix() -> list[str]:
 def pipe(*args: str | Path, cwd: Path, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
     """``python -m pipeline ARGS`` as a process that permission bits apply to."""
     cmd = [*prefix(), sys.executable, "-m", "pipeline", *map(str, args)]
-    return subprocess.run(cmd, cwd=cwd, env={**os.environ, **(env or {})}, capture_output=True, text=True,
-                          timeout=180)
+    path = os.pathsep.join(p for p in (str(REPO), os.environ.get("PYTHONPATH")) if p)  # the code under test
+    return subprocess.run(cmd, cwd=cwd, env={**os.environ, "PYTHONPATH": path, **(env or {})},
+                          capture_output=True, text=True, timeout=180)
 
 
 def restore(root: Path) -> None:
