@@ -183,6 +183,7 @@ def unprivileged_project(tmp_path):
     permissions.restore(tmp_path)
 
 
+@pytest.mark.slow  # subprocesses
 def test_real_permission_problems_are_reported_without_a_traceback(unprivileged_project):
     cfg, pipe = unprivileged_project
     first = pipe("run", cfg, "--json")
@@ -204,6 +205,7 @@ def test_real_permission_problems_are_reported_without_a_traceback(unprivileged_
         assert "Traceback" not in result.stderr
 
 
+@pytest.mark.slow  # subprocesses
 def test_a_read_only_cache_serves_a_warm_run_and_its_history(unprivileged_project):
     """Issue 29, weak 6: every folder and file of the cache without write permission."""
     cfg, pipe = unprivileged_project

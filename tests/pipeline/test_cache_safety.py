@@ -271,6 +271,7 @@ def test_an_unreadable_entry_is_an_error_naming_it_or_damaged(pm, invoke, tmp_pa
         assert result.exception is None or isinstance(result.exception, SystemExit), result.exception
 
 
+@pytest.mark.slow  # subprocesses
 def test_a_real_chmod_000_entry_as_an_unprivileged_user(tmp_path):
     """With a real ``chmod 000``; as root (who ignores permissions) the runs drop the capabilities that do."""
     import shutil
