@@ -34,6 +34,7 @@ import errno
 import json
 import os
 import shutil
+import stat
 import tempfile
 import uuid
 from collections.abc import Callable, Iterable, Mapping
@@ -86,6 +87,7 @@ class Owned:
 
     key: str | None
     files: frozenset[str]
+    listed: tuple[str, ...] | None = None  # the marker's list as written (None: no list, first format)
 
 
 # -- where the output folder may be ------------------------------------------------------------
@@ -143,6 +145,10 @@ def owned(folder: Path, files_of: Callable[[str], Path] | None = None) -> Owned:
     if folder.is_symlink() or not folder.is_dir():
         raise ForeignOutput(folder, "it is a link or a file, not a folder")
     marker = _read_marker(folder)
+    key = marker.get("key") if marker is not None and isinstance(marker.get("key"), str) else None
+    listed = marker.get("files") if marker is not None else None
+    if isinstance(listed, list):
+        return Owned(key, frozenset(f for f in listed if isinstance(f, str) and _safe(f)), tuple(listed))
     try:
         present = sorted(_files(folder))
     except OSError as exc:
@@ -151,10 +157,6 @@ def owned(folder: Path, files_of: Callable[[str], Path] | None = None) -> Owned:
         if present:
             raise ForeignOutput(folder, f"it has no {MARKER} marker and holds {_listing(present)}")
         return Owned(None, frozenset())
-    key = marker.get("key") if isinstance(marker.get("key"), str) else None
-    listed = marker.get("files")
-    if isinstance(listed, list):
-        return Owned(key, frozenset(f for f in listed if isinstance(f, str) and _safe(f)))
     if key is None or files_of is None:
         return Owned(key, frozenset())
     return Owned(key, frozenset(rel for rel in present if _same_file(folder / rel, files_of(key) / rel)))
@@ -177,17 +179,34 @@ def _same_file(a: Path, b: Path) -> bool:
 def _clashes(folder: Path, own: Owned, want: Iterable[str]) -> list[str]:
     """The user's paths that this stage's files ``want`` would replace or write through."""
     clashes: set[str] = set()
+    folders: set[str] = set()
     for rel in want:
-        path = folder / rel
-        if os.path.lexists(path) and (rel not in own.files or path.is_symlink() or path.is_dir()):
+        mode = _lmode(folder / rel)
+        if mode is not None and (rel not in own.files or not stat.S_ISREG(mode)):
             clashes.add(rel)
         for parent in Path(rel).parents:
-            if parent == Path("."):
+            name = parent.as_posix()
+            if name == "." or name in folders:
                 continue
-            p = folder / parent
-            if os.path.lexists(p) and (p.is_symlink() or not p.is_dir()):
-                clashes.add(parent.as_posix())  # a file or a link where the stage needs a folder
+            folders.add(name)
+            mode = _lmode(folder / parent)
+            if mode is not None and not stat.S_ISDIR(mode):
+                clashes.add(name)  # a file or a link where the stage needs a folder
     return sorted(clashes)
+
+
+def _lmode(path: Path) -> int | None:
+    """The mode of ``path`` itself (a link is not followed); None if there is nothing there."""
+    try:
+        return os.lstat(path).st_mode
+    except FileNotFoundError:
+        return None
+
+
+def _linked(folder: Path, own: Owned, key: str, entry_files: Path, want: list[str]) -> bool:
+    """Whether the folder already is this entry's: its marker lists exactly ``want``, each a link to the entry."""
+    return own.key == key and own.listed == tuple(want) and all(
+        _same_file(folder / rel, entry_files / rel) for rel in want)
 
 
 def check(out: Path, stages: Iterable[str] | Mapping[str, Path],
@@ -204,7 +223,10 @@ def check(out: Path, stages: Iterable[str] | Mapping[str, Path],
     for sid in stages:
         own = owned(out / sid, files_of)
         if isinstance(stages, Mapping):
-            clashes = _clashes(out / sid, own, _entry_files(stages[sid]))
+            want = _entry_files(stages[sid])
+            if own.key is not None and _linked(out / sid, own, own.key, stages[sid], want):
+                continue  # a warm rerun: the folder already holds exactly these files
+            clashes = _clashes(out / sid, own, want)
             if clashes:
                 raise ForeignFiles(out / sid, clashes)
 
@@ -221,7 +243,12 @@ def _summary_stages(out: Path) -> set[str] | None:
 
 
 def _entry_files(entry_files: Path) -> list[str]:
-    return sorted(p.relative_to(entry_files).as_posix() for p in entry_files.rglob("*") if p.is_file())
+    """The relative paths of the files of an entry's ``files/`` folder (no symbolic links: the cache writes none)."""
+    found = []
+    for root, _dirs, names in os.walk(entry_files):
+        base = Path(root).relative_to(entry_files)
+        found += [(base / n).as_posix() for n in names]
+    return sorted(found)
 
 
 # -- writing --------------------------------------------------------------------------------------
@@ -244,12 +271,11 @@ def _link_stage(out: Path, stage_id: str, key: str, entry_files: Path,
     folder = out / stage_id
     own = owned(folder, files_of)
     want = _entry_files(entry_files)
+    if _linked(folder, own, key, entry_files, want):
+        return  # a rerun: the folder already holds exactly these files, and the marker says so
     clashes = _clashes(folder, own, want)
     if clashes:
         raise ForeignFiles(folder, clashes)
-    if own.key == key and own.files == set(want) and _marker_lists(folder, want) and all(
-            _same_file(folder / rel, entry_files / rel) for rel in want):
-        return  # a rerun: the folder already holds exactly these files, and the marker says so
     out.mkdir(parents=True, exist_ok=True)
     if not os.path.lexists(folder):
         _create(folder, stage_id, key, entry_files, want)
@@ -261,11 +287,6 @@ def _link_stage(out: Path, stage_id: str, key: str, entry_files: Path,
     for rel in sorted(own.files - set(want)):
         _remove(folder, rel)
     _write_marker(folder, stage_id, key, want)
-
-
-def _marker_lists(folder: Path, want: list[str]) -> bool:
-    marker = _read_marker(folder)
-    return marker is not None and marker.get("files") == want
 
 
 def _create(folder: Path, stage_id: str, key: str, entry_files: Path, want: list[str]) -> None:
