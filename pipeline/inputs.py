@@ -2,15 +2,16 @@
 
 A stage's cache key covers those files by their fingerprint (path, size, mtime: a stat, no read),
 as ``make`` and Python's bytecode cache do. An edit that keeps the size and restores the mtime
-(``touch -r``, some sync tools, an editor that preserves times) is then not seen. So when such a
-stage runs, the engine also hashes the content of its files (XXH3-128, what entries are hashed
-with; it reads each file once more, from the page cache right after the stage read it) and
-records the digest in the entry's manifest as :data:`FIELD`.
+(``touch -r``, some sync tools, an editor that preserves times) is then not seen.
 
-``pipe run --rehash``, or ``inputs: hash`` in the config for every run, hashes those files again
-when the run is planned and reruns a cached stage whose digest differs (or whose entry records
-none, having been written before this existed), and everything downstream of it. The rerun
-replaces the entry under the same key, so later runs without ``--rehash`` serve the fresh result.
+On request (``pipe run --rehash``, or ``inputs: hash`` in the config for every run) the engine
+hashes the content of those files (XXH3-128, what entries are hashed with) when the run is
+planned, and reruns a cached stage whose entry recorded another digest, or none (an entry
+written without the request), and everything downstream of it. When such a stage runs on
+request, the digest of its files, taken before the stage reads them, is recorded in the
+entry's manifest as :data:`FIELD`. The rerun replaces the entry under the same key, so later
+runs without ``--rehash`` serve the fresh result. Without the request nothing is read: the
+files are read once more only when asked.
 """
 
 from __future__ import annotations
@@ -55,7 +56,7 @@ def changed(recorded: Any, current: str | None) -> str | None:
     if current is None:
         return None
     if not isinstance(recorded, str):
-        return "its entry records no content hash of its input files (written before --rehash existed)"
+        return "its entry records no content hash of its input files (written without --rehash)"
     if recorded != current:
         return "its input files' content differs from what its entry was built from (same size and mtime)"
     return None

@@ -436,7 +436,9 @@ class Runner:
                 inputs[name] = [self._load(r, keys, name in lazy) for r in bound]
             else:
                 inputs[name] = self._load(bound, keys, name in lazy)
-        content = outside.of_stage(node.spec, node.params)  # before the stage reads them: a later edit is seen
+        # on request only (it reads every input file once more): before the stage reads them, so an edit during
+        # the run is seen by the next --rehash
+        content = outside.of_stage(node.spec, node.params) if self.rehash else None
         staging: Staging = self.cache.begin(p.key)
         ctx = RunContext(node.id, staging.files_dir.resolve(), staging.scratch_dir.resolve(), executor,
                          self.progress_ui)

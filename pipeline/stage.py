@@ -99,10 +99,10 @@ class StageSpec:
     #: string that changes when that data changes (e.g. paths, sizes and mtimes). Evaluated when
     #: the run is planned and made part of the cache key, so new or edited files rerun the stage.
     fingerprint: Callable[[Any], str] | None = None
-    #: The same stages: the files ``fingerprint`` describes, as paths. The engine hashes their
-    #: content into the entry's manifest when the stage runs, and ``pipe run --rehash`` (or a
-    #: config's ``inputs: hash``) reruns a cached stage whose files' content differs from it, for
-    #: edits the fingerprint cannot see (``pipeline/inputs.py``). Not part of the cache key.
+    #: The same stages: the files ``fingerprint`` describes, as paths. On request (``pipe run
+    #: --rehash``, a config's ``inputs: hash``) the engine hashes their content, records it in the
+    #: entry's manifest and reruns a cached stage whose files' content differs, for edits the
+    #: fingerprint cannot see (``pipeline/inputs.py``). Not part of the cache key.
     input_files: Callable[[Any], Iterable[Any]] | None = None
     requires: tuple[str, ...] = ()
     #: For stages whose params name other stages' outputs (a report's tables): returns

@@ -75,7 +75,7 @@ def scaled_x(summary: dict) -> list[float]:
 @pytest.mark.usefixtures("chdir_project")
 def test_rehash_reruns_a_stage_whose_file_changed_without_its_size_or_mtime(invoke, tmp_path):
     cfg = project(tmp_path / "p")
-    first = run_json(invoke, cfg)
+    first = run_json(invoke, cfg, "--rehash")  # a miss run on request records its files' content
     assert scaled_x(first) == [2.0, 4.0]
     edit_in_place_keeping_size_and_mtime(tmp_path / "p" / "data.csv", "t,x\n0.0,3.0\n0.5,2.0\n")
     stale = run_json(invoke, cfg)
@@ -89,6 +89,18 @@ def test_rehash_reruns_a_stage_whose_file_changed_without_its_size_or_mtime(invo
     later = run_json(invoke, cfg)  # without --rehash: the fresh entries, not the stale ones
     assert statuses(later) == ["hit", "hit"] and scaled_x(later) == [6.0, 4.0]
     assert statuses(run_json(invoke, cfg, "--rehash")) == ["hit", "hit"]  # unchanged content: nothing reruns
+
+
+@pytest.mark.usefixtures("chdir_project")
+def test_rehash_over_an_entry_written_without_it_reruns_it_once(invoke, tmp_path):
+    cfg = project(tmp_path / "p")
+    first = run_json(invoke, cfg)  # not on request: nothing read twice, no digest recorded
+    entry = Path(first["stages"][0]["outputs"]["scans"]["path"]).parent
+    assert FIELD not in json.loads((entry / "manifest.json").read_text())
+    once = run_json(invoke, cfg, "--rehash")
+    assert statuses(once) == ["run", "run"] and "records no content hash" in once["stages"][0]["warnings"][0]
+    assert json.loads((entry / "manifest.json").read_text())[FIELD]
+    assert statuses(run_json(invoke, cfg, "--rehash")) == ["hit", "hit"]
 
 
 @pytest.mark.usefixtures("chdir_project")
