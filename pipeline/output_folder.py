@@ -327,6 +327,8 @@ def _place(src: Path, dst: Path) -> None:
 def _remove(folder: Path, rel: str) -> None:
     """Remove a listed file, then the folders above it that it leaves empty (never a non-empty one)."""
     path = folder / rel
+    if not _real_folders(folder, rel):
+        return  # a folder on the way was replaced by a link or a file: never removed through
     with contextlib.suppress(FileNotFoundError):
         if path.is_dir() and not path.is_symlink():
             return  # listed as a file, now a folder: someone else's, left alone
@@ -340,6 +342,17 @@ def _remove(folder: Path, rel: str) -> None:
             if exc.errno not in (errno.ENOTEMPTY, errno.EEXIST, errno.ENOENT, errno.ENOTDIR):
                 raise
             break
+
+
+def _real_folders(folder: Path, rel: str) -> bool:
+    """Whether every folder between ``folder`` and ``rel`` is a real folder (no link, no file)."""
+    for parent in Path(rel).parents:
+        if parent == Path("."):
+            continue
+        mode = _lmode(folder / parent)
+        if mode is None or not stat.S_ISDIR(mode):
+            return False
+    return True
 
 
 def _write_marker(folder: Path, stage_id: str, key: str, files: list[str]) -> None:

@@ -13,6 +13,7 @@ wrote and only those are replaced or removed; a folder without one is never touc
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -192,6 +193,27 @@ def test_a_symlink_in_a_stage_folder_is_not_written_through(pm, tmp_path):
     with pytest.raises(ForeignOutput, match="holds part1.txt"):
         run(pm, cfg)
     assert elsewhere.read_text() == "not yours" and (folder / "part1.txt").is_symlink()
+
+
+def test_a_listed_file_is_never_removed_through_a_linked_folder(tmp_path):
+    """A marker lists ``sub/x``; the user made ``sub`` a link to their own folder: nothing there is removed."""
+    from pipeline import output_folder
+
+    entry = tmp_path / "entry"
+    (entry / "sub").mkdir(parents=True)
+    (entry / "sub" / "x").write_text("tool")
+    out = tmp_path / "out"
+    output_folder.link_stage(out, "s", "k1", entry)
+    theirs = tmp_path / "theirs"
+    theirs.mkdir()
+    (theirs / "x").write_text("mine")
+    shutil.rmtree(out / "s" / "sub")
+    (out / "s" / "sub").symlink_to(theirs, target_is_directory=True)
+    other = tmp_path / "other"
+    (other / "y").parent.mkdir(parents=True)
+    (other / "y").write_text("tool")
+    output_folder.link_stage(out, "s", "k2", other)  # sub/x is no longer written: removed, but not through the link
+    assert (theirs / "x").read_text() == "mine" and (out / "s" / "y").read_text() == "tool"
 
 
 def test_output_at_the_cache_root_is_a_config_error(pm, invoke_cli, tmp_path):
