@@ -5,11 +5,12 @@ touches only the files narmax-pipe wrote there, as git's index or DVC's ``outs``
 list what they track:
 
 - every stage folder it writes carries a marker file (:data:`MARKER`) that
-  lists, by relative path, the files the stage wrote there. Only those are
-  ever replaced or removed; every other file in the folder is the user's and
-  stays, a rerun included. A file of the user's where the stage now writes
-  one of its own is refused with :class:`ForeignOutput`, naming it, before
-  anything changes;
+  lists, by relative path and inode, the files the stage wrote there. Only
+  those are ever replaced or removed; every other file in the folder is the
+  user's and stays, a rerun included, and so is a listed file the user saved
+  over (another inode and other bytes than the tool wrote). A file of the
+  user's where the stage now writes one of its own is refused with
+  :class:`ForeignOutput`, naming it, before anything changes;
 - a folder without the marker is never touched, whatever ``summary.json``
   says: unless it is empty it is refused, naming the folder and its files. A
   marker written before markers listed files (``{"stage", "key"}``) counts as
@@ -31,6 +32,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import filecmp
 import json
 import os
 import shutil
@@ -147,8 +149,10 @@ def owned(folder: Path, files_of: Callable[[str], Path] | None = None) -> Owned:
     marker = _read_marker(folder)
     key = marker.get("key") if marker is not None and isinstance(marker.get("key"), str) else None
     listed = marker.get("files") if marker is not None else None
-    if isinstance(listed, list):
-        return Owned(key, frozenset(f for f in listed if isinstance(f, str) and _safe(f)), tuple(listed))
+    if isinstance(listed, dict):
+        names = [f for f in listed if isinstance(f, str) and _safe(f)]
+        ours = [f for f in names if _still_ours(folder / f, listed[f], files_of(key) / f if files_of and key else None)]
+        return Owned(key, frozenset(ours), tuple(sorted(listed)))
     try:
         present = sorted(_files(folder))
     except OSError as exc:
@@ -160,6 +164,27 @@ def owned(folder: Path, files_of: Callable[[str], Path] | None = None) -> Owned:
     if key is None or files_of is None:
         return Owned(key, frozenset())
     return Owned(key, frozenset(rel for rel in present if _same_file(folder / rel, files_of(key) / rel)))
+
+
+def _still_ours(path: Path, inode: Any, written: Path | None) -> bool:
+    """Whether a listed file is still the one the tool wrote: absent, the same inode, or the same bytes.
+
+    A file the user saved over it (a new inode with other bytes) is theirs now: it is neither
+    replaced nor removed. Equal bytes (a copy of the folder, a restored backup) lose nothing
+    when replaced, so they count as the tool's.
+    """
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return True
+    if not stat.S_ISREG(st.st_mode):
+        return False
+    if not isinstance(inode, int) or st.st_ino == inode:
+        return True
+    try:
+        return written is not None and filecmp.cmp(path, written, shallow=False)
+    except OSError:
+        return False
 
 
 def _safe(rel: str) -> bool:
@@ -280,7 +305,7 @@ def _link_stage(out: Path, stage_id: str, key: str, entry_files: Path,
     if not os.path.lexists(folder):
         _create(folder, stage_id, key, entry_files, want)
         return
-    _write_marker(folder, stage_id, key, sorted(own.files | set(want)))  # a kill from here on orphans nothing
+    _write_marker(folder, stage_id, key, sorted(own.files | set(want)), known=False)  # a kill from here orphans nothing
     for rel in want:
         if not _same_file(folder / rel, entry_files / rel):
             _place(entry_files / rel, folder / rel)
@@ -355,8 +380,17 @@ def _real_folders(folder: Path, rel: str) -> bool:
     return True
 
 
-def _write_marker(folder: Path, stage_id: str, key: str, files: list[str]) -> None:
-    _write_atomic(folder, MARKER, json.dumps({"stage": stage_id, "key": key, "files": files}) + "\n")
+def _write_marker(folder: Path, stage_id: str, key: str, files: list[str], known: bool = True) -> None:
+    """The marker: each file the stage wrote with its inode (None while the files are being replaced)."""
+    listing = {rel: _inode(folder / rel) if known else None for rel in files}
+    _write_atomic(folder, MARKER, json.dumps({"stage": stage_id, "key": key, "files": listing}) + "\n")
+
+
+def _inode(path: Path) -> int | None:
+    try:
+        return os.lstat(path).st_ino
+    except OSError:
+        return None
 
 
 def _write_atomic(folder: Path, name: str, text: str) -> None:

@@ -83,11 +83,12 @@ def test_its_own_folders_are_replaced_and_list_what_they_hold(pm, tmp_path):
     run(pm, cfg)
     assert sorted(tree(out / "important")) == [MARKER, "part0.txt", "part1.txt", "part2.txt"]
     marker = json.loads((out / "important" / MARKER).read_text())
-    assert marker["files"] == ["part0.txt", "part1.txt", "part2.txt"] and marker["stage"] == "important"
+    assert list(marker["files"]) == ["part0.txt", "part1.txt", "part2.txt"] and marker["stage"] == "important"
+    assert marker["files"]["part0.txt"] == (out / "important" / "part0.txt").stat().st_ino
     config(tmp_path / "p", "runs", count=1)
     run(pm, cfg)
     assert sorted(tree(out / "important")) == [MARKER, "part0.txt"]
-    assert json.loads((out / "important" / MARKER).read_text())["files"] == ["part0.txt"]
+    assert list(json.loads((out / "important" / MARKER).read_text())["files"]) == ["part0.txt"]
     assert json.loads((out / "summary.json").read_text())["ok"] is True
     assert sorted(p.name for p in out.iterdir()) == ["important", "summary.json"]  # no leftovers
 
@@ -104,11 +105,26 @@ def test_a_rerun_leaves_a_linked_folder_alone_and_relinks_one_that_changed(pm, t
     run(pm, cfg)
     assert sorted(tree(folder)) == [MARKER, "notes.txt", "part0.txt", "part1.txt", "part2.txt"]
     (folder / "part2.txt").unlink()
-    (folder / "part2.txt").write_text("a copy, not a link")  # same name, another file: the name is ours
+    (folder / "part2.txt").write_text("file 2\n")  # a copy with the same bytes (a restored backup): still ours
     run(pm, cfg)
     entry = next((tmp_path / "p" / "datasets" / "cache" / "objects").glob("*/*/files"))
     assert (folder / "part2.txt").stat().st_ino == (entry / "part2.txt").stat().st_ino
     assert (folder / "notes.txt").read_text() == "mine"
+
+
+def test_a_listed_file_the_user_saved_over_is_theirs(pm, tmp_path):
+    """A figure saved over by an editor (a new file, other bytes) is neither replaced nor removed."""
+    cfg = config(tmp_path / "p", "runs")
+    folder = tmp_path / "p" / "runs" / "important"
+    run(pm, cfg)
+    (folder / "part1.txt").unlink()
+    (folder / "part1.txt").write_text("my edit")
+    with pytest.raises(ForeignOutput, match="holds part1.txt, which narmax-pipe did not write"):
+        run(pm, cfg)
+    config(tmp_path / "p", "runs", count=1)  # the stage no longer writes part1.txt: it stays, unlisted
+    run(pm, cfg)
+    assert sorted(tree(folder)) == [MARKER, "part0.txt", "part1.txt"] and (folder / "part1.txt").read_text() == "my edit"
+    assert list(json.loads((folder / MARKER).read_text())["files"]) == ["part0.txt"]
 
 
 # -- issue 29: the manifest of an output folder lists what each stage wrote ---------------------
