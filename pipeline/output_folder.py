@@ -89,7 +89,6 @@ class Owned:
 
     key: str | None
     files: frozenset[str]
-    listed: tuple[str, ...] | None = None  # the marker's list as written (None: no list, first format)
 
 
 # -- where the output folder may be ------------------------------------------------------------
@@ -152,7 +151,7 @@ def owned(folder: Path, files_of: Callable[[str], Path] | None = None) -> Owned:
     if isinstance(listed, dict):
         names = [f for f in listed if isinstance(f, str) and _safe(f)]
         ours = [f for f in names if _still_ours(folder / f, listed[f], files_of(key) / f if files_of and key else None)]
-        return Owned(key, frozenset(ours), tuple(sorted(listed)))
+        return Owned(key, frozenset(ours))
     try:
         present = sorted(_files(folder))
     except OSError as exc:
@@ -228,10 +227,23 @@ def _lmode(path: Path) -> int | None:
         return None
 
 
-def _linked(folder: Path, own: Owned, key: str, entry_files: Path, want: list[str]) -> bool:
-    """Whether the folder already is this entry's: its marker lists exactly ``want``, each a link to the entry."""
-    return own.key == key and own.listed == tuple(want) and all(
-        _same_file(folder / rel, entry_files / rel) for rel in want)
+def _linked(folder: Path, key: str, entry_files: Path, want: list[str]) -> bool:
+    """Whether the folder already is entry ``key``'s: its marker lists exactly ``want``, each file a link to the
+    entry's with the inode the marker recorded (a warm rerun's check: two stats a file, nothing walked)."""
+    if folder.is_symlink():
+        return False
+    marker = _read_marker(folder)
+    listed = marker.get("files") if marker is not None and marker.get("key") == key else None
+    if not isinstance(listed, dict) or sorted(listed) != want:
+        return False
+    for rel in want:
+        try:
+            have, entry = os.lstat(folder / rel), os.stat(entry_files / rel)
+        except OSError:
+            return False
+        if (have.st_dev, have.st_ino) != (entry.st_dev, entry.st_ino) or listed[rel] != have.st_ino:
+            return False
+    return True
 
 
 def check(out: Path, stages: Iterable[str] | Mapping[str, Path],
@@ -246,11 +258,12 @@ def check(out: Path, stages: Iterable[str] | Mapping[str, Path],
     if os.path.lexists(summary) and _summary_stages(out) is None:
         raise ForeignOutput(summary, "it is not a run summary")
     for sid in stages:
-        own = owned(out / sid, files_of)
         if isinstance(stages, Mapping):
             want = _entry_files(stages[sid])
-            if own.key is not None and _linked(out / sid, own, own.key, stages[sid], want):
+            if _linked(out / sid, stages[sid].parent.name, stages[sid], want):
                 continue  # a warm rerun: the folder already holds exactly these files
+        own = owned(out / sid, files_of)
+        if isinstance(stages, Mapping):
             clashes = _clashes(out / sid, own, want)
             if clashes:
                 raise ForeignFiles(out / sid, clashes)
@@ -294,10 +307,10 @@ def _link_stage(out: Path, stage_id: str, key: str, entry_files: Path,
                 files_of: Callable[[str], Path] | None) -> None:
     _check_folder(out)
     folder = out / stage_id
-    own = owned(folder, files_of)
     want = _entry_files(entry_files)
-    if _linked(folder, own, key, entry_files, want):
+    if _linked(folder, key, entry_files, want):
         return  # a rerun: the folder already holds exactly these files, and the marker says so
+    own = owned(folder, files_of)
     clashes = _clashes(folder, own, want)
     if clashes:
         raise ForeignFiles(folder, clashes)
