@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import contextlib
 import errno
-import filecmp
 import json
 import os
 import shutil
@@ -44,6 +43,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from pipeline import integrity
 from pipeline.errors import ConfigError, PipeError, Problem
 
 MARKER = ".narmax-pipe-output"
@@ -148,10 +148,12 @@ def owned(folder: Path, files_of: Callable[[str], Path] | None = None) -> Owned:
     marker = _read_marker(folder)
     key = marker.get("key") if marker is not None and isinstance(marker.get("key"), str) else None
     listed = marker.get("files") if marker is not None else None
+    if isinstance(listed, list):  # a list without inodes (never released): each file counts as the tool's
+        listed = dict.fromkeys(f for f in listed if isinstance(f, str))
     if isinstance(listed, dict):
-        names = [f for f in listed if isinstance(f, str) and _safe(f)]
-        ours = [f for f in names if _still_ours(folder / f, listed[f], files_of(key) / f if files_of and key else None)]
-        return Owned(key, frozenset(ours))
+        recorded = _recorded(files_of(key)) if files_of and key else {}
+        return Owned(key, frozenset(f for f in listed if isinstance(f, str) and _safe(f)
+                                    and _still_ours(folder / f, listed[f], recorded.get(f"files/{f}"))))
     try:
         present = sorted(_files(folder))
     except OSError as exc:
@@ -165,12 +167,13 @@ def owned(folder: Path, files_of: Callable[[str], Path] | None = None) -> Owned:
     return Owned(key, frozenset(rel for rel in present if _same_file(folder / rel, files_of(key) / rel)))
 
 
-def _still_ours(path: Path, inode: Any, written: Path | None) -> bool:
+def _still_ours(path: Path, inode: Any, written: Any) -> bool:
     """Whether a listed file is still the one the tool wrote: absent, the same inode, or the same bytes.
 
     A file the user saved over it (a new inode with other bytes) is theirs now: it is neither
     replaced nor removed. Equal bytes (a copy of the folder, a restored backup) lose nothing
-    when replaced, so they count as the tool's.
+    when replaced, so they count as the tool's; they are compared with the size and content
+    hash its entry's manifest recorded (``written``), which damage to the entry does not change.
     """
     try:
         st = os.lstat(path)
@@ -180,10 +183,22 @@ def _still_ours(path: Path, inode: Any, written: Path | None) -> bool:
         return False
     if not isinstance(inode, int) or st.st_ino == inode:
         return True
+    if not isinstance(written, dict) or st.st_size != written.get("size") or not isinstance(written.get("hash"), str):
+        return False
+    algorithm = written["hash"].partition(":")[0]
     try:
-        return written is not None and filecmp.cmp(path, written, shallow=False)
+        return algorithm in integrity.ALGORITHMS and integrity.file_hash(path, algorithm) == written["hash"]
     except OSError:
         return False
+
+
+def _recorded(entry_files: Path) -> dict[str, Any]:
+    """What the manifest of the entry whose ``files/`` folder this is records of its files (path -> size, hash)."""
+    try:
+        content = json.loads((entry_files.parent / integrity.MANIFEST).read_text()).get("content")
+    except (OSError, ValueError, AttributeError):
+        return {}
+    return content if isinstance(content, dict) else {}
 
 
 def _safe(rel: str) -> bool:

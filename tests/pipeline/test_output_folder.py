@@ -112,6 +112,20 @@ def test_a_rerun_leaves_a_linked_folder_alone_and_relinks_one_that_changed(pm, t
     assert (folder / "notes.txt").read_text() == "mine"
 
 
+def test_a_copied_project_keeps_running(pm, tmp_path):
+    """A copy of the project (new inodes everywhere) and a damaged entry: the output copies are still the tool's."""
+    cfg = config(tmp_path / "p", "runs")
+    run(pm, cfg)
+    shutil.copytree(tmp_path / "p", tmp_path / "q")
+    entry = next((tmp_path / "q" / "datasets" / "cache" / "objects").glob("*/*/files"))
+    (entry / "part1.txt").write_text("damaged")  # the entry is quarantined and rebuilt; the output copy is intact
+    summary = run(pm, tmp_path / "q" / "out.yaml")
+    assert summary["ok"] and "damaged" in summary["stages"][0]["warnings"][0]
+    folder = tmp_path / "q" / "runs" / "important"
+    rebuilt = next((tmp_path / "q" / "datasets" / "cache" / "objects").glob("*/*/files"))
+    assert all((folder / n).stat().st_ino == (rebuilt / n).stat().st_ino for n in ("part0.txt", "part1.txt"))
+
+
 def test_a_listed_file_the_user_saved_over_is_theirs(pm, tmp_path):
     """A figure saved over by an editor (a new file, other bytes) is neither replaced nor removed."""
     cfg = config(tmp_path / "p", "runs")
