@@ -14,6 +14,7 @@ import pytest
 from typer.testing import CliRunner
 
 from pipeline import cli
+from pipeline.cache import Cache
 from pipeline.config import load_pipeline
 from pipeline.history import History, HistoryError
 from pipeline.history_rows import (
@@ -41,7 +42,9 @@ def _project(tmp_path: Path) -> tuple[Path, Path]:
     (tmp_path / "pyproject.toml").touch()
     cfg = tmp_path / "heal.yaml"
     cfg.write_text(CONFIG)
-    return cfg, tmp_path / "datasets" / "cache"
+    cache = tmp_path / "datasets" / "cache"
+    Cache(cache).claim()  # tagged, as a run leaves it: a lone history.sqlite is not a cache (issue 29, weak 3)
+    return cfg, cache
 
 
 def _run(cfg: Path, pm, overrides: list[str] | None = None) -> dict:
