@@ -42,7 +42,7 @@ from plugins.narmax.terms import is_noise, parse_term
 from plugins.narmax.validation.closed_loop import closed_loop_message
 from plugins.narmax.validation.compare import Candidate, Scores, compare
 from plugins.narmax.validation.meaning import output_ranges, with_meaning
-from plugins.narmax.validation.overlap import overlap_note, trained_ranges
+from plugins.narmax.validation.overlap import overlap_note, time_spans, trained_ranges
 from plugins.narmax.validation.plot import plot_validation
 from plugins.narmax.validation.training_record import (
     DOMAIN_KEY,
@@ -76,6 +76,10 @@ class RegressorsParams(Params):
     )
     episode: str = Field(
         "episode", description="Column separating episodes; lags never cross it. Absent: one episode."
+    )
+    time: str | None = Field(
+        "t", description="Time column: the model records the time span it was trained on, so narmax.validate "
+        "finds validation rows that are training rows by time (absent or null: by step).",
     )
     constant: bool = Field(True, description="Include the constant term '1'.")
     max_candidates: int = Field(
@@ -137,7 +141,7 @@ def narmax_regressors(inputs: dict, params: RegressorsParams, ctx) -> Table:
     ctx.metric("candidates", len(rm.candidates))
     ctx.metric("dropped_rows", rm.n_dropped)
     meta = {**spec.meta(), "kind": REGRESSORS_KIND, "candidates": rm.candidates, "episode": params.episode,
-            "dropped_rows": rm.n_dropped}
+            "dropped_rows": rm.n_dropped, "time_spans": time_spans(data.df, rm.df, params.episode, params.time)}
     if params.instruments:
         df, names = _carry_instruments(data.df, rm.df, params, source=f"{ctx.stage_id}: input 'data'")
         return Table(df, {**meta, "instruments": names})
@@ -307,7 +311,7 @@ def narmax_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
     )
     noise = params.noise()
     df = reg.df  # lazy: TSQR reads it chunk by chunk in the workers
-    trained = {"trained_on": trained_ranges(df, meta.get("episode", "episode"))}
+    trained = {"trained_on": trained_ranges(df, meta.get("episode", "episode"), meta.get("time_spans"))}
     if isinstance(df, pl.LazyFrame) and (noise is not None or params.selection != "one_step"):
         df = df.collect()  # the noise model and free-run selection read the whole table
     if noise is None:

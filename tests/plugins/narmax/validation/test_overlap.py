@@ -56,3 +56,33 @@ def test_a_time_block_after_the_training_block_does_not_warn():
     model = fitted(rec.head(200))
     assert not any("overlap" in w for w in validate(model, rec, episodes={"fraction": 0.5, "part": "last", "by": "rows"}))
     assert any("overlap" in w for w in validate(model, rec, episodes={"fraction": 0.5, "part": "first", "by": "rows"}))
+
+
+def stamped(n: int, seed: int, name: str) -> pl.DataFrame:
+    """A recording at 20 Hz with a time column, as ingest and table.resample give it."""
+    return recording(n, seed, name).with_columns(t=1_720_000_000.0 + 0.05 * pl.int_range(pl.len()).cast(pl.Float64))
+
+
+def split_in_time(rec: pl.DataFrame) -> tuple[pl.DataFrame, pl.DataFrame]:
+    from plugins.table.stages import SplitParams, table_split
+
+    parts = table_split({"table": Table(rec)}, SplitParams(how="time", fraction=0.3), SimpleContext())
+    return parts["train"].df, parts["valid"].df
+
+
+def test_the_model_records_the_time_span_it_was_trained_on():
+    train, _ = split_in_time(stamped(400, 3, "r"))
+    (entry,) = fitted(train).meta["trained_on"]
+    assert entry["t_min"] == train["t"][1] and entry["t_max"] == train["t"][-1] and entry["time"] == "t"
+
+
+def test_a_disjoint_time_split_does_not_warn_though_both_halves_number_their_steps_from_0():
+    """Issue 31: both halves of table.split how: time count their steps from 0; the check is by time."""
+    train, valid = split_in_time(stamped(400, 3, "r"))
+    assert not any("overlap" in w for w in validate(fitted(train), valid))
+
+
+def test_validating_on_the_training_half_of_a_time_split_warns_by_time():
+    train, _ = split_in_time(stamped(400, 3, "r"))
+    warned = [w for w in validate(fitted(train), train) if "overlap" in w]
+    assert len(warned) == 1 and f"r (279 rows in t {train['t'][1]:.3f}..{train['t'][-1]:.3f})" in warned[0]
