@@ -41,13 +41,13 @@ from plugins.narmax.selection.simulation_error import simulation_selection
 from plugins.narmax.terms import is_noise, parse_term
 from plugins.narmax.validation.closed_loop import closed_loop_message
 from plugins.narmax.validation.compare import Candidate, Scores, compare
+from plugins.narmax.validation.feedback import granger_check
 from plugins.narmax.validation.meaning import output_ranges, with_meaning
 from plugins.narmax.validation.overlap import overlap_note, time_spans, trained_ranges
 from plugins.narmax.validation.plot import plot_validation
 from plugins.narmax.validation.training_record import (
     DOMAIN_KEY,
     domain_warnings,
-    feedback_check,
     model_domains,
     outside_by_episode,
 )
@@ -238,8 +238,9 @@ class OpeParams(Params):
         "the instrument columns narmax.regressors carried: consistent where feedback biases least squares).",
     )
     closed_loop_threshold: float = Field(
-        0.9, gt=0, le=1, description="Warn when past outputs explain more than this share of an input's variance "
-        "(the data look closed-loop for it: excite, or estimate with instruments); 1 disables the check.",
+        0.5, gt=0, le=1, description="Warn when past outputs predict more than this share of what an input's own "
+        "past leaves unexplained (a Granger test, significant at 0.1%: the data look closed-loop for it; excite, or "
+        "estimate with instruments); 1 disables the check.",
     )
     bootstrap: int = Field(
         0, ge=0, description="Resamples of the block bootstrap for per-term confidence (model table columns "
@@ -403,7 +404,7 @@ def _check_feedback(df, meta: Mapping[str, Any], params: OpeParams, ctx) -> None
     """Warn, per input, when the data look closed-loop (docs/identification.md, "Closed-loop data")."""
     if params.closed_loop_threshold >= 1:
         return
-    for share in feedback_check(df, meta, params.closed_loop_threshold):
+    for share in granger_check(df, meta, params.closed_loop_threshold):
         ctx.metric(f"closed_loop.{share.regressor}", share.explained)
         ctx.warn(closed_loop_message(share, params.closed_loop_threshold))
 

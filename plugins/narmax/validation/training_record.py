@@ -1,12 +1,11 @@
-"""What a model learnt from: the domain of its regressors and the feedback in its data, from the candidate table.
+"""What a model learnt from: the domain of its regressors, read off the candidate table.
 
-Both are read off the same candidate (regressor) table the structure was selected on, so they
-describe exactly the rows the coefficients were fitted to:
+It is read off the same candidate (regressor) table the structure was selected on, so it
+describes exactly the rows the coefficients were fitted to:
 
 - :func:`model_domains` records, per output, the domain of the base regressors its process terms
   read (:mod:`plugins.narmax.validation.domain`);
-- :func:`feedback_check` regresses each lagged input candidate on the output-only candidates
-  (:mod:`plugins.narmax.validation.closed_loop`) and returns the shares above a threshold.
+- the closed-loop check on the same table is :mod:`plugins.narmax.validation.feedback`.
 """
 
 from __future__ import annotations
@@ -18,7 +17,6 @@ import polars as pl
 
 from plugins.narmax.model import Model
 from plugins.narmax.terms import NOISE, format_term, parse_term
-from plugins.narmax.validation.closed_loop import FeedbackShare, feedback_shares
 from plugins.narmax.validation.domain import Domain, fit_domain
 
 DOMAIN_KEY = "domain"  # a model's meta key holding Domain.to_meta()
@@ -60,34 +58,6 @@ def domain_of(model: Model) -> Domain | None:
     """The domain recorded in a model's metadata, if any."""
     meta = model.meta.get(DOMAIN_KEY)
     return Domain.from_meta(meta) if meta else None
-
-
-def feedback_check(
-    frame: pl.DataFrame | pl.LazyFrame, meta: Mapping, threshold: float, *, max_rows: int = 200_000
-) -> list[FeedbackShare]:
-    """Lagged input candidates that the output-only candidates explain above ``threshold`` (R^2).
-
-    Uses every candidate that is a single input factor (``omega(k-1)``) as a target and every
-    non-constant candidate whose factors are all outputs as a predictor; a table without output
-    lags has no predictors and nothing to report. At most ``max_rows`` evenly spaced rows are read.
-    """
-    outputs, inputs = set(meta.get("outputs") or ()), set(meta.get("inputs") or ())
-    targets, predictors = [], []
-    for name in meta.get("candidates") or ():
-        factors = parse_term(name)
-        names = {f.name for f in factors}
-        if len(factors) == 1 and factors[0].power == 1 and names <= inputs:
-            targets.append(name)
-        elif factors and names <= outputs:
-            predictors.append(name)
-    if not targets or not predictors:
-        return []
-    data = _collect(frame, targets + predictors)
-    if data.height > max_rows:
-        data = data.gather_every(int(np.ceil(data.height / max_rows)))
-    x = data.select(predictors).to_numpy().astype(np.float64)
-    shares = feedback_shares({t: data[t].to_numpy().astype(np.float64) for t in targets}, x)
-    return [s for s in shares if s.explained >= threshold]
 
 
 def lagged_variables(data: pl.DataFrame, variables: Sequence[str], episode: str | None) -> np.ndarray:

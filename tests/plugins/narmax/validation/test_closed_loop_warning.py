@@ -35,9 +35,9 @@ def closed_loop_warnings(ctx) -> list[str]:
 def test_fires_on_the_hard_wired_runs(hardwired):
     _, ctx = identify(hardwired, PERCEPTION)
     warned = closed_loop_warnings(ctx)
-    assert any("v(k-1)" in w for w in warned) and any("omega(k-1)" in w for w in warned)
+    assert any("input v:" in w for w in warned) and any("input omega:" in w for w in warned)
     assert all("excite" in w and "instruments" in w for w in warned)
-    assert ctx.metrics["closed_loop.v(k-1)"] > 0.99
+    assert ctx.metrics["closed_loop.v"] > 0.99  # the command's innovation is the controller's reading of the scan
 
 
 def test_quiet_on_open_loop_data(hardwired):
@@ -90,3 +90,22 @@ def test_validate_reports_the_share_outside_the_domain_per_episode(hardwired):
     warned = [w for w in ctx.warnings if "outside the model's training domain" in w and "'omega'" in w]
     assert warned and "4 of 8 validation episodes" in warned[0]
     assert 0.4 < ctx.metrics["omega.outside_domain"] < 0.6
+
+
+def test_quiet_on_a_base_that_tracks_independent_commands(tmp_path):
+    """Issue 31: a plant that follows its commands (first-order lags, commands held 0.5-2 s, chosen
+    independently of the robot) is open loop; its past outputs explain 89-99.9% of each lagged command's
+    variance, which the old R^2 check called closed-loop. Its past adds nothing beyond the command's own past."""
+    from plugins.ingest.stages import IngestTopicsParams, ingest_topics
+    from plugins.table.stages import ResampleParams, table_resample
+    from tests.data.own_robot.make_response_bag import write_response_bag
+
+    bag = write_response_bag(tmp_path / "response.bag", seconds=60.0, seed=3)
+    log = ingest_topics({}, IngestTopicsParams(path=str(bag), clock="/odom", time_source="log", columns={
+        "cmd_v": "/cmd_vel.linear.x", "cmd_w": "/cmd_vel.angular.z",
+        "odom_v": "/odom.twist.twist.linear.x", "odom_w": "/odom.twist.twist.angular.z"}), SimpleContext())
+    steps = table_resample({"table": Table(log.df.lazy().collect())}, ResampleParams(rate=20.0, rule="latest"),
+                           SimpleContext()).df
+    _, ctx = identify(steps, {"inputs": ["cmd_v", "cmd_w"], "output": ["odom_v", "odom_w"], "degree": 2,
+                              "input_lags": [1, 2], "output_lags": 2})
+    assert closed_loop_warnings(ctx) == []
