@@ -10,6 +10,11 @@ output taking these as keyword arguments (floats or numpy arrays) and a
 ``step`` function for free runs; the C header has one ``static inline``
 function per output, arguments in the order its comment lists.
 
+Every export states the sample time (the step ``k`` counts in, ``sample_time`` in the model
+table's metadata, see :mod:`plugins.narmax.sample_time`): ``SAMPLE_TIME`` in the Python module,
+``sample_time`` in the JSON, a comment in the LaTeX, ``NARMAX_SAMPLE_TIME`` in the C header
+(``None``/``null``/unknown when the training data had no time column).
+
 The exports take the process model only: a model table from a NARMAX fit
 with noise terms marks them ``kind == "noise"``, and the caller filters them
 out (``narmax.stages.export_model_table`` does), since noise terms need the
@@ -26,6 +31,8 @@ from collections.abc import Callable, Mapping
 from typing import Any
 
 from plugins.narmax.model import Model, symbol_name
+from plugins.narmax.sample_time import KEY as SAMPLE_TIME_KEY
+from plugins.narmax.sample_time import describe
 from plugins.narmax.terms import Factor
 
 FORMATS = ("python", "json", "latex", "c")
@@ -88,17 +95,19 @@ def evaluation_order(models: Mapping[str, Model]) -> list[str]:
 # ---------------------------------------------------------------------------------------- Python
 
 
-def to_python(models: Mapping[str, Model], title: str = "") -> str:
-    """A Python module: ``OUTPUTS``, ``LAGS``, one function per output and ``step``."""
-    names = {o: _identifier(o, {"step", "OUTPUTS", "LAGS"}) for o in models}
+def to_python(models: Mapping[str, Model], title: str = "", sample_time: float | None = None) -> str:
+    """A Python module: ``OUTPUTS``, ``LAGS``, ``SAMPLE_TIME``, one function per output and ``step``."""
+    names = {o: _identifier(o, {"step", "OUTPUTS", "LAGS", "SAMPLE_TIME"}) for o in models}
     lags: dict[str, int] = {}
     for m in models.values():
         for name, lag in m.regressors:
             lags[name] = max(lags.get(name, 0), lag)
     lines = ['"""' + (title or "NARMAX models") + " exported by narmax-pipe.", ""]
     lines += [f"    {m.equation(precision=6, index='k')}" for m in models.values()]
-    lines += ["", "Arguments: ``name`` is name(k), ``name_j`` is name(k-j); floats or numpy arrays.", '"""', ""]
+    lines += ["", f"Sample time (one step of k): {describe(sample_time)}.",
+              "Arguments: ``name`` is name(k), ``name_j`` is name(k-j); floats or numpy arrays.", '"""', ""]
     lines.append(f"OUTPUTS = {tuple(models)!r}")
+    lines.append(f"SAMPLE_TIME = {sample_time!r}  # seconds per step of k (None: unknown)")
     lines.append(f"LAGS = {lags!r}  # the deepest lag each variable is used at")
     for out, m in models.items():
         args = _args(m)
@@ -142,7 +151,9 @@ def _finite(x: float) -> float | None:
 
 def to_json(models: Mapping[str, Model], meta: Mapping[str, Any] | None = None) -> str:
     """Terms with coefficients, standard errors, ERRs and factors (name, lag, power); lags; metadata."""
-    doc: dict[str, Any] = {"format": "narmax-pipe model", "version": 1, "meta": dict(meta or {}), "outputs": {}}
+    meta = dict(meta or {})
+    doc: dict[str, Any] = {"format": "narmax-pipe model", "version": 1, "sample_time": meta.get(SAMPLE_TIME_KEY),
+                           "meta": meta, "outputs": {}}
     for out, m in models.items():
         terms = []
         for i, (term, factors) in enumerate(zip(m.terms, m.factors, strict=True)):
@@ -166,21 +177,25 @@ def to_json(models: Mapping[str, Model], meta: Mapping[str, Any] | None = None) 
 # ----------------------------------------------------------------------------------------- LaTeX
 
 
-def to_latex(models: Mapping[str, Model], precision: int = 4) -> str:
-    """An ``align`` environment, one equation per output (needs amsmath)."""
+def to_latex(models: Mapping[str, Model], precision: int = 4, sample_time: float | None = None) -> str:
+    """An ``align`` environment, one equation per output (needs amsmath), after a comment with the sample time."""
     rows = [m.to_latex(precision=precision, index="k").replace(" = ", " &= ", 1) for m in models.values()]
-    return "\\begin{align}\n" + " \\\\\n".join(f"  {r}" for r in rows) + "\n\\end{align}\n"
+    head = f"% sample time (one step of k): {describe(sample_time)}\n"
+    return head + "\\begin{align}\n" + " \\\\\n".join(f"  {r}" for r in rows) + "\n\\end{align}\n"
 
 
 # --------------------------------------------------------------------------------------------- C
 
 
-def to_c(models: Mapping[str, Model], guard: str = "NARMAX_MODELS_H") -> str:
-    """A C99 header: one ``static inline double NAME(...)`` per output, arguments as commented."""
+def to_c(models: Mapping[str, Model], guard: str = "NARMAX_MODELS_H", sample_time: float | None = None) -> str:
+    """A C99 header: ``NARMAX_SAMPLE_TIME`` and one ``static inline double NAME(...)`` per output."""
     lines = ["/* NARMAX models exported by narmax-pipe.", " *"]
     lines += [f" *   {m.equation(precision=6, index='k')}" for m in models.values()]
-    lines += [" *", " * Arguments: name is name(k), name_j is name(k-j). */",
+    lines += [" *", f" * Sample time (one step of k): {describe(sample_time)}.",
+              " * Arguments: name is name(k), name_j is name(k-j). */",
               f"#ifndef {guard}", f"#define {guard}", ""]
+    if sample_time is not None:
+        lines += [f"#define NARMAX_SAMPLE_TIME {_number(sample_time)} /* seconds per step of k */", ""]
     for out, m in models.items():
         args = _args(m)
         params = ", ".join(f"double {a}" for a in args) or "void"
@@ -194,12 +209,13 @@ def to_c(models: Mapping[str, Model], guard: str = "NARMAX_MODELS_H") -> str:
 
 def export(models: Mapping[str, Model], format: str, meta: Mapping[str, Any] | None = None) -> str:
     """The models in one of :data:`FORMATS`; ``ValueError`` for another."""
+    dt = (meta or {}).get(SAMPLE_TIME_KEY)
     if format == "python":
-        return to_python(models)
+        return to_python(models, sample_time=dt)
     if format == "json":
         return to_json(models, meta)
     if format == "latex":
-        return to_latex(models)
+        return to_latex(models, sample_time=dt)
     if format == "c":
-        return to_c(models)
+        return to_c(models, sample_time=dt)
     raise ValueError(f"unknown export format {format!r}; known: {', '.join(FORMATS)}")

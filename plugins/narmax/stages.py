@@ -32,6 +32,8 @@ from plugins.narmax.model import (
     models_from_table,
     models_to_frame,
 )
+from plugins.narmax.sample_time import KEY as SAMPLE_TIME_KEY
+from plugins.narmax.sample_time import sample_time
 from plugins.narmax.selection.bootstrap import confidence
 from plugins.narmax.selection.choice import GENERATORS, held_out_selection
 from plugins.narmax.selection.criteria import CRITERIA
@@ -141,7 +143,8 @@ def narmax_regressors(inputs: dict, params: RegressorsParams, ctx) -> Table:
     ctx.metric("candidates", len(rm.candidates))
     ctx.metric("dropped_rows", rm.n_dropped)
     meta = {**spec.meta(), "kind": REGRESSORS_KIND, "candidates": rm.candidates, "episode": params.episode,
-            "dropped_rows": rm.n_dropped, "time_spans": time_spans(data.df, rm.df, params.episode, params.time)}
+            "dropped_rows": rm.n_dropped, "time_spans": time_spans(data.df, rm.df, params.episode, params.time),
+            SAMPLE_TIME_KEY: sample_time(data.df, params.episode, params.time)}
     if params.instruments:
         df, names = _carry_instruments(data.df, rm.df, params, source=f"{ctx.stage_id}: input 'data'")
         return Table(df, {**meta, "instruments": names})
@@ -444,7 +447,7 @@ def ope_tables(selections: list, fits: Mapping[str, Any], meta: Mapping[str, Any
         models = [m.replace(meta={**m.meta, DOMAIN_KEY: domains[m.output].to_meta()}) if m.output in domains else m
                   for m in models]
     shared = {k: meta[k] for k in ("inputs", "input_lags", "output_lags", "degree", "constant", "functions",
-                                   "function_lags") if k in meta}
+                                   "function_lags", SAMPLE_TIME_KEY) if k in meta}
     shared.update(criterion=params.criterion, prune=params.prune,
                   **({"selection": "free_run", "refine": params.refine} if params.selection == "free_run" else {}),
                   **(extra or {}),
@@ -509,7 +512,9 @@ def narmax_identify(inputs: dict, params: IdentifyParams, ctx) -> dict[str, Tabl
     ctx.metric("slices", len(bounds))
     selections = select_from_r(fused.r, fused.candidates, outputs, fused.rows, only=params.ope.outputs,
                                **params.ope.rules())
-    meta = {**spec.meta(), "candidates": fused.candidates, "episode": reg.episode}
+    meta = {**spec.meta(), "candidates": fused.candidates, "episode": reg.episode,
+            SAMPLE_TIME_KEY: sample_time(lf.select(*{reg.episode, reg.time} & set(lf.collect_schema().names()))
+                                         .collect(), reg.episode, reg.time)}
     return ope_tables(selections, {}, meta, params.ope, None, ctx)
 
 

@@ -139,7 +139,8 @@ def test_json_terms_reproduce_the_predictions(run, data):
 
 
 def test_latex_has_one_aligned_equation_per_output(run):
-    text = run.export("ope", "latex")
+    comment, text = run.export("ope", "latex").split("\n", 1)
+    assert comment.startswith("% sample time")  # the CSV has no time column: "unknown"
     assert text.startswith("\\begin{align}") and text.rstrip().endswith("\\end{align}")
     body = text.splitlines()[1:-1]
     assert [line.split("&=")[0].strip() for line in body] == ["d(k)", "\\alpha(k)", "\\beta(k)"]
