@@ -2,6 +2,7 @@
 
 from pipeline import Input, Partitioned, StageSpec, hookimpl
 from plugins.narmax.stages import (
+    AnalyzeParams,
     CompareParams,
     IdentifyParams,
     OpeParams,
@@ -9,6 +10,7 @@ from plugins.narmax.stages import (
     ValidateParams,
     export_model_table,
     format_model_table,
+    narmax_analyze,
     narmax_compare,
     narmax_identify,
     narmax_ope,
@@ -92,6 +94,18 @@ def pipe_register_stages(register):
             outputs=("comparison",),
             version="1",
             doc="Compare models (the variants of a sweep): terms, criterion and validation metrics per output.",
+        )
+    )
+    register(
+        StageSpec(
+            name="narmax.analyze",
+            func=narmax_analyze,
+            params=AnalyzeParams,
+            inputs=(Input("models", many=True, doc="model tables (narmax.ope); a table may hold several outputs"),),
+            outputs=("poles", "gains", "step", "plot"),
+            version="1",
+            doc="Analyse a response model around an operating point: linearised poles, time constants, damping, "
+            "static gains, stability, the step response (a figure).",
         )
     )
 

@@ -1,9 +1,9 @@
-"""Stages of the narmax plugin: `narmax.regressors`, `narmax.ope`, `narmax.identify`, `narmax.validate`, `narmax.compare`.
+"""Stages of the narmax plugin: `narmax.regressors`, `ope`, `identify`, `validate`, `compare`, `analyze`.
 
 Thin adapters: typed parameters, the library's results as ``pipeline.Table``
 values, and library ``InputError`` s reported as ``DataError`` s. The method
 lives in the library modules (``basis/``, ``selection/``, ``estimation/``,
-``simulation/``, ``validation/``, ``model``, ``export``; see the package's
+``simulation/``, ``validation/``, ``analysis/``, ``model``, ``export``; see the package's
 ``__init__``); this is the only module of the plugin that imports the engine.
 """
 
@@ -18,6 +18,8 @@ from pydantic import Field, field_validator, model_validator
 
 from pipeline import DataError, Params, StageContext, Table, data_errors, slice_bounds
 from plugins.errors import InputError
+from plugins.narmax.analysis.analyze import analyze
+from plugins.narmax.analysis.plot import plot_step
 from plugins.narmax.basis.functions import CandidateFunctions
 from plugins.narmax.basis.regressors import MAX_CANDIDATES, CandidateSpec, build_regressors
 from plugins.narmax.estimation.extended_least_squares import NoiseSettings, identify_with_noise
@@ -728,3 +730,44 @@ def narmax_compare(inputs: dict[str, Any], params: CompareParams, ctx: StageCont
         df = df.sort(params.sort_by, descending=params.descending, nulls_last=True)
     ctx.metric("models", len(candidates))
     return Table(df, {"kind": "narmax.comparison"})
+
+
+class AnalyzeParams(Params):
+    """Parameters of ``narmax.analyze``."""
+
+    operating_point: dict[str, float] = Field(
+        default_factory=dict, description="Input levels to linearise at (default: each input's training mean "
+        "from the model's domain, else 0); outputs named here start the search for the equilibrium.",
+    )
+    step: dict[str, float] = Field(
+        default_factory=dict, description="Step size per input (default: a tenth of its training range, else 1); "
+        "the response is reported per unit of the step.",
+    )
+    steps: int = Field(0, ge=0, description="Length of the step response (0: five of the slowest time constants).")
+    sample_time: float | None = Field(
+        None, gt=0, description="Seconds per step (default: the model's sample_time; none: times in steps).")
+    plot: bool = Field(True, description="Draw the step responses (PNG).")
+
+
+@data_errors(InputError)
+def narmax_analyze(inputs: dict[str, Any], params: AnalyzeParams, ctx: StageContext) -> dict[str, Table]:
+    """Linearised poles, time constants, damping, static gains, stability and step responses of a model set."""
+    models = _model_set(inputs["models"])
+    dt = params.sample_time or next((m.meta.get(SAMPLE_TIME_KEY) for m in models.values()
+                                     if m.meta.get(SAMPLE_TIME_KEY)), None)
+    try:
+        result = analyze(models, params.operating_point, params.step, params.steps, dt)
+    except ValueError as exc:  # a variable the models do not read
+        raise DataError(str(exc), source="operating_point/step") from None
+    for (name, value) in result.metrics.items():
+        ctx.metric(name, value)
+    for note in result.notes:
+        ctx.warn(note)
+    plot = pl.DataFrame(schema={"path": pl.String})
+    if params.plot and result.step.height:
+        path = plot_step(result.step, result.gain_map, ctx.files_dir / "step_response.png",
+                         time_unit="s" if dt else "steps", title=f"{ctx.stage_id}: step responses")
+        plot = pl.DataFrame({"path": [str(path.resolve())]})
+    meta = {"kind": "narmax.analysis", "outputs": list(models), SAMPLE_TIME_KEY: dt}
+    return {"poles": Table(result.poles, meta), "gains": Table(result.gains, meta), "step": Table(result.step, meta),
+            "plot": Table(plot, meta, files=("path",))}
