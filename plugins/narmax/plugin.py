@@ -96,17 +96,19 @@ def pipe_register_stages(register):
             doc="Compare models (the variants of a sweep): terms, criterion and validation metrics per output.",
         )
     )
-    register(
-        StageSpec(
-            name="narmax.analyze",
-            func=narmax_analyze,
-            params=AnalyzeParams,
-            inputs=(Input("models", many=True, doc="model tables (narmax.ope); a table may hold several outputs"),),
-            outputs=("poles", "gains", "step", "plot"),
-            version="1",
-            doc="Analyse a response model around an operating point: linearised poles, time constants, damping, "
-            "static gains, stability, the step response (a figure).",
-        )
+    register(_analyze_spec())
+
+
+def _analyze_spec() -> StageSpec:
+    return StageSpec(
+        name="narmax.analyze",
+        func=narmax_analyze,
+        params=AnalyzeParams,
+        inputs=(Input("models", many=True, doc="model tables (narmax.ope); a table may hold several outputs"),),
+        outputs=("poles", "gains", "step", "plot"),
+        version="1",
+        doc="Analyse a response model around an operating point: linearised poles, time constants, damping, "
+        "static gains, stability, the step response (a figure).",
     )
 
 
