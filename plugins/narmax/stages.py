@@ -48,7 +48,7 @@ from plugins.narmax.validation.compare import Candidate, Scores, compare
 from plugins.narmax.validation.feedback import granger_check
 from plugins.narmax.validation.meaning import output_ranges, with_meaning
 from plugins.narmax.validation.overlap import overlap_note, time_spans, trained_ranges
-from plugins.narmax.validation.plot import plot_validation
+from plugins.narmax.validation.plot import plot_context, plot_validation
 from plugins.narmax.validation.training_record import (
     DOMAIN_KEY,
     domain_warnings,
@@ -570,7 +570,9 @@ class ValidateParams(Params):
         True, description="Run Billings' correlation tests on the one-step residuals."
     )
     max_lag: int = Field(20, ge=1, description="Largest lag of the correlation tests.")
-    plot: bool = Field(True, description="Draw real vs predicted values over the chained episodes (PNG).")
+    plot: bool = Field(True, description="Draw real vs predicted values over the chained episodes (PNG): time on the "
+                       "x axis (the `time` column), the inputs in a last panel, each prediction's fit % in the legend.")
+    time: str | None = Field("t", description="The time column, for the plot's x axis (absent or null: sample number).")
     domain_warn: float = Field(
         0.1, ge=0, le=1, description="Warn when an episode has more than this share of its steps outside the "
         "model's recorded training domain (the `domain` output has every episode's share).",
@@ -631,7 +633,7 @@ def narmax_validate(inputs: dict[str, Any], params: ValidateParams, ctx: StageCo
     ctx.metric("segments", result.segments)
     for row in result.metrics.iter_rows(named=True):
         if row["against"] == row["output"]:
-            for name in ("mae", "r2", "spearman"):
+            for name in ("mae", "rrse", "fit", "r2", "spearman"):
                 ctx.metric(f"{row['output']}.{row['mode']}.{name}", row[name])
         else:
             ctx.metric(f"{row['output']}.{row['mode']}.spearman_vs_{row['against']}", row["spearman"])
@@ -640,9 +642,10 @@ def narmax_validate(inputs: dict[str, Any], params: ValidateParams, ctx: StageCo
         ctx.metric("residual_tests_failed", failed.height)
     plot = pl.DataFrame(schema={"path": pl.String})
     if params.plot and result.predictions.height:
-        path = plot_validation(
-            result.predictions, ctx.files_dir / "validation.png", title=f"{ctx.stage_id}: real vs predicted"
-        )
+        inputs = [n for m in models.values() for n, _ in m.process().regressors if n not in models]
+        context = plot_context(df, params.episode, _POSITION, params.time, list(dict.fromkeys(inputs)))
+        path = plot_validation(result.predictions, ctx.files_dir / "validation.png",
+                               title=f"{ctx.stage_id}: real vs predicted", context=context)
         plot = pl.DataFrame({"path": [str(path.resolve())]})
     meta = {"kind": "narmax.validation", "outputs": list(models), "modes": list(modes)}
     domain = outside_by_episode(df, models, params.episode)

@@ -25,6 +25,7 @@ METRIC_COLUMNS: tuple[str, ...] = (
     "r2",
     "spearman",
     "spearman_p",
+    "fit",
 )
 
 _METRIC_SCHEMA: dict[str, pl.DataType] = {
@@ -50,7 +51,8 @@ def regression_metrics(actual: np.ndarray, predicted: np.ndarray) -> dict[str, f
         "+-" of the paper's Table 6; ``rmse`` = sqrt(mean e^2); ``rrse`` = sqrt(sum e^2 /
         sum (y - mean y)^2), the RMSE relative to predicting the mean (SysIdentPy's RRSE);
         ``r2`` = 1 - rrse^2; ``spearman`` and its two-sided ``spearman_p`` (scipy's
-        t-distribution approximation). Values that are undefined for the sample (fewer
+        t-distribution approximation); ``fit`` = 100 (1 - rrse), the fit in percent of
+        MATLAB's ``compare`` (100: perfect, 0: no better than the mean). Values that are undefined for the sample (fewer
         than 2 pairs for ``mae_se``, a constant series for ``rrse``, ``r2`` or the rank
         correlation) are NaN, never a warning or an exception.
 
@@ -82,6 +84,7 @@ def regression_metrics(actual: np.ndarray, predicted: np.ndarray) -> dict[str, f
         if sst > 0.0:
             out["rrse"] = math.sqrt(sse / sst)
             out["r2"] = 1.0 - sse / sst
+            out["fit"] = 100.0 * (1.0 - out["rrse"])
     if n > 2 and np.all(np.isfinite(yhat)) and np.ptp(y) > 0 and np.ptp(yhat) > 0:
         rho, p = stats.spearmanr(y, yhat)
         out["spearman"], out["spearman_p"] = float(rho), float(p)

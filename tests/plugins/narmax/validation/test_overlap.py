@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import polars as pl
+import pytest
 
 from pipeline import SimpleContext, Table
 from plugins.narmax.stages import (
@@ -86,3 +87,19 @@ def test_validating_on_the_training_half_of_a_time_split_warns_by_time():
     train, _ = split_in_time(stamped(400, 3, "r"))
     warned = [w for w in validate(fitted(train), train) if "overlap" in w]
     assert len(warned) == 1 and f"r (279 rows in t {train['t'][1]:.3f}..{train['t'][-1]:.3f})" in warned[0]
+
+
+def test_rrse_and_fit_are_reported_as_metrics_for_the_history_and_shown_in_compare():
+    """Issue 31: the run history stored MAE, r2 and Spearman, not RRSE; there was no fit %."""
+    from plugins.narmax.stages import CompareParams, narmax_compare
+
+    train, valid = split_in_time(stamped(400, 3, "r"))
+    model = fitted(train)
+    ctx = SimpleContext()
+    out = narmax_validate({"models": model, "data": Table(valid)}, ValidateParams(mode="free_run", plot=False), ctx)
+    row = out["metrics"].df.row(0, named=True)
+    assert ctx.metrics["y.free_run.rrse"] == row["rrse"] and 0 < row["rrse"] < 0.2
+    assert ctx.metrics["y.free_run.fit"] == pytest.approx(100 * (1 - row["rrse"]))
+    table = narmax_compare({"models": [model], "metrics": [out["metrics"]]}, CompareParams(), SimpleContext()).df
+    assert table["free_run.fit"][0] == pytest.approx(ctx.metrics["y.free_run.fit"])
+    assert table["free_run.rrse"][0] == row["rrse"]

@@ -6,7 +6,7 @@ import numpy as np
 import polars as pl
 from matplotlib.image import imread
 
-from plugins.narmax.validation.plot import DPI, plot_validation, validation_figure
+from plugins.narmax.validation.plot import DPI, plot_context, plot_validation, validation_figure
 
 
 def predictions(n: int = 50) -> pl.DataFrame:
@@ -24,8 +24,9 @@ def predictions(n: int = 50) -> pl.DataFrame:
 
 
 def lines(ax) -> dict[str, np.ndarray]:
-    return {line.get_label(): np.asarray(line.get_ydata(), dtype=np.float64) for line in ax.get_lines()
-            if not line.get_label().startswith("_")}
+    """The drawn lines by label, without the fit the legend adds ("free run (fit 90.0%)" -> "free run")."""
+    return {line.get_label().split(" (fit")[0]: np.asarray(line.get_ydata(), dtype=np.float64)
+            for line in ax.get_lines() if not line.get_label().startswith("_")}
 
 
 def test_one_panel_per_output_with_real_and_both_predictions():
@@ -61,3 +62,29 @@ def test_the_png_is_the_figure_at_its_size(tmp_path):
     image = imread(path)
     assert image.shape[:2] == (round(2 * 2.6 * DPI), 10 * DPI)
     assert image[..., :3].min() < 0.2  # something dark was drawn (the real line, the text)
+
+
+def context(df: pl.DataFrame) -> pl.DataFrame:
+    """The validation data the predictions came from: 20 Hz epoch times, one input."""
+    rows = df.filter((pl.col("output") == "v") & (pl.col("mode") == "one_step")).select("episode", "k")
+    t = 1_720_000_000.0 + 0.05 * rows["k"].cast(pl.Float64) + pl.Series([0.0] * 30 + [100.0] * 20)
+    return plot_context(rows.with_columns(t=t, u=rows["k"].cast(pl.Float64) / 10, name=pl.lit("x")),
+                        "episode", "k", "t", ["u", "name"])
+
+
+def test_with_the_data_time_is_on_the_x_axis_the_inputs_in_a_last_panel_and_the_fit_in_the_legend():
+    """Issue 31: the validation plot had sample numbers on its x axis, no inputs and no fit %."""
+    df = predictions()
+    fig = validation_figure(df, context=context(df))
+    axes = fig.get_axes()
+    assert [ax.get_ylabel() for ax in axes] == ["d", "v", "inputs"]
+    assert axes[-1].get_xlabel().startswith("time (s")
+    real = [line for line in axes[1].get_lines() if line.get_label() == "real"][0]
+    x = np.asarray(real.get_xdata())
+    np.testing.assert_allclose(x[:30], 0.05 * np.arange(30), atol=1e-6)  # seconds from the first validation row
+    np.testing.assert_allclose(x[30], x[29] + 0.05, atol=1e-6)  # episode b chained one step after a
+    labels = [line.get_label() for line in axes[1].get_lines() if not line.get_label().startswith("_")]
+    a = np.linspace(0, 1, 50)
+    fit = 100 * (1 - np.linalg.norm(0.1 * a) / np.linalg.norm(a - a.mean()))  # predicted = 0.9 actual
+    assert f"free run (fit {fit:.1f}%)" in labels and f"one step ahead (fit {fit:.1f}%)" in labels
+    assert [line.get_label() for line in axes[2].get_lines() if not line.get_label().startswith("_")] == ["u"]
