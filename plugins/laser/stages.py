@@ -18,7 +18,12 @@ from pipeline import DataError, Params, StageContext, Table, data_errors
 from plugins.errors import InputError
 from plugins.laser.coding_params import SectorCodingParams
 from plugins.laser.door import detect_doors
-from plugins.laser.door_checks import below_range_min_as_no_return, door_jumps, range_min_groups
+from plugins.laser.door_checks import (
+    below_range_min_as_no_return,
+    door_jumps,
+    pose_columns,
+    range_min_groups,
+)
 from plugins.laser.door_plot import plot_door_scans
 from plugins.laser.scans import geometry_groups, ranges_matrix
 
@@ -134,8 +139,9 @@ class DoorFeaturesParams(Params):
     )
     warn_jump: float = Field(
         0.5, gt=0,
-        description="A step (consecutive detected scans of an episode) whose door distance d "
-        "changes by more than this (m) is a jump: another opening, not the same door.",
+        description="A step (consecutive detected scans of an episode) whose door moves by more than this (m) "
+        "is a jump: another opening, not the same door. With a pose (x, y, theta) the door's centre is placed in "
+        "the world frame, else its distance d is compared.",
     )
     warn_jump_share: float = Field(
         0.1, ge=0, le=1,
@@ -210,19 +216,21 @@ def door_features(
     result = df.drop(params.column) if params.drop_ranges else df
     result = result.with_columns(series)
     _report(ctx, df, detected)
-    _report_jumps(ctx, params, cols["d"], detected, df)
+    _report_jumps(ctx, params, cols["d"], cols["alpha"], detected, df)
     return Table(result, meta={**table.meta, "door_detector": kwargs})
 
 
-def _report_jumps(ctx: StageContext, params: DoorFeaturesParams, d: np.ndarray, detected: np.ndarray,
-                  df: pl.DataFrame) -> None:
+def _report_jumps(ctx: StageContext, params: DoorFeaturesParams, d: np.ndarray, alpha: np.ndarray,
+                  detected: np.ndarray, df: pl.DataFrame) -> None:
+    pose = pose_columns(df)
     steps, jumps = door_jumps(d, detected, df["episode"] if "episode" in df.columns else None,
-                              params.warn_jump)
+                              params.warn_jump, alpha, pose)
     ctx.metric("door_steps", steps)
     ctx.metric("door_jumps", jumps)
     if steps and jumps > params.warn_jump_share * steps:
         ctx.warn(
             f"the detected door jumps by more than {params.warn_jump:g} m between consecutive scans "
+            f"{'(in the world frame, from the pose) ' if pose is not None else ''}"
             f"in {jumps} of {steps} steps ({100 * jumps / steps:.1f}%, more than "
             f"{100 * params.warn_jump_share:g}%): the features follow different openings, not one "
             "door; models of them mean little (draw some scans with door.plot; check "

@@ -39,17 +39,35 @@ def test_a_tracked_door_does_not_warn_and_shuffled_scans_do(scans):
     _, ctx = features(scans)
     assert ctx.metrics["door_jumps"] == 0 and ctx.metrics["door_steps"] > 50
     assert not any("jumps" in w for w in ctx.warnings)
-    # the same scans in random order within each episode: the "door" leaps from scan to scan
+    # the same scans in random order within each episode, without their pose: the "door" leaps from scan to scan
     rng = np.random.default_rng(0)
     shuffled = scans.with_columns(pl.Series("order", rng.permutation(scans.height))).sort("episode", "order")
-    _, ctx = features(shuffled.drop("order"))
+    shuffled = shuffled.drop("order", "x", "y", "theta")
+    _, ctx = features(shuffled)
     share = ctx.metrics["door_jumps"] / ctx.metrics["door_steps"]
     assert share > 0.1
     (w,) = [w for w in ctx.warnings if "jumps" in w]
     assert w.startswith(f"the detected door jumps by more than 0.5 m between consecutive scans in "
                         f"{ctx.metrics['door_jumps']} of {ctx.metrics['door_steps']} steps")
-    _, quiet = features(shuffled.drop("order"), warn_jump_share=0.99)
+    _, quiet = features(shuffled, warn_jump_share=0.99)
     assert not any("jumps" in w for w in quiet.warnings)
+
+
+def test_with_the_pose_a_door_is_one_door_where_it_stays_in_the_world(scans):
+    """Issue 31: a robot driving around a room sees "doors" in different walls at similar distances; d does
+    not jump, the door's place in the world does. Here the headings of alternate blocks of scans are turned
+    by 90 degrees: every scan and its d are unchanged, but the door they see is elsewhere in the world."""
+    turned = scans.with_columns(theta=pl.col("theta") + np.pi / 2 * ((pl.int_range(pl.len()) // 5) % 2))
+    _, ctx = features(turned)
+    (w,) = [w for w in ctx.warnings if "jumps" in w]
+    assert "(in the world frame, from the pose)" in w and ctx.metrics["door_jumps"] > 0.1 * ctx.metrics["door_steps"]
+    _, blind = features(turned.drop("theta"))  # without a pose: only d, which does not jump
+    assert blind.metrics["door_jumps"] == 0 and not any("jumps" in w for w in blind.warnings)
+    # scans of one door, shuffled but each with its own pose, stay one door in the world
+    rng = np.random.default_rng(0)
+    shuffled = scans.with_columns(pl.Series("order", rng.permutation(scans.height))).sort("episode", "order")
+    _, kept = features(shuffled.drop("order"))
+    assert kept.metrics["door_jumps"] < 0.1 * kept.metrics["door_steps"]
 
 
 def test_beams_below_the_scans_range_min_are_no_returns(scans):
