@@ -207,6 +207,29 @@ def run_view(ws: Workspace, run_id: str) -> RunRecord:
     raise NotFound(f"no run {run_id!r}")
 
 
+def default_metric(numeric: Sequence[str], values: dict[str, dict[str, Any]]) -> str | None:
+    """The metric the compare plot shows first: a measurement that differs between the runs.
+
+    Stage metrics are counts (``log.files_read``, ``terms.rows``: ints) or measurements
+    (errors, fits, shares: floats); a plot of a count that is the same in every run says
+    nothing. In order: the first float metric whose values differ between the runs, the first
+    float metric, the first metric whose values differ, the first numeric metric (timings,
+    ``*.seconds``, only when nothing else is numeric).
+    """
+    def varies(n: str) -> bool:
+        return len({v for v in values[n].values()}) > 1
+
+    def is_float(n: str) -> bool:
+        return any(isinstance(v, float) for v in values[n].values())
+
+    timed = [n for n in numeric if not n.endswith(".seconds")] or list(numeric)
+    for rule in (lambda n: is_float(n) and varies(n), is_float, varies, lambda n: True):
+        found = next((n for n in timed if rule(n)), None)
+        if found:
+            return found
+    return None
+
+
 def compare_view(ws: Workspace, name: str, ids: Sequence[str], metric: str | None) -> dict[str, Any]:
     """The chosen runs side by side: every stage metric as a table row, one chosen metric as a plot."""
     p = ws.load(name)
@@ -235,7 +258,7 @@ def compare_view(ws: Workspace, name: str, ids: Sequence[str], metric: str | Non
                 values[full][r.id] = v
             values.setdefault(f"{s['id']}.seconds", {})[r.id] = s["seconds"]
     numeric = [n for n in names if all(isinstance(v, int | float) for v in values[n].values())]
-    metric = metric if metric in values else (numeric[0] if numeric else None)
+    metric = metric if metric in values else default_metric(numeric, values)
     plot = ""
     if metric:
         ys = [values[metric].get(r.id) for r in runs]

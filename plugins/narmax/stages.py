@@ -425,13 +425,13 @@ def ope_tables(selections: list, fits: Mapping[str, Any], meta: Mapping[str, Any
     fitted on) each model records its training domain under ``meta["domain"]``.
     """
     models = []
+    for w in dict.fromkeys(w for s in selections for w in s.warnings):  # a search's warning rides on every output
+        ctx.warn(w)
     for s in selections:
         fit = fits.get(s.output)
         if fit is not None:
             for name, value in fit.meta().items():
                 ctx.metric(f"{s.output}.{name}", value)
-        for w in s.warnings:
-            ctx.warn(w)
         for a in s.aliases:
             what = "is a zero column" if a["alias_of"] is None else f"= {a['combination']}"
             ctx.warn(f"output {s.output!r}: candidate {a['term']} skipped, numerically dependent: {what}")
