@@ -20,6 +20,7 @@ from pipeline import DataError, Params, StageContext, Table, data_errors, slice_
 from plugins.errors import InputError
 from plugins.narmax.analysis.analyze import analyze
 from plugins.narmax.analysis.plot import plot_step
+from plugins.narmax.basis.exclusion import candidate_groups, check_exclude, violations
 from plugins.narmax.basis.functions import CandidateFunctions
 from plugins.narmax.basis.regressors import MAX_CANDIDATES, CandidateSpec, build_regressors
 from plugins.narmax.estimation.extended_least_squares import NoiseSettings, identify_with_noise
@@ -107,6 +108,11 @@ class RegressorsParams(Params):
         description="Lags of the functions (as input_lags); null: output_lags for a function reading an output, "
         "else input_lags.",
     )
+    exclude: dict[str, list[str]] = Field(
+        default_factory=dict,
+        description="Per output, variables its model may not read, e.g. {odom_w: [imu_gz]}: every candidate with a "
+        "factor of them is left out of that output's selection (narmax.ope, one-step and held-out selection).",
+    )
 
     @field_validator("functions")
     @classmethod
@@ -117,6 +123,12 @@ class RegressorsParams(Params):
     @model_validator(mode="after")
     def _check(self) -> RegressorsParams:
         self.spec()  # raises ValueError echoing the bad value
+        return self
+
+    @model_validator(mode="after")
+    def _check_exclude(self) -> RegressorsParams:
+        spec = self.spec()
+        check_exclude(self.exclude, spec.outputs, [*spec.outputs, *spec.inputs, *(f for f, _ in spec.functions)])
         return self
 
     def spec(self) -> CandidateSpec:
@@ -146,7 +158,8 @@ def narmax_regressors(inputs: dict, params: RegressorsParams, ctx) -> Table:
     ctx.metric("dropped_rows", rm.n_dropped)
     meta = {**spec.meta(), "kind": REGRESSORS_KIND, "candidates": rm.candidates, "episode": params.episode,
             "dropped_rows": rm.n_dropped, "time_spans": time_spans(data.df, rm.df, params.episode, params.time),
-            SAMPLE_TIME_KEY: sample_time(data.df, params.episode, params.time)}
+            SAMPLE_TIME_KEY: sample_time(data.df, params.episode, params.time),
+            **({"exclude": params.exclude} if params.exclude else {})}
     if params.instruments:
         df, names = _carry_instruments(data.df, rm.df, params, source=f"{ctx.stage_id}: input 'data'")
         return Table(df, {**meta, "instruments": names})
@@ -321,7 +334,9 @@ def narmax_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
     if isinstance(df, pl.LazyFrame) and (noise is not None or params.selection != "one_step"):
         df = df.collect()  # the noise model and free-run selection read the whole table
     if noise is None:
-        selections, fits = select_from_table(df, meta["candidates"], outputs, **common), {}
+        groups = candidate_groups(meta["candidates"], outputs, meta.get("exclude") or {})
+        found = {s.output: s for outs, names in groups for s in select_from_table(df, names, outs, **common)}
+        selections, fits = [found[o] for o in outputs], {}
     else:
         common.pop("map_fn")  # the noise model runs in memory (see identify_with_noise)
         found = identify_with_noise(df, meta["candidates"], outputs, noise,
@@ -351,6 +366,11 @@ def narmax_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
                           params.bootstrap, episode=meta.get("episode", "episode"), chunk_rows=params.chunk_rows)
     if params.estimator == "iv":
         selections = _instrumental(df, meta, selections, ctx)
+    bad = violations({s.output: s.terms for s in selections}, meta.get("exclude") or {})
+    if bad:
+        raise DataError(f"selected terms read variables excluded for their output ({'; '.join(bad[:5])}): this "
+                        "path (noise_lags, or the held-out noise generator) ignores narmax.regressors' exclude; leave "
+                        "it out, or drop the noise model", source=source)
     _check_feedback(df, meta, params, ctx)
     return ope_tables(selections, fits, meta, params, noise, ctx, {**extra, **trained}, conf,
                       ranges=output_ranges(df, outputs), domain_frame=df if params.domain else None)
@@ -483,6 +503,9 @@ class IdentifyParams(Params):
     @model_validator(mode="after")
     def _check(self) -> IdentifyParams:
         o = self.ope
+        if self.regressors.exclude:
+            raise ValueError("narmax.identify selects every output from one R factor: it takes no `exclude`; use "
+                             "narmax.regressors + narmax.ope for per-output candidates")
         if o.noise_lags or o.selection != "one_step" or o.algorithm == "direct":
             raise ValueError("narmax.identify builds a TSQR factor slice by slice: it takes neither noise_lags, "
                              "selection free_run nor algorithm direct; use narmax.regressors + narmax.ope for those")
