@@ -3,7 +3,8 @@
 #   a ROS 1 bag of a base driven around a room (cmd_vel at 20 Hz, odometry at 40 Hz) -> the command
 #   in force at each odometry message -> resampled to the controller's 20 Hz -> the last 30% of the
 #   recording held out -> candidate ARX terms (lagged commands and odometry twist) -> OPE ->
-#   free run on the held-out part, plotted against it
+#   free run on the held-out part, plotted against it -> the response analysed: poles, time constants,
+#   static gains, the step response
 #
 # Run from the repository root: pipe run configs/examples/robot_response.yaml
 # The bag is tests/data/own_robot/response.bag (regenerate: python tests/data/own_robot/make_response_bag.py);
@@ -58,3 +59,9 @@ stages:
     uses: narmax.validate
     inputs: {models: [response], data: split.valid}
     with: {mode: both, plot: true}
+
+  # --- the identified response read as a dynamic system: poles, time constants, gains, step response -
+  - id: analyze
+    uses: narmax.analyze
+    inputs: [response]
+    with: {plot: true}                  # around the training mean of the commands (operating_point: to choose)

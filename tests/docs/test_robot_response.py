@@ -14,7 +14,17 @@ from rosbags.rosbag1 import Reader
 
 import pipeline
 from pipeline.plugins import PluginManager
-from tests.data.own_robot.make_response_bag import STORE, true_arx, write_response_bag
+from plugins.narmax.model import Model
+from plugins.narmax.validation.validate import validate
+from tests.data.own_robot.make_response_bag import (
+    SCALE_V,
+    SCALE_W,
+    STORE,
+    TAU_V,
+    TAU_W,
+    true_arx,
+    write_response_bag,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "configs" / "examples" / "robot_response.yaml"
@@ -103,4 +113,42 @@ def test_free_run_on_the_held_out_end_is_plotted_and_close(run):
     assert metrics.height == 2 and set(metrics["n"]) == {719}  # the held-out rows, minus the reset
     assert (metrics["rrse"] < 0.1).all()  # the disturbance is about 1% of the signals' spread
     plot = result.files("validate.plot")
+    assert len(plot) == 1 and Path(plot[0]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_run_prints_no_false_warning(run):
+    """Issue 31: every run printed a false overlap warning (the time split's halves both count steps
+    from 0) and closed-loop warnings for a plant that tracks independent commands. Both checks still
+    fire where they should (tests/plugins/narmax/validation/test_overlap.py, test_closed_loop_warning.py)."""
+    _, result = run
+    warned = {s["id"]: s["warnings"] for s in result.summary["stages"] if s.get("warnings")}
+    assert warned == {} and not result.summary.get("warnings")
+
+
+def test_the_held_out_free_run_is_within_10_percent_of_the_true_plants(run):
+    """The true plant (the generator's ARX at 20 Hz) free-run on the same held-out rows, the same reset,
+    leaves the disturbance as its error; the identified model may leave at most 10% more (or less)."""
+    _, result = run
+    truth = {o: Model(o, tuple(terms), np.array(list(terms.values()))) for o, terms in true_arx().items()}
+    true_metrics = validate(truth, result.table("split.valid"), modes=("free_run",), correlation_tests=False).metrics
+    ours = result.table("validate.metrics").filter(pl.col("mode") == "free_run")
+    for output in truth:
+        mine = ours.filter(pl.col("output") == output)["rrse"][0]
+        best = true_metrics.filter(pl.col("output") == output)["rrse"][0]
+        assert abs(mine - best) <= 0.1 * best, (output, mine, best)
+
+
+def test_analyze_gives_the_plants_time_constants_and_static_gains(run):
+    _, result = run
+    poles = result.table("analyze.poles")
+    gains = result.table("analyze.gains")
+    assert poles["stable"].all() and (poles["imag"] == 0).all() and poles.height == 2  # two first-order lags
+    tau = dict(poles.select("output", "time_constant").iter_rows())
+    assert tau["odom_v"] == pytest.approx(TAU_V, rel=0.05) and tau["odom_w"] == pytest.approx(TAU_W, rel=0.05)
+    gain = {(o, i): g for o, i, g in gains.select("output", "input", "static_gain").iter_rows()}
+    assert gain[("odom_v", "cmd_v")] == pytest.approx(SCALE_V, rel=0.02)
+    assert gain[("odom_w", "cmd_w")] == pytest.approx(SCALE_W, rel=0.02)
+    assert gain[("odom_v", "cmd_w")] == gain[("odom_w", "cmd_v")] == 0.0  # no cross terms were selected
+    assert result.meta("analyze.poles")["sample_time"] == 0.05  # read off the bag's clock
+    plot = result.files("analyze.plot")
     assert len(plot) == 1 and Path(plot[0]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
