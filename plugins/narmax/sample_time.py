@@ -42,3 +42,12 @@ def describe(dt: float | None) -> str:
     if dt is None:
         return "unknown (the training data had no time column)"
     return f"{dt:g} s ({1 / dt:g} Hz)"
+
+
+def table_sample_time(frame: pl.DataFrame | pl.LazyFrame, episode: str, time: str | None) -> float | None:
+    """:func:`sample_time` of a (lazy) table, reading only its episode and time columns."""
+    names = frame.collect_schema().names()
+    if time is None or time not in names:
+        return None
+    part = frame.select([c for c in (episode, time) if c in names])
+    return sample_time(part.collect() if isinstance(part, pl.LazyFrame) else part, episode, time)

@@ -36,7 +36,7 @@ from plugins.narmax.model import (
     models_to_frame,
 )
 from plugins.narmax.sample_time import KEY as SAMPLE_TIME_KEY
-from plugins.narmax.sample_time import sample_time
+from plugins.narmax.sample_time import table_sample_time
 from plugins.narmax.selection.bootstrap import confidence
 from plugins.narmax.selection.choice import GENERATORS, held_out_selection
 from plugins.narmax.selection.criteria import CRITERIA
@@ -48,7 +48,7 @@ from plugins.narmax.validation.closed_loop import closed_loop_message
 from plugins.narmax.validation.compare import Candidate, Scores, compare
 from plugins.narmax.validation.feedback import granger_check
 from plugins.narmax.validation.meaning import output_ranges, with_meaning
-from plugins.narmax.validation.overlap import overlap_note, time_spans, trained_ranges
+from plugins.narmax.validation.overlap import overlap_note, trained_ranges, with_time
 from plugins.narmax.validation.plot import plot_context, plot_validation
 from plugins.narmax.validation.training_record import (
     DOMAIN_KEY,
@@ -156,14 +156,13 @@ def narmax_regressors(inputs: dict, params: RegressorsParams, ctx) -> Table:
     ctx.metric("rows", rm.df.height)
     ctx.metric("candidates", len(rm.candidates))
     ctx.metric("dropped_rows", rm.n_dropped)
+    regs, time = with_time(data.df, rm.df, params.episode, params.time)
     meta = {**spec.meta(), "kind": REGRESSORS_KIND, "candidates": rm.candidates, "episode": params.episode,
-            "dropped_rows": rm.n_dropped, "time_spans": time_spans(data.df, rm.df, params.episode, params.time),
-            SAMPLE_TIME_KEY: sample_time(data.df, params.episode, params.time),
-            **({"exclude": params.exclude} if params.exclude else {})}
+            "dropped_rows": rm.n_dropped, "time": time, **({"exclude": params.exclude} if params.exclude else {})}
     if params.instruments:
-        df, names = _carry_instruments(data.df, rm.df, params, source=f"{ctx.stage_id}: input 'data'")
+        df, names = _carry_instruments(data.df, regs, params, source=f"{ctx.stage_id}: input 'data'")
         return Table(df, {**meta, "instruments": names})
-    return Table(rm.df, meta)
+    return Table(regs, meta)
 
 
 def _carry_instruments(data: pl.DataFrame, out: pl.DataFrame, params: RegressorsParams, source: str):
@@ -330,7 +329,8 @@ def narmax_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
     )
     noise = params.noise()
     df = reg.df  # lazy: TSQR reads it chunk by chunk in the workers
-    trained = {"trained_on": trained_ranges(df, meta.get("episode", "episode"), meta.get("time_spans"))}
+    trained = {"trained_on": trained_ranges(df, meta.get("episode", "episode"), meta.get("time"))}
+    meta[SAMPLE_TIME_KEY] = table_sample_time(df, meta.get("episode", "episode"), meta.get("time"))
     if isinstance(df, pl.LazyFrame) and (noise is not None or params.selection != "one_step"):
         df = df.collect()  # the noise model and free-run selection read the whole table
     if noise is None:
@@ -538,8 +538,7 @@ def narmax_identify(inputs: dict, params: IdentifyParams, ctx) -> dict[str, Tabl
     selections = select_from_r(fused.r, fused.candidates, outputs, fused.rows, only=params.ope.outputs,
                                **params.ope.rules())
     meta = {**spec.meta(), "candidates": fused.candidates, "episode": reg.episode,
-            SAMPLE_TIME_KEY: sample_time(lf.select(*{reg.episode, reg.time} & set(lf.collect_schema().names()))
-                                         .collect(), reg.episode, reg.time)}
+            SAMPLE_TIME_KEY: table_sample_time(lf, reg.episode, reg.time)}
     return ope_tables(selections, {}, meta, params.ope, None, ctx)
 
 

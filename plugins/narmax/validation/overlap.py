@@ -3,8 +3,9 @@
 ``narmax.ope`` records in the model's metadata (``trained_on``) the episodes and step ranges
 (``k``, the row's position in its episode, as ``narmax.regressors`` numbers it) of the rows it
 was fitted to: one entry per episode with the first and last step and the row count, and, when
-the data had a time column (``narmax.regressors``' ``time``, ``t`` by default), the first and
-last time of those rows (``t_min``, ``t_max``, ``time``: the column's name).
+the data had a time column (``narmax.regressors``' ``time``, ``t`` by default, which it carries
+into the regressor table), the first and last time of those rows (``t_min``, ``t_max``, ``time``:
+the column's name).
 ``narmax.validate`` warns when rows it validates on fall inside those ranges, since a model
 judged on its own training data looks better than it is (issue 21).
 
@@ -27,44 +28,49 @@ import polars as pl
 MAX_EPISODES = 1000
 
 
-def trained_ranges(df: pl.DataFrame | pl.LazyFrame, episode: str = "episode",
-                   times: Sequence[Mapping] | None = None) -> list[dict]:
+def trained_ranges(df: pl.DataFrame | pl.LazyFrame, episode: str = "episode", time: str | None = None) -> list[dict]:
     """Per episode of a regressor table: ``{"episode", "k_min", "k_max", "rows"}`` (empty without a ``k`` column).
 
-    ``times`` (:func:`time_spans` of the same rows, from the regressor table's metadata) adds
-    ``t_min``, ``t_max`` and ``time`` to the entries of the episodes it covers.
+    With a numeric ``time`` column (:func:`with_time`) the entries add ``t_min``, ``t_max`` and ``time``.
     """
     lf = df.lazy() if isinstance(df, pl.DataFrame) else df
-    names = lf.collect_schema().names()
+    schema = lf.collect_schema()
+    names = schema.names()
     if "k" not in names:
         return []
     group = pl.col(episode).cast(pl.String) if episode in names else pl.lit("0")
-    out = (lf.group_by(group.alias("episode"), maintain_order=True)
-           .agg(k_min=pl.col("k").min(), k_max=pl.col("k").max(), rows=pl.len()).head(MAX_EPISODES).collect())
-    by_episode = {str(t["episode"]): t for t in times or ()}
-    return [{**r, **{k: v for k, v in by_episode.get(r["episode"], {}).items() if k != "episode"}}
-            for r in out.to_dicts()]
+    timed = time is not None and time in names and schema[time].is_numeric()
+    aggs = [pl.col("k").min().alias("k_min"), pl.col("k").max().alias("k_max"), pl.len().alias("rows")]
+    if timed:
+        aggs += [pl.col(time).cast(pl.Float64).min().alias("t_min"), pl.col(time).cast(pl.Float64).max().alias("t_max")]
+    out = lf.group_by(group.alias("episode"), maintain_order=True).agg(aggs).head(MAX_EPISODES).collect()
+    rows = out.to_dicts()
+    if timed:
+        rows = [{**r, "time": time} if r["t_min"] is not None else
+                {k: v for k, v in r.items() if k not in ("t_min", "t_max")} for r in rows]
+    return rows
 
 
-def time_spans(data: pl.DataFrame, regressors: pl.DataFrame, episode: str, time: str | None) -> list[dict]:
-    """Per episode, the first and last ``time`` of the rows of ``data`` a regressor table kept.
+def with_time(data: pl.DataFrame, regressors: pl.DataFrame, episode: str, time: str | None) -> tuple[pl.DataFrame, str | None]:
+    """A regressor table with each row's ``time`` from ``data`` (joined on episode and ``k``), and the column's name.
 
     ``regressors`` has ``episode`` and ``k`` (the row's position in its episode of ``data``, as
-    ``narmax.regressors`` numbers it). Empty when ``data`` has no numeric ``time`` column.
+    ``narmax.regressors`` numbers it). Unchanged, with None, when ``data`` has no numeric ``time``
+    column; a time column that is already there (an output named ``t``) is kept as it is. The
+    time travels as a column, not as metadata, so that slices of a table stay row-local.
     """
     if time is None or time not in data.columns or not data.schema[time].is_numeric() or "k" not in regressors.columns:
-        return []
+        return regressors, None
+    if time in regressors.columns:
+        return regressors, time
     has_episode = episode in data.columns
-    group = pl.col(episode).cast(pl.String) if has_episode else pl.lit("0")
-    stamped = data.select(group.alias("__ep"), pl.int_range(pl.len()).over(group).cast(pl.Int64).alias("k"),
-                          pl.col(time).cast(pl.Float64).alias("__t"))
-    kept = regressors.select((pl.col(episode).cast(pl.String) if has_episode else pl.lit("0")).alias("__ep"),
-                             pl.col("k").cast(pl.Int64))
-    spans = (kept.join(stamped, on=["__ep", "k"], how="left")
-             .group_by("__ep", maintain_order=True)
-             .agg(t_min=pl.col("__t").min(), t_max=pl.col("__t").max()).head(MAX_EPISODES))
-    return [{"episode": e, "t_min": lo, "t_max": hi, "time": time}
-            for e, lo, hi in spans.iter_rows() if lo is not None and hi is not None]
+    group = pl.col(episode) if has_episode else pl.lit(0, dtype=regressors.schema.get(episode, pl.Int64))
+    stamped = data.select(group.alias("__ep"), pl.int_range(pl.len()).over(group).cast(pl.Int64).alias("__k"),
+                          pl.col(time).cast(pl.Float64))
+    left = regressors.with_columns(pl.col(episode).alias("__ep"), pl.col("k").cast(pl.Int64).alias("__k"))
+    stamped = stamped.with_columns(pl.col("__ep").cast(left.schema["__ep"]))
+    out = left.join(stamped, on=["__ep", "__k"], how="left", maintain_order="left").drop("__ep", "__k")
+    return out, time
 
 
 def overlap_note(trained_on: Sequence[Mapping] | None, df: pl.DataFrame, episode: str | None, position: str,
