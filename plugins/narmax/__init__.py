@@ -4,9 +4,10 @@ A map of the package (each sub-package's ``__init__`` describes its modules):
 
 * ``terms`` -- the term grammar (``y(k-1)*u(k-2)``, ``e(k-1)``); published.
 * ``model`` -- the model type, its table schema, reading, writing and equations; published.
-* ``export`` -- a model in export formats (Python, C, JSON, ...).
+* ``export`` -- a model in export formats (Python, C, JSON, ...), with its sample time
+  (``sample_time``).
 * ``basis/`` -- candidate terms: polynomial products and lags (``regressors``), candidate
-  functions (``functions``).
+  functions (``functions``), per-output candidates (``exclusion``).
 * ``selection/`` -- FROLS/ERR forward pass (``frols``), stopping rules (``criteria``),
   backward pruning (``pruning``), simulation-error search (``simulation_error``), and their
   orchestration (``ope``).
@@ -15,6 +16,8 @@ A map of the package (each sub-package's ``__init__`` describes its modules):
   (``extended_least_squares``).
 * ``simulation/`` -- one-step, k-step and free-run prediction (``free_run``).
 * ``validation/`` -- ``validate``, ``metrics``, ``residual_correlation``, ``plot``, ``compare``.
+* ``analysis/`` -- a response model around an operating point: poles, gains, step response
+  (``narmax.analyze``).
 
 Library modules are plain numpy/polars code (no ``pipeline``, no pluggy). ``stages.py``
 adapts them as the stages `narmax.regressors`, `narmax.ope`, `narmax.identify`,

@@ -1,4 +1,5 @@
-"""Stages of the narmax plugin: `narmax.regressors`, `ope`, `identify`, `validate`, `compare`, `analyze`.
+"""Stages of the narmax plugin: `narmax.regressors`, `narmax.ope`, `narmax.identify`, `narmax.validate`,
+`narmax.compare`, `narmax.analyze`.
 
 Thin adapters: typed parameters, the library's results as ``pipeline.Table``
 values, and library ``InputError`` s reported as ``DataError`` s. The method
