@@ -236,6 +236,26 @@ class ModelController:
         return Command(v, omega, feats, True, outside, distance)
 
     @property
+    def functions(self) -> CandidateFunctions:
+        """The candidate functions the models read, recomputed from the simulated values."""
+        return self._functions
+
+    @property
+    def monitor(self) -> DomainMonitor:
+        """The domain check of the driving models."""
+        return self._monitor
+
+    @property
+    def max_lag(self) -> int:
+        """The largest lag any model reads."""
+        return self._max_lag
+
+    @property
+    def needs_u(self) -> bool:
+        """Whether a model reads the coarse-coded scan ``u1..uN``."""
+        return self._needs_u
+
+    @property
     def watches_domain(self) -> bool:
         """Whether any driving model carries a recorded training domain."""
         return self._monitor.active

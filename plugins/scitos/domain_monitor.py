@@ -72,3 +72,30 @@ class DomainMonitor:
             outside = flag or bool(outside)
             distance = dist if distance is None else max(distance, dist)
         return outside, distance
+
+    def judge_rows(
+        self, values: Mapping[tuple[str, int], np.ndarray], outputs, n: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`judge` for ``n`` rows of values at once (a batch of robots).
+
+        Returns ``(outside, distance)``, each ``(n,)`` float: ``outside`` 1.0/0.0
+        and NaN for "not judged" (None in :meth:`judge`), ``distance`` NaN for
+        not judged. Row ``i`` is what :meth:`judge` gives for row ``i``'s values:
+        the domain's checks work row by row, and the maxima are taken in the
+        same order (``max(a, b)`` keeps ``a`` unless ``b > a``).
+        """
+        outside, distance = np.full(n, np.nan), np.full(n, np.nan)
+        judged = False
+        for out in outputs:
+            w = self._watched.get(out)
+            if w is None:
+                continue
+            x = np.empty((n, len(w.keys)))
+            for j, key in enumerate(w.keys):
+                x[:, j] = values.get(key, np.nan)
+            flag = w.domain.outside(x, quantile=QUANTILE).astype(np.float64)
+            dist = w.domain.nn_distance(x) / w.threshold
+            outside = flag if not judged else np.maximum(flag, outside)
+            distance = dist if not judged else np.where(dist > distance, dist, distance)
+            judged = True
+        return outside, distance

@@ -117,7 +117,7 @@ class EpisodeLog:
     domain_distance: np.ndarray | None = None  # (n,) NN distance / the domain's 0.99 threshold (NaN: not judged)
 
 
-def _cross_doors(
+def cross_doors(
     doors, next_door: int, sub: np.ndarray, signed: list[float], deviations: list[float]
 ) -> tuple[int, bool]:
     """Door lines crossed along one tick's sub-step path ``sub``, in order.
@@ -147,7 +147,7 @@ def _cross_doors(
 
 
 @dataclass
-class _Ticks:
+class Ticks:
     """The per-tick rows of an episode as it runs, turned into an :class:`EpisodeLog` at its end."""
 
     t: list[float] = field(default_factory=list)
@@ -218,7 +218,7 @@ def _command(controller: ModelController, ranges: np.ndarray, k: int, rng: np.ra
     return c, (v, w)
 
 
-def _passed(doors, next_door: int, pose, settings: EpisodeSettings) -> bool:
+def passed_doors(doors, next_door: int, pose, settings: EpisodeSettings) -> bool:
     """Whether every door line is crossed and the robot is ``pass_distance`` past the last."""
     return (
         next_door == len(doors)
@@ -250,7 +250,7 @@ def run_episode(
     pose = tuple(float(v) for v in start)
     vel = (0.0, 0.0)
     next_door = 0
-    ticks = _Ticks()
+    ticks = Ticks()
     path = [np.array(pose)]
     deviations: list[float] = []
     signed: list[float] = []
@@ -280,11 +280,11 @@ def run_episode(
         pose = tuple(float(x) for x in sub[-1])
         if stream is not None:
             stream.publish_tick(world.segments, sub, vel_start, cmd, k, settings.dt, laser, robot, rng)
-        next_door, missed = _cross_doors(doors, next_door, sub, signed, deviations)
+        next_door, missed = cross_doors(doors, next_door, sub, signed, deviations)
         if missed:
             outcome = "missed"
             break
-        if _passed(doors, next_door, pose, settings):
+        if passed_doors(doors, next_door, pose, settings):
             outcome = "success"
             break
     return ticks.log(start, outcome, settings, deviations, signed, path, stream, excitation)

@@ -32,12 +32,17 @@ from plugins.laser.coarse import CoarseCoding
 from plugins.narmax.model import models_from_table
 from plugins.scitos.controllers import COMMANDS, FEATURES, ModelController
 from plugins.scitos.episode import EpisodeLog, EpisodeSettings, run_episode
+from plugins.scitos.episode_batch import run_episodes
 from plugins.scitos.excitation import ExcitationSpec, signal
 from plugins.scitos.laser import LaserSpec
 from plugins.scitos.mcap_log import write_episode_mcap
 from plugins.scitos.robot import RobotSpec
 from plugins.scitos.traversal_metrics import median_ci
 from plugins.scitos.world import World, load_world, scenario_path
+
+#: Episodes per work item of the batched simulator: every stage of the paper's configs is one batch
+#: (at most 46 episodes); larger stages are split so a process pool can share them out.
+BATCH_SIZE = 64
 
 
 @dataclass(frozen=True)
@@ -191,6 +196,44 @@ def simulate_episode(job: EpisodeJob) -> EpisodeResult:
         job.settings,
         excitation,
     )
+    return _finish(job, log)
+
+
+def batches(jobs: Sequence[EpisodeJob], size: int = BATCH_SIZE) -> list[tuple[EpisodeJob, ...]]:
+    """The jobs in consecutive batches of at most ``size`` episodes, one work item each."""
+    return [tuple(jobs[i : i + size]) for i in range(0, len(jobs), size)]
+
+
+def simulate_batch(jobs: tuple[EpisodeJob, ...]) -> list[EpisodeResult]:
+    """Run a batch of episodes together (:func:`run_episodes`): the results of :func:`simulate_episode` for each.
+
+    The jobs share a scenario, controller, laser, base and settings (one stage's jobs);
+    each keeps its own start, noise stream, excitation and MCAP path.
+    """
+    if not jobs:
+        return []
+    job = jobs[0]
+    world = _cached_world(job.scenario, job.door_width, _mtime_ns(job.scenario))
+    excitations = [
+        None if j.excitation is None
+        else signal(j.excitation, j.settings.max_ticks, j.settings.dt, np.random.default_rng(j.excitation_seed))
+        for j in jobs
+    ]
+    logs = run_episodes(
+        world,
+        np.array([j.start for j in jobs]).reshape(-1, 3),
+        job.controller.build(job.laser),
+        [np.random.default_rng(j.noise_seed) for j in jobs],
+        job.laser,
+        job.robot,
+        job.settings,
+        excitations,
+    )
+    return [_finish(j, log) for j, log in zip(jobs, logs, strict=True)]
+
+
+def _finish(job: EpisodeJob, log: EpisodeLog) -> EpisodeResult:
+    """Write the episode's MCAP log when the job names a path; drop the scans from what is returned."""
     if job.mcap_path is not None:
         write_episode_mcap(Path(job.mcap_path), log, job.laser, job.settings.dt, job.episode)
     log.ranges = np.empty((0, 0))  # the scans live in the MCAP file; do not ship them back

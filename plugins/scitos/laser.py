@@ -136,3 +136,51 @@ def scan(
         out = np.round(out / spec.resolution) * spec.resolution
     # rounded to float32 once, so what the controller sees is exactly what the log holds
     return out.astype(np.float32).astype(np.float64)
+
+
+def cast_rays_batch(
+    segments: np.ndarray, x: np.ndarray, y: np.ndarray, theta: np.ndarray, angles: np.ndarray
+) -> np.ndarray:
+    """:func:`cast_rays` for ``n`` sensor poses at once, shape (n, n_beams).
+
+    The same element-wise operations in the same order, laid out (pose,
+    segment, beam): each row is bit for bit what :func:`cast_rays` returns for
+    that pose (IEEE arithmetic and ``min`` do not depend on the layout), so a
+    batch of robots sees exactly what each robot would alone.
+    """
+    a = np.asarray(theta, dtype=np.float64)[:, None] + angles  # (n, B)
+    ux, uy = np.cos(a)[:, None, :], np.sin(a)[:, None, :]  # (n, 1, B)
+    px = (segments[:, 0][None, :] - np.asarray(x, dtype=np.float64)[:, None])[:, :, None]  # (n, m, 1)
+    py = (segments[:, 1][None, :] - np.asarray(y, dtype=np.float64)[:, None])[:, :, None]
+    ex = (segments[:, 2] - segments[:, 0])[None, :, None]  # (1, m, 1)
+    ey = (segments[:, 3] - segments[:, 1])[None, :, None]
+    den = ux * ey - uy * ex  # (n, m, B)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / den
+        t = (px * ey - py * ex) * inv
+        s = (px * uy - py * ux) * inv
+    t[~((t > 0) & (s >= 0) & (s <= 1))] = np.inf
+    return t.min(axis=1)
+
+
+def scan_batch(
+    segments: np.ndarray, poses: np.ndarray, spec: LaserSpec, rngs: list[np.random.Generator | None]
+) -> np.ndarray:
+    """:func:`scan` for ``n`` poses (``(n, 3)``), each row's noise from its own generator ``rngs[i]``.
+
+    Row ``i`` draws from ``rngs[i]`` exactly what :func:`scan` draws for that
+    pose, so every robot's noise stream advances as in a run of its own.
+    """
+    true = cast_rays_batch(segments, poses[:, 0], poses[:, 1], poses[:, 2], spec.angles)
+    returns = true <= spec.range_max
+    out = np.where(returns, true, np.inf)
+    if spec.noise > 0:
+        for i, rng in enumerate(rngs):
+            if rng is None:
+                continue
+            idx = np.flatnonzero(returns[i])
+            noisy = true[i, idx] + rng.normal(0.0, spec.noise, size=idx.size)
+            out[i, idx] = np.minimum(np.maximum(noisy, spec.range_min), spec.range_max)
+    if spec.resolution:
+        out = np.round(out / spec.resolution) * spec.resolution
+    return out.astype(np.float32).astype(np.float64)

@@ -18,9 +18,10 @@ from plugins.scitos.episode import EpisodeSettings
 from plugins.scitos.episode_set import (
     ControllerSpec,
     Excitation,
+    batches,
     episodes_table,
     plan_jobs,
-    simulate_episode,
+    simulate_batch,
     summary_table,
     ticks_table,
 )
@@ -346,7 +347,8 @@ def scitos_simulate(inputs: dict, params: SimulateParams, ctx: StageContext) -> 
     )
     if params.log or params.plot:
         ctx.files_dir.mkdir(parents=True, exist_ok=True)
-    results = ctx.map(simulate_episode, jobs, desc="episodes")
+    # the batched simulator: each item advances its episodes together (per episode: simulate_episode)
+    results = [r for batch in ctx.map(simulate_batch, batches(jobs), desc="episode batches") for r in batch]
     episodes = episodes_table(results)
     summary = summary_table(episodes, len(world.doors), domain_warn=params.domain_warn)
     ticks = ticks_table(results)
