@@ -10,6 +10,13 @@ baseline, measured in the same run on a subset of beams), the cost of
 writing the 23 MCAP logs with our CDR encoder against mcap-ros2-support's
 dict encoder (the baseline, same logs, same run), and the scaling with 1 vs
 2 worker processes (concurrent.futures).
+
+Then the batched simulator (``simulate_batch``: a stage's episodes advance
+together) against the per-episode loop (``simulate_episode``, the baseline),
+same jobs, same run, with MCAP logs as a stage writes them, on the main job's
+six ``scitos.simulate`` shapes (the hard-wired training and check runs, the
+identified-model runs with a recorded domain, the optimised law with
+``v_equilibrium`` twice, the two-door runs). ``--batch-only`` prints only that.
 """
 
 from __future__ import annotations
@@ -27,8 +34,16 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from plugins.laser.door import detect_doors  # noqa: E402
+from plugins.narmax.model import Model  # noqa: E402
+from plugins.narmax.stages import models_to_table  # noqa: E402
+from plugins.narmax.validation.domain import fit_domain  # noqa: E402
 from plugins.scitos.episode import EpisodeSettings, run_episode  # noqa: E402
-from plugins.scitos.episode_set import ControllerSpec, plan_jobs, simulate_episode  # noqa: E402
+from plugins.scitos.episode_set import (  # noqa: E402
+    ControllerSpec,
+    plan_jobs,
+    simulate_batch,
+    simulate_episode,
+)
 from plugins.scitos.laser import LaserSpec, cast_rays, scan  # noqa: E402
 from plugins.scitos.mcap_log import write_episode_mcap, write_episode_mcap_ros2  # noqa: E402
 from plugins.scitos.robot import RobotSpec  # noqa: E402
@@ -64,11 +79,58 @@ def best_of(fn, repeat):
     return min(times), result
 
 
+def _model_table(train_results) -> object:
+    """Table 4's law with omega's domain fitted to the hard-wired runs' (beta, alpha): a stand-in identified model."""
+    feats = np.concatenate([r.log.features for r in train_results])
+    domain = fit_domain(feats[:, [2, 1]], ["beta(k)", "alpha(k)"]).to_meta()
+    return models_to_table(
+        [Model("v", ("d(k)",), [0.1]), Model("omega", ("beta(k)", "alpha(k)"), [0.5, -0.25], meta={"domain": domain})],
+        meta={"inputs": ["d", "alpha", "beta"]},
+    )
+
+
+def bench_batched(repeat: int) -> None:
+    """The main job's simulate stages: per-episode loop (baseline) vs the batched simulator, MCAP logs on."""
+    laser, robot, settings = LaserSpec(), RobotSpec(), EpisodeSettings()
+    hw = ControllerSpec("hardwired")
+    train = [simulate_episode(j) for j in plan_jobs(load_world("door"), "door", None, "A", 23, 0, hw, laser, robot,
+                                                        settings, None)]
+    table = _model_table(train)
+    stages = [  # (name, scenario, episodes, seed, controller)
+        ("train_runs", "door", 23, 0, hw),
+        ("check_runs", "door", 20, 2, hw),
+        ("model_runs", "door", 23, 3, ControllerSpec("model", (table,))),
+        ("optimised_runs", "door", 32, 4, ControllerSpec("model", (table,), 0.1)),
+        ("paper_k_runs", "door", 32, 4, ControllerSpec("model", (table,), 0.1)),
+        ("two_doors", "two_doors", 20, 5, ControllerSpec("model", (table,), 0.1)),
+    ]
+    total = {"per-episode": 0.0, "batched": 0.0}
+    print("main job's simulate stages, MCAP logs on: per-episode loop (baseline) vs batched")
+    for name, scenario, n, seed, spec in stages:
+        world = load_world(scenario)
+        with tempfile.TemporaryDirectory() as tmp:
+            jobs = plan_jobs(world, scenario, None, "A", n, seed, spec, laser, robot, settings, Path(tmp))
+            t_ref, ref = best_of(lambda: [simulate_episode(j) for j in jobs], repeat)  # noqa: B023
+            t_bat, got = best_of(lambda: simulate_batch(tuple(jobs)), repeat)  # noqa: B023
+        same = all(a.log.t.tobytes() == b.log.t.tobytes() and a.log.cmd.tobytes() == b.log.cmd.tobytes()
+                   for a, b in zip(ref, got, strict=True))
+        total["per-episode"] += t_ref
+        total["batched"] += t_bat
+        print(f"  {name:15s} {n:3d} episodes: per-episode {t_ref:6.3f} s, batched {t_bat:6.3f} s "
+              f"-> {t_ref / t_bat:4.2f}x{'' if same else '  (RESULTS DIFFER)'}")
+    print(f"  all six        : per-episode {total['per-episode']:6.3f} s, batched {total['batched']:6.3f} s "
+          f"-> {total['per-episode'] / total['batched']:4.2f}x")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repetitions")
+    ap.add_argument("--batch-only", action="store_true", help="only the batched vs per-episode comparison")
     args = ap.parse_args()
     repeat = 1 if args.quick else 3
+    if args.batch_only:
+        bench_batched(repeat)
+        return
 
     world = load_world("door")
     laser, robot, settings = LaserSpec(), RobotSpec(), EpisodeSettings()
@@ -187,6 +249,7 @@ def main() -> None:
             f"process pool, {workers} worker(s): {walls[workers]:.3f} s ({23 / walls[workers]:.1f} episodes/s)"
         )
     print(f"speed-up 2 vs 1 workers: {walls[1] / walls[2]:.2f}x")
+    bench_batched(repeat)
 
 
 if __name__ == "__main__":
