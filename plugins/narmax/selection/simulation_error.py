@@ -50,6 +50,7 @@ from plugins.narmax.estimation.r_factor import r_factor
 from plugins.narmax.model import Model
 from plugins.narmax.selection.ope import Selection
 from plugins.narmax.simulation.free_run import (
+    VECTORISE_ABOVE,
     Segments,
     compile_free_run,
     free_run,
@@ -299,9 +300,48 @@ def refine_coefficients(search: SimulationSearch, models: Mapping[str, Model], m
         r = np.concatenate([(sim[o][mask] - search.seg.data[o][mask]) / scale[o] for o in outs])
         return np.where(np.isfinite(r), r, 1e6)
 
-    fit = scipy_lsq(residuals, x0, method="trf", x_scale="jac", max_nfev=max_nfev * (x0.size + 1))
+    batched = _batched_differences(search, models, outs, sizes, mask, scale)
+    fit = scipy_lsq(residuals, x0, method="trf", x_scale="jac", max_nfev=max_nfev * (x0.size + 1), **batched)
     refined = build(fit.x)
     return refined if search.error(refined) < search.error(models) else dict(models)
+
+
+def _batched_differences(search: SimulationSearch, models: Mapping[str, Model], outs: list[str], sizes: list[int],
+                         mask: np.ndarray, scale: Mapping[str, float]) -> dict:
+    """``least_squares``'s ``workers``: the free runs of a finite-difference Jacobian side by side.
+
+    scipy (1.16 and later) hands the ``x0.size`` perturbed coefficient vectors of each Jacobian
+    to ``workers(fun, xs)``; they are one structure with ``K`` coefficient sets, so one compiled
+    free run steps them all (:meth:`SimulationSearch.simulate_pools`, segments repeated once per
+    set) instead of ``K`` runs one after the other. scipy still chooses the steps and forms the
+    differences, so the iterations are its own. Only where a single free run also steps its
+    segments on numpy rows (more than ``VECTORISE_ABOVE`` segments) is each set's residual vector
+    bit for bit the one ``residuals`` computes (the same operations on the same numbers; tested),
+    so elsewhere, or with an older scipy, nothing is passed and the Jacobian is scipy's loop.
+    """
+    import inspect
+
+    from scipy.optimize import least_squares as scipy_lsq
+
+    if search.seg.n <= VECTORISE_ABOVE or "workers" not in inspect.signature(scipy_lsq).parameters:
+        return {}
+    n = search.seg.n
+    pools = {o: list(models[o].terms) for o in outs}
+    fold_of = np.zeros(n, dtype=np.int64)
+    cuts = np.cumsum(sizes)[:-1]
+
+    def workers(fun, xs) -> list[np.ndarray]:
+        parts = [np.split(np.asarray(x, dtype=np.float64), cuts) for x in xs]
+        coefs = {o: np.stack([p[i] for p in parts])[:, None, :] for i, o in enumerate(outs)}
+        _, names, buffers, _ = search.simulate_pools(pools, coefs, fold_of, len(parts))
+        out = []
+        for j in range(len(parts)):
+            r = np.concatenate([(buffers[names.index(o)][:, j * n : (j + 1) * n][mask] - search.seg.data[o][mask])
+                                / scale[o] for o in outs])
+            out.append(np.where(np.isfinite(r), r, 1e6))
+        return out
+
+    return {"workers": workers}
 
 
 def _fold_factors(

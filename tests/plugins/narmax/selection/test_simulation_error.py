@@ -83,3 +83,40 @@ def test_loop_models_close_the_loop_in_the_batched_free_run(problem):
     mask[:2] = False
     expected = np.mean((sim[mask] - seg.data["y"][mask]) ** 2) / np.var(seg.data["y"][mask])
     assert search.score({"y": TRUE}) == pytest.approx(expected, rel=1e-10)
+
+
+def test_refinement_jacobians_batched_give_scipys_iterations_bit_for_bit(monkeypatch):
+    """The finite-difference Jacobian's free runs side by side (scipy's ``workers``) change no bit of the result."""
+    from plugins.narmax.selection import simulation_error
+
+    df = output_error_data(episodes=20, n=120, seed=3)  # 20 segments: the free run steps numpy rows
+    spec = CandidateSpec.build(["u"], "y", 2, input_lags=2, output_lags=2)
+    rm = build_regressors(df, spec)
+    meta = {**spec.meta(), "candidates": rm.candidates}
+    sel = select_from_table(rm.df, rm.candidates, ["y"], criterion="bic", max_terms=10)
+    calls = []
+    real = simulation_error._batched_differences
+
+    def counted(*args):
+        out = real(*args)
+        calls.append(bool(out))
+        if out:  # every batch of perturbed vectors against the one-at-a-time residuals
+            workers = out["workers"]
+
+            def checked(fun, xs):
+                xs = list(xs)
+                got = workers(fun, xs)
+                assert all(g.tobytes() == fun(x).tobytes() for g, x in zip(got, xs, strict=True))
+                return got
+
+            out = {"workers": checked}
+        return out
+
+    monkeypatch.setattr(simulation_error, "_batched_differences", counted)
+    (batched,), s1 = simulation_selection(rm.df, meta, sel, refine=True)
+    monkeypatch.setattr(simulation_error, "_batched_differences", lambda *a: {})
+    (plain,), s2 = simulation_selection(rm.df, meta, sel, refine=True)
+    assert calls == [True] and s1["refined"]
+    assert batched.terms == plain.terms
+    assert np.asarray(batched.coefficients).tobytes() == np.asarray(plain.coefficients).tobytes()
+    assert s1["free_run_error"] == s2["free_run_error"]
