@@ -43,6 +43,8 @@ from plugins.scitos.world import World, load_world, scenario_path
 #: Episodes per work item of the batched simulator: every stage of the paper's configs is one batch
 #: (at most 46 episodes); larger stages are split so a process pool can share them out.
 BATCH_SIZE = 64
+#: Memory a batch may hold in scans (its logs' ranges and the ray caster's per-tick arrays).
+BATCH_BYTES = 256 * 2**20
 
 
 @dataclass(frozen=True)
@@ -197,6 +199,16 @@ def simulate_episode(job: EpisodeJob) -> EpisodeResult:
         excitation,
     )
     return _finish(job, log)
+
+
+def batch_size(laser: LaserSpec, settings: EpisodeSettings) -> int:
+    """Episodes per batch: :data:`BATCH_SIZE`, fewer when a batch's scans would pass :data:`BATCH_BYTES`.
+
+    An episode holds up to ``max_ticks`` scans of float64 ranges until its log is written, and
+    every tick's ray casting a few (segments x beams) arrays per robot (counted as 64 scans).
+    """
+    per_episode = 8 * laser.n_beams * (settings.max_ticks + 64)
+    return int(min(BATCH_SIZE, max(1, BATCH_BYTES // per_episode)))
 
 
 def batches(jobs: Sequence[EpisodeJob], size: int = BATCH_SIZE) -> list[tuple[EpisodeJob, ...]]:

@@ -18,6 +18,7 @@ from plugins.scitos.episode import EpisodeSettings
 from plugins.scitos.episode_set import (
     ControllerSpec,
     Excitation,
+    batch_size,
     batches,
     episodes_table,
     plan_jobs,
@@ -348,7 +349,8 @@ def scitos_simulate(inputs: dict, params: SimulateParams, ctx: StageContext) -> 
     if params.log or params.plot:
         ctx.files_dir.mkdir(parents=True, exist_ok=True)
     # the batched simulator: each item advances its episodes together (per episode: simulate_episode)
-    results = [r for batch in ctx.map(simulate_batch, batches(jobs), desc="episode batches") for r in batch]
+    items = batches(jobs, batch_size(laser, settings))
+    results = [r for batch in ctx.map(simulate_batch, items, desc="episode batches") for r in batch]
     episodes = episodes_table(results)
     summary = summary_table(episodes, len(world.doors), domain_warn=params.domain_warn)
     ticks = ticks_table(results)

@@ -152,3 +152,15 @@ def test_batched_ray_casting_and_scans_are_the_single_pose_ones():
     for i, p in enumerate(poses):
         assert batch[i].tobytes() == scan(world.segments, tuple(p), laser, one[i]).tobytes()
         assert one[i].random() == many[i].random()  # each stream advanced by the same draws
+
+
+def test_batches_shrink_for_lasers_with_many_beams_and_keep_every_episode_in_order(tmp_path):
+    from plugins.scitos.episode_set import BATCH_SIZE, batch_size
+
+    settings = EpisodeSettings()
+    assert batch_size(LaserSpec(), settings) == BATCH_SIZE  # the Hokuyo: every paper stage is one batch
+    assert batch_size(LaserSpec(n_beams=100_000), settings) == 1  # 100,000 beams: one episode at a time
+    assert 1 < batch_size(LaserSpec(n_beams=5_000), settings) < BATCH_SIZE
+    jobs = _jobs(CASES["hardwired"], None, episodes=5)
+    assert [j.episode for b in batches(jobs, 2) for j in b] == list(range(5))
+    assert [len(b) for b in batches(jobs, 2)] == [2, 2, 1]
