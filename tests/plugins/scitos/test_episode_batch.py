@@ -112,7 +112,10 @@ def _same(a, b) -> bool:
     return a == b
 
 
-@pytest.mark.parametrize("name", list(CASES))
+FAST = ("model_domain_two_doors", "blind_functions_latched")  # the rest run with -m slow too
+
+
+@pytest.mark.parametrize("name", [n if n in FAST else pytest.param(n, marks=pytest.mark.slow) for n in CASES])
 def test_batched_episodes_are_the_per_episode_runs_bit_for_bit(name, tmp_path):
     case = CASES[name]
     (tmp_path / "ref").mkdir()
@@ -131,6 +134,7 @@ def test_batched_episodes_are_the_per_episode_runs_bit_for_bit(name, tmp_path):
                     (out_dir / f"episode_{a.episode:03d}.mcap").read_bytes()
 
 
+@pytest.mark.slow
 def test_the_cases_cover_every_way_an_episode_ends_and_a_batch_drops_it(tmp_path):
     seen = set()
     for name in ("hardwired", "model_region_b", "lagged_noise", "blind", "excitation_stop"):
