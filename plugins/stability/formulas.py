@@ -37,6 +37,13 @@ CANDIDATE_KEYWORDS: tuple[str, ...] = ("paper", "quadratic", "linearised")
 #: The main job's bounds: 3 terms per equation, 32 terms of V-dot.
 MAX_LOOP_TERMS = 100
 MAX_VDOT_TERMS = 5_000
+#: Deepest nesting of function calls in a closed-loop equation or a candidate (``sin(sin(d))`` is 2).
+#: The stage differentiates V-dot twice more (its gradient and Hessian), and each derivative of a
+#: chain of n calls multiplies its size by about n. Measured on the shared 2-core machine, the
+#: whole stage (paper plant and V, grid 11, one K) with omega = beta/2 - alpha/4 + sin(...(d))/100:
+#: 10 nested 4 s, 20 nested 20 s (sympy's diff); the issue's 99 nested would take about half an
+#: hour by that growth. Written formulas nest 1 or 2 deep.
+MAX_CALL_DEPTH = 10
 #: The linearised candidate x^T P x, for its size (P's entries are parameters).
 _LINEARISED = "P_00*d^2 + P_11*alpha^2 + P_22*beta^2 + 2*P_01*d*alpha + 2*P_02*d*beta + 2*P_12*alpha*beta"
 
@@ -97,8 +104,51 @@ def formula_problems(
         problems += _check(candidate, (*STATE_NAMES, *free), ("candidate",),
                            f"not one of {', '.join(CANDIDATE_KEYWORDS)}, nor an expression", parsed)
     if not problems:
+        problems += _depth_problems(plant, controller, parsed)
+    if not problems:
         problems += _size_problems(plant, controller, candidate, free, parsed)
     return problems
+
+
+def call_depth(expr: Expr, names: Mapping[str, int] | None = None) -> int:
+    """How deep function calls nest in ``expr`` (``sin(cos(d))``: 2), a name counting ``names[name]``.
+
+    ``names`` gives the depth of what a name stands for (a controller substituted for ``omega``);
+    the tree is walked with a stack, since long sums are deep.
+    """
+    names = names or {}
+    deepest, stack = 0, [(expr.tree, 0)]
+    while stack:
+        node, depth = stack.pop()
+        kind = node[0]
+        if kind == "name":
+            deepest = max(deepest, depth + names.get(node[1], 0))
+        elif kind == "call":
+            deepest = max(deepest, depth + 1)
+            stack.extend((a, depth + 1) for a in node[2])
+        elif kind == "neg":
+            stack.append((node[1], depth))
+        elif kind != "num":
+            stack.extend(((node[1], depth), (node[2], depth)))
+    return deepest
+
+
+def _depth_problems(plant: str | Mapping[str, str], controller: Mapping[str, str],
+                    parsed: dict[tuple, Expr]) -> list[Problem]:
+    """A written formula, or the closed loop (the plant around the controller), nesting calls too deep."""
+    message = (f"(at most {MAX_CALL_DEPTH}): the stage differentiates V-dot twice, and each derivative of a "
+               "chain of calls grows with its length; write the formula with fewer nested calls")
+    problems = [(loc, f"function calls nest {call_depth(e)} deep {message}", e.text)
+                for loc, e in parsed.items() if call_depth(e) > MAX_CALL_DEPTH]
+    if problems:
+        return problems
+    equations = PLANT_PRESETS[plant] if isinstance(plant, str) else plant
+    inputs = {k: call_depth(parse(t)) for k, t in controller.items() if k in INPUT_NAMES}
+    loop = max((call_depth(parse(t), inputs) for t in equations.values()), default=0)
+    if loop <= MAX_CALL_DEPTH:
+        return []
+    loc, expr = max(parsed.items(), key=lambda item: call_depth(item[1]))
+    return [(loc, f"with this formula, function calls nest {loop} deep in the closed loop {message}", expr.text)]
 
 
 def _size_problems(plant: str | Mapping[str, str], controller: Mapping[str, str], candidate: str,

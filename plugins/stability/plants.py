@@ -103,7 +103,7 @@ class ClosedLoop:
 
     def is_equilibrium_at_origin(self) -> bool:
         """True when f(0) = 0 for every value of the parameters."""
-        return all(sp.simplify(e) == 0 for e in self.at_origin())
+        return all(tidy(e) == 0 for e in self.at_origin())
 
     def jacobian_at_origin(self) -> sp.Matrix:
         """The linearisation A = df/dx at the origin, symbolic in ``params`` (``nan`` where singular).
@@ -118,13 +118,60 @@ def _jacobian_at_origin(f: tuple[sp.Expr, ...]) -> sp.Matrix:
     """A = df/dx(0) for the closed loop ``f`` (immutable: one shared object per loop)."""
     jac = sp.Matrix(f).jacobian(sp.Matrix(STATES))
     zero = dict.fromkeys(STATES, 0)
-    return sp.ImmutableMatrix(jac.applyfunc(lambda e: sp.simplify(_finite_or_nan(sp.cancel(e).subs(zero)))))
+    return sp.ImmutableMatrix(jac.applyfunc(lambda e: tidy(_finite_or_nan(sp.cancel(e).subs(zero)))))
 
 
 def _finite_or_nan(value: sp.Expr) -> sp.Expr:
     if value.has(sp.nan, sp.zoo, sp.oo, -sp.oo):
         return sp.nan
-    return sp.simplify(value)
+    return tidy(value)
+
+
+#: The largest expression :func:`tidy` simplifies, in sympy's ``count_ops``. Measured on the shared
+#: 2-core machine (sympy 1.14), expressions whose function arguments are single terms: 103
+#: operations (20 products sin(x)*cos(y)) 1.1 s, 167 (a 20-term polynomial times sin(alpha)) 0.4 s;
+#: 528 to 617 (a 91-term polynomial beside sin(alpha)/K) 5 to 10 s. The main job's: at most 12.
+MAX_SIMPLIFY_OPS = 100
+
+
+def simplify_is_bounded(expr: sp.Expr) -> bool:
+    """Whether ``sympy.simplify`` is cheap on ``expr``, decided from its shape alone (never a clock).
+
+    True when ``expr`` has at most :data:`MAX_SIMPLIFY_OPS` operations and the argument of
+    every function (and the base of every root) is a single term without functions:
+    ``sin(alpha)``, ``cos(d*beta)``, ``sqrt(d)``, not ``sin(alpha + beta)`` or ``sin(sin(d))``.
+    simplify's trigsimp rewrites ``sin`` of a sum of n terms as 2^(n-1) products and factors
+    them, and works through nested calls level by level: ``sin`` of the ten monomials of degree
+    up to 3 in d, alpha, beta ran past 120 s, ``sin((d+alpha+beta)^3)`` past 400 s, 99 nested
+    ``sin(`` past 60 s (issue 29), while 20 nested took over 20 s and a 7-term argument 7 s.
+    """
+    if sp.count_ops(expr) > MAX_SIMPLIFY_OPS:
+        return False
+    for node in sp.preorder_traversal(expr):
+        if _is_call(node):
+            inner = (node.base,) if isinstance(node, sp.Pow) else node.args
+            if any(isinstance(a, sp.Add) or any(map(_is_call, sp.preorder_traversal(a))) for a in inner):
+                return False
+    return True
+
+
+def _is_call(node: sp.Basic) -> bool:
+    """A function call (``sin``, ``Abs``, ``Min``) or a root (a power with a non-integer exponent)."""
+    return isinstance(node, sp.Function | sp.Min | sp.Max) or (isinstance(node, sp.Pow) and not node.exp.is_Integer)
+
+
+def tidy(expr: sp.Expr) -> sp.Expr:
+    """``sympy.simplify(expr)`` where that is cheap (:func:`simplify_is_bounded`), else ``expr`` as given.
+
+    The closed loop is differentiated and evaluated numerically, which needs no simplification;
+    simplify makes the derivation table readable and lets the equilibrium check see identities
+    such as ``sin(K)^2 + cos(K)^2 - 1 = 0``. A formula beyond the bound is used as
+    :func:`closed_loop` cancelled it (the same values; its table shows it unsimplified, and an
+    equilibrium hidden behind such an identity is reported as none), with the same result on
+    every machine and at every load. The main job's expressions are all within the bound, so its
+    outputs are byte-identical to those of the unconditional simplify.
+    """
+    return sp.simplify(expr) if simplify_is_bounded(expr) else expr
 
 
 def closed_loop(plant: Plant, controller: Mapping[str, sp.Expr | str]) -> ClosedLoop:
@@ -146,7 +193,7 @@ def closed_loop(plant: Plant, controller: Mapping[str, sp.Expr | str]) -> Closed
         missing = {s.name for s in closed.free_symbols} & set(INPUT_NAMES)
         if missing:
             raise InputError(f"controller gives no expression for {sorted(missing)}, which plant {plant.name!r} uses")
-        f.append(sp.simplify(sp.cancel(sp.expand(closed))))
+        f.append(tidy(sp.cancel(sp.expand(closed))))
     params = sorted(
         {s for e in f for s in e.free_symbols} - set(STATES), key=lambda s: s.name
     )
