@@ -459,12 +459,15 @@ def export_cmd(
     stage: Annotated[str, typer.Argument(help="STAGE or STAGE.OUTPUT (a model table).",
                                          autocompletion=complete_stage)],
     format: Annotated[str, typer.Option("--format", "-f", help="python | json | latex | c (or a plugin's).")],
-    output: Annotated[Path | None, typer.Option("--output", "-o", help="File to write (default: stdout).")] = None,
+    output: Annotated[Path | None, typer.Option(
+        "--output", "-o", help="Regular file to write, replaced atomically; a link is written through; "
+        "'-': stdout (the default).")] = None,
     cache: Annotated[Path | None, typer.Option(help="Cache folder (overrides the config).")] = None,
     set_: Annotated[list[str] | None, typer.Option("--set", help=SET_HELP)] = None,
 ) -> None:
     """Export a cached output through the plugin that knows it: a model as code, JSON or equations."""
     from pipeline.exporting import export_table
+    from pipeline.outfile import OutputFileError, is_stdout, write_file
 
     try:
         pm, pipeline = _load(config, cache, set_)
@@ -474,14 +477,17 @@ def export_cmd(
         _fail(exc)
         return
     data = result.encode() if isinstance(result, str) else result
-    if output is None:
+    if output is None or is_stdout(output):
         sys.stdout.buffer.write(data)
         sys.stdout.flush()
         return
-    tmp = output.with_name(f".{output.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, output)
-    err.print(f"wrote {sid}.{name} as {format} to {output}", highlight=False)
+    try:
+        written = write_file(output, data)  # regular files only, atomically (pipeline/outfile.py)
+    except OutputFileError as exc:
+        _fail(exc)
+        return
+    through = f" (through the link {output})" if written != output else ""
+    err.print(f"wrote {sid}.{name} as {format} to {written}{through}", highlight=False, markup=False)
 
 
 @app.command()

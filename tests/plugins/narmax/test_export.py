@@ -189,3 +189,23 @@ def test_pipe_export_writes_the_file_and_refuses_other_tables(run, pm, tmp_path,
     assert target.read_text() == run.export("ope", "c")
     refused = CliRunner().invoke(cli.app, ["export", str(path), "validate", "--format", "c"])
     assert refused.exit_code == 2 and "no plugin exports validate.metrics" in refused.output
+
+
+def test_pipe_export_o_refuses_a_fifo_and_dash_is_stdout(run, pm, tmp_path, monkeypatch):
+    """Issue 29 (broken 5): ``-o model.fifo`` made the FIFO a regular file; ``-o -`` was a file named '-'."""
+    import os
+    import stat
+
+    monkeypatch.setattr(cli, "get_plugin_manager", lambda: pm)
+    monkeypatch.chdir(tmp_path)
+    path = tmp_path / "export.yaml"
+    path.write_text(json.dumps(config(run.pipeline.stages["logs"].params.path, run.pipeline.cache_dir)))
+    (tmp_path / "pyproject.toml").touch()
+    os.mkfifo(tmp_path / "model.fifo")
+    refused = CliRunner().invoke(cli.app, ["export", str(path), "ope", "-f", "c", "-o", str(tmp_path / "model.fifo")])
+    assert refused.exit_code == 2 and "it is a FIFO (named pipe), which -o never replaces" in refused.output
+    assert stat.S_ISFIFO((tmp_path / "model.fifo").lstat().st_mode)
+    missing = CliRunner().invoke(cli.app, ["export", str(path), "ope", "-f", "c", "-o", "no/such/model.h"])
+    assert missing.exit_code == 2 and "the folder no/such does not exist" in missing.output, missing.output
+    dash = CliRunner().invoke(cli.app, ["export", str(path), "ope", "-f", "json", "-o", "-"])
+    assert dash.exit_code == 0 and dash.stdout == run.export("ope", "json") and not (tmp_path / "-").exists()
