@@ -6,6 +6,7 @@ registers, so a warm rerun of a pipeline never imports them.
 
 from __future__ import annotations
 
+import math
 from typing import Any, Literal
 
 import polars as pl
@@ -17,6 +18,17 @@ from plugins.errors import InputError
 from plugins.narmax.model import Model, models_from_table, models_to_frame
 from plugins.stability.formulas import formula_problems, free_name_problems
 from plugins.stability.presets import PAPER_CONTROLLER, PLANT_PRESETS
+
+#: Most values one sweep may hold. Measured on the shared 2-core machine, the exact unicycle with
+#: the linearised candidate at grid 101, without certificates, search or simulation: 10 values
+#: 5.5 s and 211 MB, 200 values 11 s and 386 MB (about 0.9 MB per value); each value also gets
+#: its certificate (up to max_boxes boxes) and its search. The main job sweeps 40. 1,000 values
+#: are about a gigabyte and minutes; the issue's 1e10 would be a MemoryError.
+MAX_SWEEP_VALUES = 1_000
+
+
+def _first_bad(values: list[float]) -> float:
+    return next(x for x in values if not math.isfinite(x))
 
 
 class LyapunovParams(Params):
@@ -71,10 +83,20 @@ class LyapunovParams(Params):
         if isinstance(spec, dict):
             if set(spec) != {"values"} or not spec["values"]:
                 raise ValueError("a sweep mapping must be {values: [v1, v2, ...]}")
+            if not all(math.isfinite(x) for x in spec["values"]):
+                raise ValueError(f"sweep values must be finite numbers, got {_first_bad(spec['values'])}")
+            count = len(spec["values"])
         else:
             start, stop, step = spec
+            if not all(math.isfinite(x) for x in spec):
+                raise ValueError(f"sweep range [start, stop, step] must be finite numbers, got {list(spec)}")
             if step <= 0 or stop < start:
                 raise ValueError(f"sweep range [start, stop, step] needs step > 0 and stop >= start, got {list(spec)}")
+            count = math.floor((stop - start) / step + 1e-9) + 1  # as analysis.sweep_range counts
+        if count > MAX_SWEEP_VALUES:
+            raise ValueError(f"the sweep has {count:,} values, more than {MAX_SWEEP_VALUES:,}: each value costs a "
+                             "pass over the grid (about 1 MB of memory at grid 101) and its own certificate; "
+                             "use a coarser step or several stages")
         return v
 
     @field_validator("domain")

@@ -69,3 +69,18 @@ def test_params_are_checked_before_running():
         LyapunovParams(sweep={"K": [1.0, 5.0, 0.0]})
     with pytest.raises(ValidationError, match="exactly one parameter"):
         LyapunovParams(sweep={"K": [1.0, 5.0, 1.0], "L": [1.0, 2.0, 1.0]})
+
+
+@pytest.mark.parametrize(("sweep", "says"), [
+    ("{K: [0.5, 1e10, 1]}", "the sweep has 10,000,000,000 values, more than 1,000"),
+    ("{K: [0.5, 1000.5, 1]}", "the sweep has 1,001 values"),
+    ("{K: [0.5, .nan, 1]}", "must be finite numbers"),
+    ("{K: {values: [1, .inf]}}", "sweep values must be finite numbers, got inf"),
+])
+def test_a_sweep_is_bounded_in_the_params(tmp_path, sweep, says):
+    """Issue 29 (weak 9): 1e10 values passed validation, then a MemoryError or a run without end."""
+    from tests.plugins.stability.test_formulas import load
+
+    text = str(load(tmp_path, f"      sweep: {sweep}\n"))
+    assert "s.yaml:6:14: [stage 'lyap'] parameter 'sweep'" in text and says in text, text
+    assert len(LyapunovParams(sweep={"K": [0.5, 999.5, 1.0]}).sweep["K"]) == 3  # 1,000 values: accepted
