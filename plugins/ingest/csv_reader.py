@@ -4,12 +4,16 @@ Ranges come either as one list-valued column (JSON ``[0.5, 0.6]``, or values
 separated by spaces, commas or semicolons) or as wide per-beam columns
 sharing a prefix (``r_0 .. r_681``, ordered by their number). Like the MCAP
 reader, problems are returned in the report (file, line, column) and the
-stage decides whether to fail or skip.
+stage decides whether to fail or skip. Beside the time and the ranges, a column
+of numbers may hold only finite numbers (``nan``, ``inf`` or a NUL byte there is
+an error at its line), and a last line cut short (the file ends mid-row, without
+a newline) is an error too; a column of mostly text is kept as text.
 """
 
 from __future__ import annotations
 
 import contextlib
+import csv
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -84,6 +88,55 @@ def _as_float(df: pl.DataFrame, name: str) -> pl.Series:
             f"value {col[row]!r} is not a number", where=f"{_line(row)}, column {name!r}"
         )
     return cast
+
+
+def _data_column(col: pl.Series) -> pl.Series:
+    """A column beside the time and the ranges, checked: a NUL byte, or a value in a column of numbers
+    that is not a finite number (``nan``, ``inf``, ``1.2.3``), is an error naming its line.
+
+    polars reads such a column as text, which used to surface only at ``narmax.regressors`` as
+    "column 'u' must be numeric, got String". A column whose values are mostly not numbers is
+    text (a label, a note) and is kept as it is; one of numbers only becomes Float64.
+    """
+    if col.dtype != pl.String:
+        return col
+    nul = col.str.contains("\x00", literal=True).fill_null(False)
+    if nul.any():
+        row = int(nul.arg_true()[0])
+        raise _Problem(f"value {col[row][:40]!r} holds a NUL byte (a damaged file?)",
+                       where=f"{_line(row)}, column {col.name!r}")
+    values = col.cast(pl.Float64, strict=False)
+    present = int(col.is_not_null().sum())
+    if int(values.is_not_null().sum()) * 2 <= present:
+        return col
+    bad = col.is_not_null() & ~values.is_finite().fill_null(False)
+    if bad.any():
+        row = int(bad.arg_true()[0])
+        raise _Problem(f"value {col[row][:40]!r} is not a finite number, in a column of numbers",
+                       where=f"{_line(row)}, column {col.name!r}")
+    return values
+
+
+def _check_last_row(path: str, separator: str, df: pl.DataFrame) -> None:
+    """A file cut while it was written ends mid-row: its last line, without a newline, lacks fields.
+
+    polars fills the missing fields with nulls, so such a row would be read as data. Only the
+    last line can be cut this way; it is read again (at most 1 MB from the end) and split by
+    the csv module, which knows quoted fields.
+    """
+    with open(path, "rb") as fh:
+        fh.seek(0, 2)
+        size = fh.tell()
+        fh.seek(max(0, size - 1_048_576))
+        tail = fh.read()
+    if tail.endswith((b"\n", b"\r")) or b"\n" not in tail:
+        return
+    last = tail.rsplit(b"\n", 1)[1].decode("utf-8", errors="replace")
+    fields = next(csv.reader([last], delimiter=separator), [])
+    if 0 < len(fields) < df.width:
+        raise _Problem(f"the file ends mid-row: its last line has {len(fields)} of {df.width} fields "
+                       f"({last[:40]!r}, without a newline); was it cut while being written?",
+                       where=f"{_line(df.height - 1)}, column {df.columns[len(fields) - 1]!r}")
 
 
 def _wide_columns(df: pl.DataFrame, prefix: str) -> list[str]:
@@ -173,6 +226,7 @@ def _read(job: CsvJob, rep: CsvReport) -> None:
         raise _Problem(f"not a readable CSV file: {exc}") from None
     if df.height == 0:
         raise _Problem("no data rows (only a header)")
+    _check_last_row(job.path, opt.separator, df)
     for old, _new in opt.columns:
         _need(df, old, "renamed")
     try:
@@ -212,7 +266,7 @@ def _read(job: CsvJob, rep: CsvReport) -> None:
         rep.beams = arr.shape[1]
         arr = _no_return(arr, df, opt, rep, keep)
         out.append(pl.Series("ranges", arr, dtype=pl.Array(pl.Float32, arr.shape[1])))
-    rest = [df[c] for c in df.columns if c not in used and c not in {s.name for s in out}]
+    rest = [_data_column(df[c]) for c in df.columns if c not in used and c not in {s.name for s in out}]
     table = pl.DataFrame(out + rest)
     if "source" not in table.columns:
         table = table.with_columns(pl.lit(job.path).alias("source"))

@@ -51,6 +51,15 @@ BAD: dict[str, tuple[bytes, dict, str, str | None]] = {
                                        "line 2"),
     "range_max policy without a range_max": (b"t,ranges\n0,\"1 inf 3\"\n", {"no_return": "range_max"},
                                              "needs a range_max column", None),
+    # issue 29 (weak 11): these were read as text and reported at narmax.regressors, without file or line
+    "nan text in a data column": (b"t,ranges,u\n0,\"1 2 3\",1.0\n1,\"1 2 3\",nan\n2,\"1 2 3\",0.5\n", {},
+                                  "'nan' is not a finite number", "line 3, column 'u'"),
+    "inf text in a data column": (b"t,ranges,u\n0,\"1 2 3\",1.0\n1,\"1 2 3\",2.0\n2,\"1 2 3\",-Inf\n", {},
+                                  "'-Inf' is not a finite number", "line 4, column 'u'"),
+    "a NUL byte in a value": (b"t,ranges,u\n0,\"1 2 3\",1.0\n1,\"1 2 3\",1.\x005\n", {}, "holds a NUL byte",
+                              "line 3, column 'u'"),
+    "the last row cut mid-value": (b"t,ranges,u,w\n0,\"1 2 3\",1.0,2.0\n1,\"1 2 3\",1.", {},
+                                   "the file ends mid-row: its last line has 3 of 4 fields", "line 3, column 'u'"),
 }
 
 
