@@ -15,6 +15,13 @@ nothing logged after its tick):
   nulls (counted): nothing is invented. Samples after the last tick are not
   used.
 
+Rows need not come in time order: each group is sorted by time (stably) first. A row whose
+time is before the previous row's is counted (``unordered``, with the first one's row), since
+one glitched stamp (``t = -5`` in a log from 0 to 60 s) moves the group's start and makes the
+grid begin there, holding that row's values until the next sample. Rows that share a time are
+counted too (``duplicates``): ``latest`` takes the last of them in the input's order, ``mean``
+averages them all. The stage warns about both.
+
 Times: a float column is seconds, an integer one nanoseconds; the output's time
 column holds the ticks, and so do ``t`` and ``t_ns`` beside it (ingest.topics
 writes both). Float seconds of
@@ -42,6 +49,34 @@ class ResampleStats:
     rows_out: int = 0
     empty_windows: int = 0
     groups: int = 0
+    unordered: int = 0  # rows whose time is before the previous row's (same group, input order)
+    duplicates: int = 0  # rows whose time equals another row's (same group, after rounding)
+    first_unordered: str = ""  # where the first one is, for the warning
+    first_duplicate: str = ""
+
+
+_ROW = "__resample_row__"  # the input's row number, carried through the partition
+
+
+def _order_stats(t: np.ndarray, rows: np.ndarray, group: object, col: pl.Series, stats: ResampleStats) -> None:
+    """Count the rows that go back in time and the repeated times of one group, in the input's order."""
+    back = np.flatnonzero(np.diff(t) < 0) + 1
+    if len(back):
+        i = int(back[0])
+        if not stats.unordered:
+            stats.first_unordered = (f"row {int(rows[i])}{_in(group)}: {col.name} = {col[i]} after {col[i - 1]}")
+        stats.unordered += len(back)
+    ordered = np.sort(t, kind="stable")
+    same = np.flatnonzero(np.diff(ordered) == 0)
+    if len(same):
+        if not stats.duplicates:
+            stats.first_duplicate = f"{col.name} = {ordered[same[0]] / 1e9 if col.dtype.is_float() else ordered[same[0]]}"
+            stats.first_duplicate += _in(group)
+        stats.duplicates += len(same)
+
+
+def _in(group: object) -> str:
+    return "" if group is None else f" of group {group!r}"
 
 
 def _times_ns(col: pl.Series, resolution: float) -> np.ndarray:
@@ -133,11 +168,14 @@ def resample(
     stats = ResampleStats(rows_in=df.height)
     keys = [by] if by else []
     frames = []
-    groups = df.partition_by(keys, maintain_order=True) if by else [df]
+    indexed = df.with_row_index(_ROW)
+    groups = indexed.partition_by(keys, maintain_order=True) if by else [indexed]
     for g in groups:
-        g = g.sort(time, maintain_order=True)
+        rows, g = g[_ROW].to_numpy(), g.drop(_ROW)
         if g[time].null_count():
             raise InputError(f"time column {time!r} has nulls", where=f"group {g[by][0] if by else ''}")
+        _order_stats(_times_ns(g[time], resolution), rows, g[by][0] if by else None, g[time], stats)
+        g = g.sort(time, maintain_order=True)
         t = _times_ns(g[time], resolution)
         ticks = grid(int(t[0]), int(t[-1]), rate)
         skip = {time, *keys, *(TIME_COLUMNS & set(g.columns))}

@@ -50,8 +50,19 @@ def table_resample(inputs: dict[str, Table], params: ResampleParams, ctx: StageC
         )
     except InputError as exc:  # name the input table: the library does not know it
         raise InputError(exc.detail, source=table.source or "input table", where=exc.where) from None
-    for key in ("rows_in", "rows_out", "empty_windows", "groups"):
+    for key in ("rows_in", "rows_out", "empty_windows", "groups", "unordered", "duplicates"):
         ctx.metric(key, getattr(stats, key))
+    if stats.unordered:
+        ctx.warn(
+            f"{stats.unordered} row(s) go back in time (first: {stats.first_unordered}); rows are sorted "
+            "by time, so each group's grid starts at its earliest time: check the log for a glitched stamp"
+        )
+    if stats.duplicates:
+        ctx.warn(
+            f"{stats.duplicates} row(s) repeat an earlier time (first: {stats.first_duplicate}); "
+            f"rule {params.rule}: " + ("the last of them in the input's order is used" if params.rule == "latest"
+                                       else "they are averaged together")
+        )
     if stats.empty_windows:
         ctx.warn(
             f"{stats.empty_windows} of {stats.rows_out} windows hold no sample at {params.rate} Hz "

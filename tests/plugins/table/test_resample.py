@@ -88,3 +88,27 @@ def test_t_and_t_ns_both_become_the_ticks():
         out, _ = resample(df, 4.0, rule, time="t_ns")
         assert out["t_ns"].to_list() == [int(T0 * 1e9), int(T0 * 1e9) + 250_000_000]
         np.testing.assert_allclose(out["t"].to_numpy() - T0, [0, 0.25], atol=1e-6)
+
+
+def test_a_time_glitch_and_repeated_times_are_warned_about_with_their_rows(tmp_path):
+    """Issue 29 (weak 12): one t = t0 - 5 added 20 rows of the glitched value in silence; repeats said nothing."""
+    t = (T0 + np.arange(41) / 40.0).tolist()
+    t[7] = T0 - 5.0
+    glitched = scans().with_columns(pl.Series("t", t))
+    ctx = SimpleContext(files_dir=tmp_path / "f", scratch_dir=tmp_path / "s")
+    out = table_resample({"table": Table(glitched)}, ResampleParams(rate=4.0), ctx).df
+    assert out.height == 25 and ctx.metrics["unordered"] == 1 and ctx.metrics["duplicates"] == 0
+    (warning,) = ctx.warnings
+    assert warning.startswith("1 row(s) go back in time (first: row 7 of group 'a': t = 1699999995.0 after ")
+    assert "grid starts at its earliest time" in warning
+    repeated = scans(11).with_columns(pl.Series("t", [T0 + min(k, 9) / 40.0 for k in range(10)] + [T0 + 9 / 40.0]),
+                                      pl.Series("v", [float(k) for k in range(11)]))
+    ctx = SimpleContext(files_dir=tmp_path / "f2", scratch_dir=tmp_path / "s2")
+    out = table_resample({"table": Table(repeated)}, ResampleParams(rate=40.0), ctx).df
+    assert ctx.metrics["duplicates"] == 1 and ctx.metrics["unordered"] == 0
+    assert out["v"].to_list()[-1] == 10.0  # latest: the last of the rows at one time, in the input's order
+    assert ctx.warnings == [f"1 row(s) repeat an earlier time (first: t = {T0 + 9 / 40.0} of group 'a'); "
+                            "rule latest: the last of them in the input's order is used"]
+    in_order = SimpleContext(files_dir=tmp_path / "f3", scratch_dir=tmp_path / "s3")
+    table_resample({"table": Table(scans())}, ResampleParams(rate=4.0), in_order)
+    assert in_order.warnings == [] and in_order.metrics["unordered"] == 0
