@@ -34,6 +34,9 @@ _C_KEYWORDS = frozenset((
     "float", "for", "goto", "if", "inline", "int", "long", "register", "restrict", "return", "short", "signed",
     "sizeof", "static", "struct", "switch", "typedef", "union", "unsigned", "void", "volatile", "while",
 ))  # fmt: skip
+#: Names an argument of the Python module cannot have: keywords, and ``history``, the first
+#: parameter of ``step(history, **now)`` (a variable of that name could not be passed in ``now``).
+_PYTHON_RESERVED = frozenset({*keyword.kwlist, "history"})
 
 
 def _identifier(name: str, reserved: frozenset[str] | set[str] = frozenset()) -> str:
@@ -66,6 +69,36 @@ def _args(model: Model) -> list[str]:
     return [symbol_name(name, lag) for name, lag in model.regressors]
 
 
+def _check_names(models: Mapping[str, Model], functions: Mapping[str, str], reserved: frozenset[str] | set[str],
+                 language: str) -> None:
+    """Refuse code whose names collide: two variables as one argument, two outputs as one function.
+
+    ``u(k-1)`` is the argument ``u_1``, and so is ``u_1(k)`` of a column named ``u_1``: such a model
+    cannot be written with the documented names (``def y(*, u_1, u_1)`` does not compile). An
+    argument that is a keyword of the language (a column ``lambda`` or ``double``) is refused too.
+    Raises ``ValueError`` naming the variables and the column to rename.
+    """
+    seen: dict[str, tuple[str, int]] = {}
+    for m in models.values():
+        for name, lag in m.regressors:
+            ident = symbol_name(name, lag)
+            if ident in reserved:
+                raise ValueError(f"the variable {Factor(name, lag).format()} would be the argument {ident!r}, "
+                                 f"a reserved word in {language}: rename the column {name!r}")
+            other = seen.setdefault(ident, (name, lag))
+            if other != (name, lag):
+                column = name if lag == 0 else other[0]
+                raise ValueError(f"the variables {Factor(*other).format()} and {Factor(name, lag).format()} would "
+                                 f"both be the argument {ident!r} in {language} (name_j stands for name(k-j)): "
+                                 f"rename the column {column!r}")
+    by_function: dict[str, str] = {}
+    for out, fn in functions.items():
+        other_out = by_function.setdefault(fn, out)
+        if other_out != out:
+            raise ValueError(f"the outputs {other_out!r} and {out!r} would both be the function {fn!r} in "
+                             f"{language}: rename one of the columns")
+
+
 def evaluation_order(models: Mapping[str, Model]) -> list[str]:
     """Outputs in an order where each one's same-step inputs (other outputs at lag 0) come first.
 
@@ -91,6 +124,7 @@ def evaluation_order(models: Mapping[str, Model]) -> list[str]:
 def to_python(models: Mapping[str, Model], title: str = "") -> str:
     """A Python module: ``OUTPUTS``, ``LAGS``, one function per output and ``step``."""
     names = {o: _identifier(o, {"step", "OUTPUTS", "LAGS"}) for o in models}
+    _check_names(models, names, _PYTHON_RESERVED, "Python")
     lags: dict[str, int] = {}
     for m in models.values():
         for name, lag in m.regressors:
@@ -181,12 +215,14 @@ def to_c(models: Mapping[str, Model], guard: str = "NARMAX_MODELS_H") -> str:
     lines += [f" *   {m.equation(precision=6, index='k')}" for m in models.values()]
     lines += [" *", " * Arguments: name is name(k), name_j is name(k-j). */",
               f"#ifndef {guard}", f"#define {guard}", ""]
+    functions = {o: _identifier(o, _C_KEYWORDS) for o in models}
+    _check_names(models, functions, _C_KEYWORDS, "C")
     for out, m in models.items():
         args = _args(m)
         params = ", ".join(f"double {a}" for a in args) or "void"
         body = _sum(m, lambda f: symbol_name(f.name, f.lag), lambda x, p: "*".join([x] * p))
         lines += [f"/* {m.equation(precision=6, index='k')} */",
-                  f"static inline double {_identifier(out, _C_KEYWORDS)}({params})", "{",
+                  f"static inline double {functions[out]}({params})", "{",
                   f"    return {body};", "}", ""]
     lines.append(f"#endif /* {guard} */")
     return "\n".join(lines) + "\n"

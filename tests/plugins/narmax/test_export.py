@@ -209,3 +209,55 @@ def test_pipe_export_o_refuses_a_fifo_and_dash_is_stdout(run, pm, tmp_path, monk
     assert missing.exit_code == 2 and "the folder no/such does not exist" in missing.output, missing.output
     dash = CliRunner().invoke(cli.app, ["export", str(path), "ope", "-f", "json", "-o", "-"])
     assert dash.exit_code == 0 and dash.stdout == run.export("ope", "json") and not (tmp_path / "-").exists()
+
+
+def _table(*models: Model):
+    from pipeline import Table
+    from plugins.narmax.model import models_to_frame
+
+    return Table(*models_to_frame(list(models)))
+
+
+@pytest.mark.parametrize(("terms", "says"), [
+    (("u(k-1)", "u_1(k)"), r"u\(k-1\) and u_1\(k\) would both be the argument 'u_1' in \w+ .*rename the column 'u_1'"),
+    (("lambda(k)",), "'lambda', a reserved word in Python: rename the column 'lambda'"),
+    (("history(k)",), "'history', a reserved word in Python"),
+])
+def test_names_that_collide_or_are_keywords_are_refused_for_python(terms, says):
+    """Issue 29 (weak 16): inputs u and u_1 exported as ``def y(*, u_1, u_1)``, with rc 0."""
+    from pipeline import DataError
+    from plugins.narmax.stages import export_model_table
+
+    model = Model("y", terms, [1.0] * len(terms))
+    with pytest.raises(DataError, match=f"cannot export the model as python: .*{says}"):
+        export_model_table(_table(model), "python")
+
+
+def test_names_that_collide_are_refused_for_c_and_outputs_too():
+    from pipeline import DataError
+    from plugins.narmax.stages import export_model_table
+
+    with pytest.raises(DataError, match="would both be the argument 'u_1' in C"):
+        export_model_table(_table(Model("y", ("u(k-1)", "u_1(k)"), [1.0, 2.0])), "c")
+    with pytest.raises(DataError, match="'double', a reserved word in C"):
+        export_model_table(_table(Model("y", ("double(k)",), [1.0])), "c")
+    assert "def lambda_(" in export_model_table(_table(Model("lambda", ("u(k)",), [1.0])), "python")
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler")
+def test_distinct_names_near_a_collision_compile_in_python_and_c(tmp_path):
+    """u(k-1), u_2(k) and u_1(k-1) are u_1, u_2 and u_1_1: injective, so both exports compile and agree."""
+    from plugins.narmax.stages import export_model_table
+
+    model = Model("y", ("u(k-1)", "u_2(k)", "u_1(k-1)*u(k-1)"), [1.5, -2.0, 0.25])
+    namespace: dict = {}
+    exec(compile(export_model_table(_table(model), "python"), "model.py", "exec"), namespace)  # our own export
+    expected = namespace["y"](u_1=0.5, u_2=3.0, u_1_1=4.0)
+    assert expected == 1.5 * 0.5 - 2.0 * 3.0 + 0.25 * 4.0 * 0.5
+    (tmp_path / "models.h").write_text(export_model_table(_table(model), "c"))
+    (tmp_path / "main.c").write_text('#include <stdio.h>\n#include "models.h"\n'
+                                     'int main(void) { printf("%.17g\\n", y(0.5, 3.0, 4.0)); return 0; }\n')
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Werror", "-o", str(tmp_path / "main"), str(tmp_path / "main.c")],
+                   check=True, capture_output=True)
+    printed = subprocess.run([str(tmp_path / "main")], check=True, capture_output=True, text=True).stdout
+    assert float(printed) == expected
