@@ -16,6 +16,7 @@ infinite; the caller reports the count.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -28,6 +29,7 @@ import polars as pl
 from plugins.errors import InputError
 from plugins.narmax.basis.functions import META_KEY as FUNCTIONS_KEY
 from plugins.narmax.basis.functions import CandidateFunctions
+from plugins.narmax.terms import _NAME as TERM_NAME
 from plugins.narmax.terms import NOISE, format_term
 
 
@@ -94,6 +96,7 @@ class CandidateSpec:
         would otherwise exhaust memory building names); ``None`` lifts the limit.
         """
         outs = (outputs,) if isinstance(outputs, str) else tuple(outputs)
+        check_variable_names([*outs, *inputs])
         if NOISE in outs or NOISE in tuple(inputs) or NOISE in (functions or {}):
             raise ValueError(
                 f"{NOISE!r} cannot be an input or output, nor a function's name: {NOISE!r} is the one-step residual "
@@ -244,6 +247,23 @@ class RegressorMatrix:
     candidates: list[str]
     n_dropped: int
     dropped_episodes: dict[str, int]  # episode (as text) -> rows dropped
+
+
+_VARIABLE = re.compile(TERM_NAME)  # a name of the term grammar
+
+
+def check_variable_names(names: Sequence[str]) -> None:
+    """Every input and output must be a name of the term grammar, or its terms could not be read back.
+
+    A column ``'my u'`` would give the term ``my u(k)``, which ``narmax.ope`` then failed to parse
+    with a ValueError about the term. Raises ``ValueError`` naming the column.
+    """
+    for name in names:
+        if not isinstance(name, str) or not _VARIABLE.fullmatch(name):
+            raise ValueError(
+                f"column {name!r} cannot be a variable of a model: names are letters, digits and '_', not "
+                "starting with a digit (terms are written name(k-j)); rename the column (ingest.csv's `columns`)"
+            )
 
 
 def build_regressors(
