@@ -139,7 +139,7 @@ def run(
         runner = Runner(pipeline, pm, jobs=jobs or default_jobs(),
                         executor=executor or ("dask" if scheduler else None),
                         executor_options={"scheduler": scheduler} if scheduler else None,
-                        force=[("*" if f == "*" else f) for f in (force or [])], until=until,
+                        force=list(force or []), until=until,
                         progress=(not as_json) and sys.stderr.isatty())
         if dry_run:
             plan = runner.plan(verify=True)

@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import polars as pl
@@ -106,7 +105,3 @@ def comparison_table(rows: Sequence[Comparison]) -> str:
         lines.append(f"| {r.quantity} | {fmt(r.paper)}{unit} | {fmt(r.ours)}{unit} | "
                      f"{'-' if diff is None else f'{diff:+.3f}'} | {r.note} |")
     return "\n".join(lines)
-
-
-def relative_figure(path: str, out_dir: Path, name: str) -> str:
-    return f"![{name}]({Path(path).name})"

@@ -16,7 +16,7 @@ violates and no counterexample was found.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -372,7 +372,3 @@ def sweep_range(start: float, stop: float, step: float) -> tuple[float, ...]:
     """Inclusive range ``start, start+step, ..., <= stop`` (rounded to 12 digits)."""
     n = int(np.floor((stop - start) / step + 1e-9)) + 1
     return tuple(round(start + i * step, 12) for i in range(n))
-
-
-def as_values(seq: Sequence[float]) -> tuple[float, ...]:
-    return tuple(float(x) for x in seq)

@@ -165,12 +165,6 @@ def _dfs_order(paths: np.ndarray) -> np.ndarray:
     return np.lexsort(tuple(-paths[:, k] for k in range(paths.shape[1] - 1, -1, -1)))
 
 
-def certify_negative_batch(check: BatchCheck, bounds: np.ndarray, exclude_radius: float = 0.0,
-                           level: float | None = None, max_boxes: int = 20_000, **kw) -> Certificate:
-    """One claim: :func:`certify_many` with one check (parameters as in the reference)."""
-    return certify_many([check], bounds, exclude_radius, [level], max_boxes, **kw)[0]
-
-
 def certify_many(
     checks: Sequence[BatchCheck],
     bounds: np.ndarray,

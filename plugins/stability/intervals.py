@@ -85,10 +85,6 @@ def _add(a: Interval, b: Interval) -> Interval:
     return _down(a[0] + b[0]), _up(a[1] + b[1])
 
 
-def _neg(a: Interval) -> Interval:
-    return -a[1], -a[0]
-
-
 def _mul(a: Interval, b: Interval) -> Interval:
     if b[0] is b[1]:
         a, b = b, a
