@@ -12,6 +12,7 @@ Read from the source with ``ast`` (nothing is imported), over every plugin packa
 from __future__ import annotations
 
 import ast
+import shutil
 from pathlib import Path
 
 import pytest
@@ -20,11 +21,6 @@ ROOT = Path(__file__).resolve().parents[2]
 PLUGINS = ROOT / "plugins"
 PACKAGES = sorted(p.parent.name for p in PLUGINS.glob("*/plugin.py"))
 ADAPTERS = ("stages", "plugin")
-
-# Known violations. None are left; the set stays so that a future exception is written down here,
-# and test_known_violations_still_exist fails once one is fixed.
-KNOWN_VIOLATIONS: set[tuple[str, str]] = set()
-
 
 def module_name(path: Path, root: Path = ROOT) -> str:
     rel = path.relative_to(root).with_suffix("")
@@ -111,14 +107,22 @@ def test_the_rules_catch_adapter_and_unpublished_imports(tmp_path):
 
 
 def test_plugins_import_each_other_only_through_published_library_modules():
-    new = sorted(violations() - KNOWN_VIOLATIONS)
-    assert not new, "a plugin imports another plugin's adapters or unpublished modules: " + "; ".join(
-        f"{f} imports {m}" for f, m in new)
+    found = sorted(violations())
+    assert not found, "a plugin imports another plugin's adapters or unpublished modules: " + "; ".join(
+        f"{f} imports {m}" for f, m in found)
 
 
-def test_known_violations_still_exist():
-    fixed = sorted(KNOWN_VIOLATIONS - violations())
-    assert not fixed, f"fixed, so remove them from KNOWN_VIOLATIONS: {fixed}"
+def test_the_rules_find_a_violation_added_to_the_real_plugins(tmp_path):
+    """The real tree has none; the same tree with two forbidden imports added has exactly those two.
+
+    (This replaces a test of an empty list of known violations, which could not fail.)
+    """
+    shutil.copytree(PLUGINS, tmp_path / "plugins", ignore=shutil.ignore_patterns("__pycache__"))
+    episode = tmp_path / "plugins" / "scitos" / "episode.py"
+    episode.write_text(episode.read_text() + "\nfrom plugins.laser.door_checks import door_jumps\n"
+                       "from plugins.laser import stages\n")
+    assert violations(tmp_path) == {("plugins/scitos/episode.py", "plugins.laser.door_checks"),
+                                    ("plugins/scitos/episode.py", "plugins.laser.stages")}
 
 
 @pytest.mark.parametrize("package", [p for p in PACKAGES if published(p) is not None])
@@ -135,6 +139,10 @@ def test_library_modules_import_neither_the_engine_nor_pluggy(package):
             continue
         engine = sorted(n for n in imported_modules(path) if n.split(".")[0] in ("pipeline", "pluggy"))
         assert not engine, f"{path.relative_to(ROOT)} is a library module but imports {engine}"
+
+
+def test_laser_publishes_what_the_simulator_uses():
+    assert set(published("laser")) == {"plugins.laser.coarse", "plugins.laser.coding_params", "plugins.laser.door"}
 
 
 def test_narmax_publishes_what_other_plugins_use():

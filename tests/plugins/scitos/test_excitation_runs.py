@@ -126,4 +126,9 @@ def test_bad_excitation_settings_are_config_errors_naming_the_field(excitation, 
 
 
 def test_amplitude_limit_follows_the_robot():
-    SimulateParams(excitation={"amplitude": [0.0, 0.6]}, robot={"omega_max": 2.0})
+    """3 sigma of 0.6 rad/s is 1.8: beyond the default omega_max of 1.5 and a robot's 1.7, within one's 2.0."""
+    accepted = SimulateParams(excitation={"amplitude": [0.0, 0.6]}, robot={"omega_max": 2.0})
+    assert accepted.excitation.amplitude == (0.0, 0.6)
+    for robot, limit in (({}, "1.5"), ({"omega_max": 1.7}, "1.7")):
+        with pytest.raises(ValidationError, match=f"excitation of omega: .* exceeds the robot's limit {limit},"):
+            SimulateParams(excitation={"amplitude": [0.0, 0.6]}, robot=robot)
