@@ -67,6 +67,7 @@ def test_the_bound_is_decided_by_the_shape(expr, bounded):
     assert simplify_is_bounded(parse_formula(expr, "test")) is bounded
 
 
+@pytest.mark.slow
 def test_the_ten_monomial_formula_runs_through_the_stage(tmp_path, no_simplify):
     params = LyapunovParams(controller={"v": "d/K", "omega": TEN}, candidate="quadratic", grid=11,
                             sweep={"K": {"values": [10.0]}}, certify=False, search=False, simulate=False, plot=False)
