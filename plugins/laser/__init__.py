@@ -8,7 +8,8 @@ A map of the package:
 * ``door_checks``, ``batch``, ``scans`` -- the stages' checks and table handling.
 * ``door_plot`` -- figures of scans with their doors.
 
-``stages.py`` adapts them as `laser.coarse_code` and `door.features`; ``plugin.py`` registers those.
+``stages.py`` adapts them as `laser.coarse_code`, `door.features` and `door.plot`; ``plugin.py``
+registers those.
 Other plugins import only the modules in :data:`PUBLISHED` (the simulator codes its scans and
 finds its doors with them; ``tests/plugins/test_plugin_imports.py`` checks it).
 """

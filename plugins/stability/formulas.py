@@ -41,8 +41,8 @@ MAX_VDOT_TERMS = 5_000
 #: The stage differentiates V-dot twice more (its gradient and Hessian), and each derivative of a
 #: chain of n calls multiplies its size by about n. Measured on the shared 2-core machine, the
 #: whole stage (paper plant and V, grid 11, one K) with omega = beta/2 - alpha/4 + sin(...(d))/100:
-#: 10 nested 4 s, 20 nested 20 s (sympy's diff); the issue's 99 nested would take about half an
-#: hour by that growth. Written formulas nest 1 or 2 deep.
+#: 10 nested 4 s, 20 nested 20 s (in sympy's diff, growing as n^2.3); the issue's 99 nested would take
+#: over ten minutes by that growth. Written formulas nest 1 or 2 deep.
 MAX_CALL_DEPTH = 10
 #: The linearised candidate x^T P x, for its size (P's entries are parameters).
 _LINEARISED = "P_00*d^2 + P_11*alpha^2 + P_22*beta^2 + 2*P_01*d*alpha + 2*P_02*d*beta + 2*P_12*alpha*beta"
