@@ -1,9 +1,10 @@
-"""Stages of the narmax plugin: `narmax.regressors`, `narmax.ope`, `narmax.identify`, `narmax.validate`, `narmax.compare`.
+"""Stages of the narmax plugin: `narmax.regressors`, `narmax.ope`, `narmax.identify`, `narmax.validate`,
+`narmax.compare`, `narmax.analyze`.
 
 Thin adapters: typed parameters, the library's results as ``pipeline.Table``
 values, and library ``InputError`` s reported as ``DataError`` s. The method
 lives in the library modules (``basis/``, ``selection/``, ``estimation/``,
-``simulation/``, ``validation/``, ``model``, ``export``; see the package's
+``simulation/``, ``validation/``, ``analysis/``, ``model``, ``export``; see the package's
 ``__init__``); this is the only module of the plugin that imports the engine.
 """
 
@@ -18,6 +19,9 @@ from pydantic import Field, field_validator, model_validator
 
 from pipeline import DataError, Params, StageContext, Table, data_errors, slice_bounds
 from plugins.errors import InputError
+from plugins.narmax.analysis.analyze import analyze
+from plugins.narmax.analysis.plot import plot_step
+from plugins.narmax.basis.exclusion import candidate_groups, check_exclude, violations
 from plugins.narmax.basis.functions import CandidateFunctions
 from plugins.narmax.basis.regressors import MAX_CANDIDATES, CandidateSpec, build_regressors
 from plugins.narmax.estimation.extended_least_squares import NoiseSettings, identify_with_noise
@@ -32,6 +36,8 @@ from plugins.narmax.model import (
     models_from_table,
     models_to_frame,
 )
+from plugins.narmax.sample_time import KEY as SAMPLE_TIME_KEY
+from plugins.narmax.sample_time import table_sample_time
 from plugins.narmax.selection.bootstrap import confidence
 from plugins.narmax.selection.choice import GENERATORS, held_out_selection
 from plugins.narmax.selection.criteria import CRITERIA
@@ -41,13 +47,13 @@ from plugins.narmax.selection.simulation_error import simulation_selection
 from plugins.narmax.terms import is_noise, parse_term
 from plugins.narmax.validation.closed_loop import closed_loop_message
 from plugins.narmax.validation.compare import Candidate, Scores, compare
+from plugins.narmax.validation.feedback import granger_check
 from plugins.narmax.validation.meaning import output_ranges, with_meaning
-from plugins.narmax.validation.overlap import overlap_note, trained_ranges
-from plugins.narmax.validation.plot import plot_validation
+from plugins.narmax.validation.overlap import overlap_note, trained_ranges, with_time
+from plugins.narmax.validation.plot import plot_context, plot_validation
 from plugins.narmax.validation.training_record import (
     DOMAIN_KEY,
     domain_warnings,
-    feedback_check,
     model_domains,
     outside_by_episode,
 )
@@ -77,6 +83,10 @@ class RegressorsParams(Params):
     episode: str = Field(
         "episode", description="Column separating episodes; lags never cross it. Absent: one episode."
     )
+    time: str | None = Field(
+        "t", description="Time column: the model records the time span it was trained on, so narmax.validate "
+        "finds validation rows that are training rows by time (absent or null: by step).",
+    )
     constant: bool = Field(True, description="Include the constant term '1'.")
     max_candidates: int = Field(
         MAX_CANDIDATES, ge=1, description="Refuse settings expanding to more candidate terms (C(n_base + degree, degree))."
@@ -99,6 +109,11 @@ class RegressorsParams(Params):
         description="Lags of the functions (as input_lags); null: output_lags for a function reading an output, "
         "else input_lags.",
     )
+    exclude: dict[str, list[str]] = Field(
+        default_factory=dict,
+        description="Per output, variables its model may not read, e.g. {odom_w: [imu_gz]}: every candidate with a "
+        "factor of them is left out of that output's selection (narmax.ope, one-step and held-out selection).",
+    )
 
     @field_validator("functions")
     @classmethod
@@ -109,6 +124,12 @@ class RegressorsParams(Params):
     @model_validator(mode="after")
     def _check(self) -> RegressorsParams:
         self.spec()  # raises ValueError echoing the bad value
+        return self
+
+    @model_validator(mode="after")
+    def _check_exclude(self) -> RegressorsParams:
+        spec = self.spec()
+        check_exclude(self.exclude, spec.outputs, [*spec.outputs, *spec.inputs, *(f for f, _ in spec.functions)])
         return self
 
     def spec(self) -> CandidateSpec:
@@ -136,12 +157,13 @@ def narmax_regressors(inputs: dict, params: RegressorsParams, ctx) -> Table:
     ctx.metric("rows", rm.df.height)
     ctx.metric("candidates", len(rm.candidates))
     ctx.metric("dropped_rows", rm.n_dropped)
+    regs, time = with_time(data.df, rm.df, params.episode, params.time)
     meta = {**spec.meta(), "kind": REGRESSORS_KIND, "candidates": rm.candidates, "episode": params.episode,
-            "dropped_rows": rm.n_dropped}
+            "dropped_rows": rm.n_dropped, "time": time, **({"exclude": params.exclude} if params.exclude else {})}
     if params.instruments:
-        df, names = _carry_instruments(data.df, rm.df, params, source=f"{ctx.stage_id}: input 'data'")
+        df, names = _carry_instruments(data.df, regs, params, source=f"{ctx.stage_id}: input 'data'")
         return Table(df, {**meta, "instruments": names})
-    return Table(rm.df, meta)
+    return Table(regs, meta)
 
 
 def _carry_instruments(data: pl.DataFrame, out: pl.DataFrame, params: RegressorsParams, source: str):
@@ -234,8 +256,9 @@ class OpeParams(Params):
         "the instrument columns narmax.regressors carried: consistent where feedback biases least squares).",
     )
     closed_loop_threshold: float = Field(
-        0.9, gt=0, le=1, description="Warn when past outputs explain more than this share of an input's variance "
-        "(the data look closed-loop for it: excite, or estimate with instruments); 1 disables the check.",
+        0.5, gt=0, le=1, description="Warn when past outputs predict more than this share of what an input's own "
+        "past leaves unexplained (a Granger test, significant at 0.1%: the data look closed-loop for it; excite, or "
+        "estimate with instruments); 1 disables the check.",
     )
     bootstrap: int = Field(
         0, ge=0, description="Resamples of the block bootstrap for per-term confidence (model table columns "
@@ -307,11 +330,14 @@ def narmax_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
     )
     noise = params.noise()
     df = reg.df  # lazy: TSQR reads it chunk by chunk in the workers
-    trained = {"trained_on": trained_ranges(df, meta.get("episode", "episode"))}
+    trained = {"trained_on": trained_ranges(df, meta.get("episode", "episode"), meta.get("time"))}
+    meta[SAMPLE_TIME_KEY] = table_sample_time(df, meta.get("episode", "episode"), meta.get("time"))
     if isinstance(df, pl.LazyFrame) and (noise is not None or params.selection != "one_step"):
         df = df.collect()  # the noise model and free-run selection read the whole table
     if noise is None:
-        selections, fits = select_from_table(df, meta["candidates"], outputs, **common), {}
+        groups = candidate_groups(meta["candidates"], outputs, meta.get("exclude") or {})
+        found = {s.output: s for outs, names in groups for s in select_from_table(df, names, outs, **common)}
+        selections, fits = [found[o] for o in outputs], {}
     else:
         common.pop("map_fn")  # the noise model runs in memory (see identify_with_noise)
         found = identify_with_noise(df, meta["candidates"], outputs, noise,
@@ -341,6 +367,11 @@ def narmax_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
                           params.bootstrap, episode=meta.get("episode", "episode"), chunk_rows=params.chunk_rows)
     if params.estimator == "iv":
         selections = _instrumental(df, meta, selections, ctx)
+    bad = violations({s.output: s.terms for s in selections}, meta.get("exclude") or {})
+    if bad:
+        raise DataError(f"selected terms read variables excluded for their output ({'; '.join(bad[:5])}): this "
+                        "path (noise_lags, or the held-out noise generator) ignores narmax.regressors' exclude; leave "
+                        "it out, or drop the noise model", source=source)
     _check_feedback(df, meta, params, ctx)
     return ope_tables(selections, fits, meta, params, noise, ctx, {**extra, **trained}, conf,
                       ranges=output_ranges(df, outputs), domain_frame=df if params.domain else None)
@@ -399,7 +430,7 @@ def _check_feedback(df, meta: Mapping[str, Any], params: OpeParams, ctx) -> None
     """Warn, per input, when the data look closed-loop (docs/identification.md, "Closed-loop data")."""
     if params.closed_loop_threshold >= 1:
         return
-    for share in feedback_check(df, meta, params.closed_loop_threshold):
+    for share in granger_check(df, meta, params.closed_loop_threshold):
         ctx.metric(f"closed_loop.{share.regressor}", share.explained)
         ctx.warn(closed_loop_message(share, params.closed_loop_threshold))
 
@@ -415,13 +446,13 @@ def ope_tables(selections: list, fits: Mapping[str, Any], meta: Mapping[str, Any
     fitted on) each model records its training domain under ``meta["domain"]``.
     """
     models = []
+    for w in dict.fromkeys(w for s in selections for w in s.warnings):  # a search's warning rides on every output
+        ctx.warn(w)
     for s in selections:
         fit = fits.get(s.output)
         if fit is not None:
             for name, value in fit.meta().items():
                 ctx.metric(f"{s.output}.{name}", value)
-        for w in s.warnings:
-            ctx.warn(w)
         for a in s.aliases:
             what = "is a zero column" if a["alias_of"] is None else f"= {a['combination']}"
             ctx.warn(f"output {s.output!r}: candidate {a['term']} skipped, numerically dependent: {what}")
@@ -439,7 +470,7 @@ def ope_tables(selections: list, fits: Mapping[str, Any], meta: Mapping[str, Any
         models = [m.replace(meta={**m.meta, DOMAIN_KEY: domains[m.output].to_meta()}) if m.output in domains else m
                   for m in models]
     shared = {k: meta[k] for k in ("inputs", "input_lags", "output_lags", "degree", "constant", "functions",
-                                   "function_lags") if k in meta}
+                                   "function_lags", SAMPLE_TIME_KEY) if k in meta}
     shared.update(criterion=params.criterion, prune=params.prune,
                   **({"selection": "free_run", "refine": params.refine} if params.selection == "free_run" else {}),
                   **(extra or {}),
@@ -473,6 +504,9 @@ class IdentifyParams(Params):
     @model_validator(mode="after")
     def _check(self) -> IdentifyParams:
         o = self.ope
+        if self.regressors.exclude:
+            raise ValueError("narmax.identify selects every output from one R factor: it takes no `exclude`; use "
+                             "narmax.regressors + narmax.ope for per-output candidates")
         if o.noise_lags or o.selection != "one_step" or o.algorithm == "direct":
             raise ValueError("narmax.identify builds a TSQR factor slice by slice: it takes neither noise_lags, "
                              "selection free_run nor algorithm direct; use narmax.regressors + narmax.ope for those")
@@ -504,7 +538,8 @@ def narmax_identify(inputs: dict, params: IdentifyParams, ctx) -> dict[str, Tabl
     ctx.metric("slices", len(bounds))
     selections = select_from_r(fused.r, fused.candidates, outputs, fused.rows, only=params.ope.outputs,
                                **params.ope.rules())
-    meta = {**spec.meta(), "candidates": fused.candidates, "episode": reg.episode}
+    meta = {**spec.meta(), "candidates": fused.candidates, "episode": reg.episode,
+            SAMPLE_TIME_KEY: table_sample_time(lf, reg.episode, reg.time)}
     return ope_tables(selections, {}, meta, params.ope, None, ctx)
 
 
@@ -558,7 +593,9 @@ class ValidateParams(Params):
         True, description="Run Billings' correlation tests on the one-step residuals."
     )
     max_lag: int = Field(20, ge=1, description="Largest lag of the correlation tests.")
-    plot: bool = Field(True, description="Draw real vs predicted values over the chained episodes (PNG).")
+    plot: bool = Field(True, description="Draw real vs predicted values over the chained episodes (PNG): time on the "
+                       "x axis (the `time` column), the inputs in a last panel, each prediction's fit % in the legend.")
+    time: str | None = Field("t", description="The time column, for the plot's x axis (absent or null: sample number).")
     domain_warn: float = Field(
         0.1, ge=0, le=1, description="Warn when an episode has more than this share of its steps outside the "
         "model's recorded training domain (the `domain` output has every episode's share).",
@@ -619,7 +656,7 @@ def narmax_validate(inputs: dict[str, Any], params: ValidateParams, ctx: StageCo
     ctx.metric("segments", result.segments)
     for row in result.metrics.iter_rows(named=True):
         if row["against"] == row["output"]:
-            for name in ("mae", "r2", "spearman"):
+            for name in ("mae", "rrse", "fit", "r2", "spearman"):
                 ctx.metric(f"{row['output']}.{row['mode']}.{name}", row[name])
         else:
             ctx.metric(f"{row['output']}.{row['mode']}.spearman_vs_{row['against']}", row["spearman"])
@@ -628,9 +665,10 @@ def narmax_validate(inputs: dict[str, Any], params: ValidateParams, ctx: StageCo
         ctx.metric("residual_tests_failed", failed.height)
     plot = pl.DataFrame(schema={"path": pl.String})
     if params.plot and result.predictions.height:
-        path = plot_validation(
-            result.predictions, ctx.files_dir / "validation.png", title=f"{ctx.stage_id}: real vs predicted"
-        )
+        inputs = [n for m in models.values() for n, _ in m.process().regressors if n not in models]
+        context = plot_context(df, params.episode, _POSITION, params.time, list(dict.fromkeys(inputs)))
+        path = plot_validation(result.predictions, ctx.files_dir / "validation.png",
+                               title=f"{ctx.stage_id}: real vs predicted", context=context)
         plot = pl.DataFrame({"path": [str(path.resolve())]})
     meta = {"kind": "narmax.validation", "outputs": list(models), "modes": list(modes)}
     domain = outside_by_episode(df, models, params.episode)
@@ -718,3 +756,44 @@ def narmax_compare(inputs: dict[str, Any], params: CompareParams, ctx: StageCont
         df = df.sort(params.sort_by, descending=params.descending, nulls_last=True)
     ctx.metric("models", len(candidates))
     return Table(df, {"kind": "narmax.comparison"})
+
+
+class AnalyzeParams(Params):
+    """Parameters of ``narmax.analyze``."""
+
+    operating_point: dict[str, float] = Field(
+        default_factory=dict, description="Input levels to linearise at (default: each input's training mean "
+        "from the model's domain, else 0); outputs named here start the search for the equilibrium.",
+    )
+    step: dict[str, float] = Field(
+        default_factory=dict, description="Step size per input (default: a tenth of its training range, else 1); "
+        "the response is reported per unit of the step.",
+    )
+    steps: int = Field(0, ge=0, description="Length of the step response (0: five of the slowest time constants).")
+    sample_time: float | None = Field(
+        None, gt=0, description="Seconds per step (default: the model's sample_time; none: times in steps).")
+    plot: bool = Field(True, description="Draw the step responses (PNG).")
+
+
+@data_errors(InputError)
+def narmax_analyze(inputs: dict[str, Any], params: AnalyzeParams, ctx: StageContext) -> dict[str, Table]:
+    """Linearised poles, time constants, damping, static gains, stability and step responses of a model set."""
+    models = _model_set(inputs["models"])
+    dt = params.sample_time or next((m.meta.get(SAMPLE_TIME_KEY) for m in models.values()
+                                     if m.meta.get(SAMPLE_TIME_KEY)), None)
+    try:
+        result = analyze(models, params.operating_point, params.step, params.steps, dt)
+    except ValueError as exc:  # a variable the models do not read
+        raise DataError(str(exc), source="operating_point/step") from None
+    for (name, value) in result.metrics.items():
+        ctx.metric(name, value)
+    for note in result.notes:
+        ctx.warn(note)
+    plot = pl.DataFrame(schema={"path": pl.String})
+    if params.plot and result.step.height:
+        path = plot_step(result.step, result.gain_map, ctx.files_dir / "step_response.png",
+                         time_unit="s" if dt else "steps", title=f"{ctx.stage_id}: step responses")
+        plot = pl.DataFrame({"path": [str(path.resolve())]})
+    meta = {"kind": "narmax.analysis", "outputs": list(models), SAMPLE_TIME_KEY: dt}
+    return {"poles": Table(result.poles, meta), "gains": Table(result.gains, meta), "step": Table(result.step, meta),
+            "plot": Table(plot, meta, files=("path",))}
