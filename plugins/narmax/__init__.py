@@ -4,7 +4,8 @@ A map of the package (each sub-package's ``__init__`` describes its modules):
 
 * ``terms`` -- the term grammar (``y(k-1)*u(k-2)``, ``e(k-1)``); published.
 * ``model`` -- the model type, its table schema, reading, writing and equations; published.
-* ``export`` -- a model in export formats (Python, C, JSON, ...).
+* ``export`` -- a model in export formats (Python, C, JSON, ...), with its sample time
+  (``sample_time``).
 * ``types`` -- the frozen values that travel between the layers: rules, selections, noise
   settings, strategies, estimators, the identification spec and its result.
 * ``api`` -- :class:`NARX`: fit/predict on arrays (scikit-learn conventions), through ``identification``.
@@ -19,7 +20,9 @@ A map of the package (each sub-package's ``__init__`` describes its modules):
   (``extended_least_squares``, ``noise_guard``), instrumental variables, multiple shooting.
 * ``simulation/`` -- one-step, k-step and free-run prediction (``prediction``).
 * ``basis/`` -- candidate terms: polynomial products and lags (``regressors``), candidate
-  functions (``functions``).
+  functions (``functions``), per-output candidates (``exclusion``).
+* ``analysis/`` -- a response model around an operating point: poles, gains, step response
+  (``narmax.analyze``).
 
 The layers import only downward, in the order listed from ``identification`` to ``basis``
 (docs/design.md; ``tests/pipeline/test_import_cycles.py`` checks it).

@@ -12,6 +12,8 @@ from dataclasses import replace
 
 import polars as pl
 
+from plugins.errors import InputError
+from plugins.narmax.basis.exclusion import violations
 from plugins.narmax.identification import held_out, noise_model, one_step, simulation_search
 from plugins.narmax.identification.estimators import estimate
 from plugins.narmax.identification.protocol import MapFn, Strategy
@@ -26,9 +28,9 @@ from plugins.narmax.types import (
     OneStep,
 )
 from plugins.narmax.validation.closed_loop import closed_loop_message
+from plugins.narmax.validation.feedback import granger_check
 from plugins.narmax.validation.meaning import output_ranges
 from plugins.narmax.validation.overlap import trained_ranges
-from plugins.narmax.validation.training_record import feedback_check
 
 #: The module behind each strategy value.
 STRATEGIES: dict[type, Strategy] = {
@@ -45,7 +47,7 @@ def identify(data: CandidateTable, spec: IdentSpec, *, map_fn: MapFn | None = No
     ``map_fn`` runs the TSQR chunks of a one-step selection on the caller's executor.
     """
     df = data.df
-    trained = {"trained_on": trained_ranges(df, data.episode)}
+    trained = {"trained_on": trained_ranges(df, data.episode, data.meta.get("time"))}
     if isinstance(df, pl.LazyFrame) and not isinstance(spec.strategy, OneStep):
         df = df.collect()  # the noise model and the simulation searches read the whole table
         data = replace(data, df=df)
@@ -57,8 +59,13 @@ def identify(data: CandidateTable, spec: IdentSpec, *, map_fn: MapFn | None = No
                           spec.bootstrap, episode=data.episode, chunk_rows=spec.chunk_rows)
     selections, notes, metrics = estimate(data, chosen.selections, spec.estimator)
     metrics = {**chosen.metrics, **metrics}
+    bad = violations({s.output: s.terms for s in selections}, data.meta.get("exclude") or {})
+    if bad:
+        raise InputError(f"selected terms read variables excluded for their output ({'; '.join(bad[:5])}): this "
+                         "path (a noise model, or the held-out noise generator) ignores narmax.regressors' exclude; "
+                         "leave it out, or drop the noise model", source="regressors")
     if spec.closed_loop_threshold < 1:  # docs/identification.md, "Closed-loop data"
-        for share in feedback_check(df, data.meta, spec.closed_loop_threshold):
+        for share in granger_check(df, data.meta, spec.closed_loop_threshold):
             metrics[f"closed_loop.{share.regressor}"] = share.explained
             notes.append(closed_loop_message(share, spec.closed_loop_threshold))
     return Identified(replace(chosen, selections=selections), {**chosen.extra, **trained}, notes, metrics, conf,

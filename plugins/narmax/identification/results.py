@@ -14,12 +14,14 @@ from typing import Any
 import polars as pl
 
 from plugins.narmax.model import Model
+from plugins.narmax.sample_time import KEY as SAMPLE_TIME_KEY
 from plugins.narmax.selection.select import ALIAS_SCHEMA, PATH_SCHEMA
 from plugins.narmax.types import FreeRunSearch, Identified, IdentSpec, NoiseSettings
 from plugins.narmax.validation.training_record import DOMAIN_KEY, model_domains
 
 #: Keys of the candidate table's metadata that every model records.
-CANDIDATE_KEYS = ("inputs", "input_lags", "output_lags", "degree", "constant", "functions", "function_lags")
+CANDIDATE_KEYS = ("inputs", "input_lags", "output_lags", "degree", "constant", "functions", "function_lags",
+                  SAMPLE_TIME_KEY)
 
 
 @dataclass(frozen=True)
@@ -54,11 +56,11 @@ def shared_meta(meta: Mapping[str, Any], spec: IdentSpec, extra: Mapping[str, An
 def _models(found: Identified, notes: list[str], metrics: dict[str, Any]) -> list[Model]:
     """One model per selection, its noise fit and training range in its metadata; warnings and metrics collected."""
     models = []
+    notes.extend(dict.fromkeys(w for s in found.selections for w in s.warnings))  # a search's warning: on every output
     for s in found.selections:
         fit = found.chosen.fits.get(s.output)
         if fit is not None:
             metrics.update({f"{s.output}.{name}": value for name, value in fit.meta().items()})
-        notes.extend(s.warnings)
         for a in s.aliases:
             what = "is a zero column" if a["alias_of"] is None else f"= {a['combination']}"
             notes.append(f"output {s.output!r}: candidate {a['term']} skipped, numerically dependent: {what}")
