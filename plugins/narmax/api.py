@@ -30,6 +30,8 @@ from plugins.narmax.basis.regressors import CandidateSpec, build_regressors
 from plugins.narmax.identification import identify
 from plugins.narmax.identification.results import results
 from plugins.narmax.model import Model
+from plugins.narmax.sample_time import KEY as SAMPLE_TIME_KEY
+from plugins.narmax.sample_time import table_sample_time
 from plugins.narmax.simulation.prediction import Segments, free_run, k_step, set_max_lag
 from plugins.narmax.types import (
     CandidateTable,
@@ -164,7 +166,8 @@ class NARX:
         except InputError as exc:
             raise ValueError(str(exc)) from None
         meta = {**spec.meta(), "kind": REGRESSORS_KIND, "candidates": rm.candidates, "episode": "episode",
-                "dropped_rows": rm.n_dropped}
+                "dropped_rows": rm.n_dropped, "time": None}
+        meta[SAMPLE_TIME_KEY] = table_sample_time(rm.df, "episode", None)  # as narmax.ope records it
         ident = self.spec()
         found = identify(CandidateTable(rm.df, meta, tuple(spec.outputs)), ident)
         res = results(found, meta, ident)
