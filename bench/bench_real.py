@@ -24,11 +24,18 @@ the best automatic SysIdentPy method's and of SysIdentPy FROLS+BIC's time to our
     python bench/bench_real.py            # every real set, 7 systems x 5 seeds
     python bench/bench_real.py --quick    # 2 seeds, MetaMSS and AOLS on the small sets only
     python bench/bench_real.py --only real|literature
+    python bench/bench_real.py --only real --sets dc_motor buck --ours "ours default (held_out_paired)"
+
+SysIdentPy's results are kept in ``datasets/bench_real_sysidentpy.json`` (keyed by method, data
+and candidate set; ``--no-cache`` recomputes them; ``--sid-only`` only fills the cache), so a
+rerun of ours takes minutes, not the hour its MetaMSS on the F-16 takes.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
+import json
 import math
 import os
 import sys
@@ -56,6 +63,9 @@ from plugins.narmax.stages import OpeParams, RegressorsParams, narmax_ope, narma
 from plugins.narmax.terms import canonical, format_term, is_noise, parse_term  # noqa: E402
 
 DATA = ROOT / "bench" / "data"
+#: SysIdentPy's results per (problem, method, data): recomputed only when the data, the candidate set or the
+#: SysIdentPy version change (a full run of its methods takes about an hour here, MetaMSS on the F-16 most of it)
+SID_CACHE = ROOT / "datasets" / "bench_real_sysidentpy.json"
 
 
 # --------------------------------------------------------------------------- problems
@@ -240,10 +250,13 @@ def ours(ope: dict) -> Callable[[Problem], Result]:
     return run
 
 
+DEFAULT = "ours default (held_out_paired)"
+ONE_STEP = "ours one_step (bic)"
 OURS = {
-    "ours default (bic)": ours({}),
+    DEFAULT: ours({}),
+    ONE_STEP: ours({"selection": "one_step"}),
     "ours free_run": ours({"selection": "free_run"}),
-    "ours noise_lags 2": ours({"noise_lags": 2}),
+    "ours noise_lags 2": ours({"selection": "one_step", "noise_lags": 2}),
     "ours held_out": ours({"selection": "held_out"}),
 }
 OURS_REAL = {"ours held_out, 3 refined": ours({"selection": "held_out", "refine_structures": 3})}
@@ -319,7 +332,46 @@ SYSIDENTPY = {
 SLOW = {k for k in SYSIDENTPY if "MetaMSS" in k or "AOLS" in k}
 
 
+def _problem_key(p: Problem, method: str) -> str:
+    """What a SysIdentPy result depends on: the method, the candidate set, the data, SysIdentPy's version."""
+    import sysidentpy
+
+    h = hashlib.sha256()
+    for df in (p.train, p.valid):
+        h.update(df.write_ipc(None).getvalue())
+    h.update(json.dumps([method, p.regressors(), p.max_terms, sysidentpy.__version__]).encode())
+    return f"{p.name}|{method}|{h.hexdigest()[:16]}"
+
+
+def cached(method: str, fn: Callable[[Problem], Result], use_cache: bool) -> Callable[[Problem], Result]:
+    """``fn`` with its result kept in ``SID_CACHE`` (RRSE, terms, seconds of the run that computed it)."""
+    def run(p: Problem) -> Result:
+        store = json.loads(SID_CACHE.read_text()) if use_cache and SID_CACHE.exists() else {}
+        k = _problem_key(p, method)
+        if use_cache and k in store:
+            r = store[k]
+            return Result(method, r["rrse"], r["terms"], r["seconds"], note=(r["note"] + " (cached)").strip())
+        r = fn(p)
+        if use_cache:
+            store = json.loads(SID_CACHE.read_text()) if SID_CACHE.exists() else {}
+            store[k] = {"rrse": r.rrse, "terms": r.terms, "seconds": r.seconds,
+                        "note": r.note}
+            SID_CACHE.parent.mkdir(exist_ok=True)
+            tmp = SID_CACHE.with_suffix(".tmp")
+            tmp.write_text(json.dumps(store, indent=0))
+            tmp.replace(SID_CACHE)
+        return r
+    return run
+
+
 # --------------------------------------------------------------------------- running
+
+USE_CACHE = True
+
+
+def sid_methods() -> dict[str, Callable[[Problem], Result]]:
+    """SysIdentPy's methods, each cached on disk (``--no-cache`` recomputes them)."""
+    return {name: cached(name, fn, USE_CACHE) for name, fn in SYSIDENTPY.items()}
 
 
 def run_methods(p: Problem, methods: dict[str, Callable], skip: set[str] = frozenset()) -> list[Result]:
@@ -360,19 +412,51 @@ def warm_up() -> None:
     run_methods(small, {**OURS, **{k: v for k, v in SYSIDENTPY.items() if k not in SLOW}})
 
 
-def real_main(quick: bool, sets: list[str]) -> None:
+def real_main(quick: bool, sets: list[str], ours_only: set[str] | None = None) -> None:
     print("== measured data sets (free-run RRSE on the validation part)")
+    per_set = {}
+    mine = {k: v for k, v in {**OURS, **OURS_REAL}.items() if ours_only is None or k in ours_only}
     for name in sets:
         p = real_problem(name)
         skip = SLOW if (quick and p.train.height > 2000) else set()
-        results = run_methods(p, {**OURS, **OURS_REAL}) + run_methods(p, SYSIDENTPY, skip)
+        results = run_methods(p, mine) + run_methods(p, sid_methods(), skip)
         print_real(p, results)
+        per_set[name] = results
+    summarise_real(per_set)
+
+
+def summarise_real(per_set: dict[str, list[Result]]) -> None:
+    """Every setting side by side: RRSE / best SysIdentPy per set, geometric mean, worst, against one-step BIC."""
+    names = list(per_set)
+    methods = [r.method for r in next(iter(per_set.values())) if r.method.startswith("ours")]
+    print("\n== summary: RRSE / best automatic SysIdentPy (terms, seconds) per set; geometric mean and worst ratio")
+    print("| setting | " + " | ".join(names) + " | geo. mean | worst | sets <= 0.95x | worst vs one-step |")
+    print("|---|" + "---|" * (len(names) + 4))
+    for m in methods:
+        cells, ratios, vs_one = [], [], []
+        for name in names:
+            res = {r.method: r for r in per_set[name]}
+            best, r = best_sysidentpy(per_set[name]), res[m]
+            ratio = r.rrse / best.rrse
+            ratios.append(ratio)
+            if ONE_STEP in res:
+                vs_one.append(r.rrse / res[ONE_STEP].rrse)
+            cells.append(f"{r.rrse:.4f} {ratio:.2f}x ({len(r.terms)}, {r.seconds:.1f} s)")
+        geo = math.exp(np.mean(np.log(ratios))) if all(math.isfinite(x) and x > 0 for x in ratios) else math.inf
+        worst_one = f"{max(vs_one):.3f}x" if vs_one else "-"
+        print(f"| {m} | " + " | ".join(cells) + f" | {geo:.3f}x | {max(ratios):.2f}x | "
+              f"{sum(x <= 0.95 for x in ratios)} of {len(ratios)} | {worst_one} |")
+    best_cells = []
+    for name in names:
+        b = best_sysidentpy(per_set[name])
+        best_cells.append(f"{b.rrse:.4f} {b.method.replace('sysidentpy ', '')} ({len(b.terms)}, {b.seconds:.1f} s)")
+    print("| best SysIdentPy | " + " | ".join(best_cells) + " | 1 | 1 | - | - |")
 
 
 def literature_main(quick: bool) -> None:
     seeds = range(2) if quick else range(5)
     print(f"\n== literature systems: 165 candidates, seeds {list(seeds)}; exact = chosen process terms are the true ones")
-    methods = {**OURS, **SYSIDENTPY}
+    methods = {**OURS, **sid_methods()}
     skip = SLOW if quick else set()
     tally: dict[str, dict[str, list]] = {}
     for name in LITERATURE:
@@ -408,10 +492,22 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="2 seeds; MetaMSS and AOLS only on the small sets")
     ap.add_argument("--only", choices=["real", "literature"], help="run one part")
     ap.add_argument("--sets", nargs="*", default=list(REAL_SETS), help="real data sets to run")
+    ap.add_argument("--ours", nargs="*", help="only these of our settings (default: all)")
+    ap.add_argument("--no-cache", action="store_true", help=f"recompute SysIdentPy's results (cache: {SID_CACHE})")
+    ap.add_argument("--sid-only", action="store_true", help="only fill the SysIdentPy cache")
     args = ap.parse_args()
+    global USE_CACHE
+    USE_CACHE = not args.no_cache
+    if args.sid_only:
+        for name in args.sets:
+            run_methods(real_problem(name), sid_methods())
+        for name in LITERATURE if args.only != "real" else []:
+            for seed in range(5):
+                run_methods(literature_problem(name, seed), sid_methods())
+        return
     warm_up()
     if args.only != "literature":
-        real_main(args.quick, args.sets)
+        real_main(args.quick, args.sets, set(args.ours) if args.ours else None)
     if args.only != "real":
         literature_main(args.quick)
 

@@ -39,7 +39,7 @@ stages:
   - id: perception
     uses: narmax.ope
     inputs: [perception_terms]
-    with: {criterion: bic}
+    with: {criterion: bic, selection: one_step}
 
   # --- improved perception models (issue 13): a generic candidate library, free-run selection --
   # The rule, not the answer: every angle enters also through its sine and cosine, every
@@ -220,7 +220,7 @@ stages:
   - id: controller
     uses: narmax.ope
     inputs: [controller_terms]
-    with: {criterion: bic}
+    with: {criterion: bic, selection: one_step}
 
   # --- free-run validation on 20 fresh runs (Table 6, Figure 16) -----------------------------
   - id: check_runs

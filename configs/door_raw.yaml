@@ -23,7 +23,7 @@ stages:
   - id: omega_model
     uses: narmax.ope
     inputs: [terms]
-    with: {criterion: bic, max_terms: 78}
+    with: {criterion: bic, selection: one_step, max_terms: 78}
 
   # --- imitation (section 3.4.1): the model fed the hard-wired runs' scans, 60 trajectories --
   - id: imitation_runs
@@ -85,7 +85,7 @@ stages:
   - id: omega_model_plus
     uses: narmax.ope
     inputs: [terms_plus]
-    with: {criterion: bic, max_terms: 78}
+    with: {criterion: bic, selection: one_step, max_terms: 78}
   - id: imitation_plus
     uses: narmax.validate
     inputs: {models: [omega_model_plus], data: imitation_sectors}
@@ -141,7 +141,7 @@ stages:
   - id: exc_model
     uses: narmax.ope
     inputs: [exc_terms]
-    with: {criterion: bic, max_terms: 78}
+    with: {criterion: bic, selection: one_step, max_terms: 78}
   - id: select_A_exc
     uses: scitos.simulate
     inputs: {models: [exc_model]}
@@ -171,7 +171,7 @@ stages:
   - id: omega_model_exc
     uses: narmax.ope
     inputs: [terms_exc]
-    with: {criterion: bic, max_terms: 78}
+    with: {criterion: bic, selection: one_step, max_terms: 78}
   - id: imitation_exc
     uses: narmax.validate
     inputs: {models: [omega_model_exc], data: imitation_sectors}

@@ -28,7 +28,7 @@ stages:
   - id: controller
     uses: narmax.ope
     inputs: [terms]
-    with: {criterion: bic}
+    with: {criterion: bic, selection: one_step}
 
   # --- validation on 20 fresh hard-wired runs: does the model imitate the controller? ---------
   - id: check_runs

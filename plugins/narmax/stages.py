@@ -37,6 +37,7 @@ from plugins.narmax.selection.choice import GENERATORS, held_out_selection
 from plugins.narmax.selection.criteria import CRITERIA
 from plugins.narmax.selection.frols import ALIAS_TOL
 from plugins.narmax.selection.ope import ALIAS_SCHEMA, PATH_SCHEMA, select_from_r, select_from_table
+from plugins.narmax.selection.repeated_held_out import PairedHeldOut, paired_selection
 from plugins.narmax.selection.simulation_error import simulation_selection
 from plugins.narmax.terms import is_noise, parse_term
 from plugins.narmax.validation.closed_loop import closed_loop_message
@@ -204,10 +205,13 @@ class OpeParams(Params):
         ALIAS_TOL, gt=0, lt=1e-3, description="Relative remainder below which a candidate is a dependent alias."
     )
     outputs: list[str] | None = Field(None, description="Outputs to identify (default: all of the regressor table's).")
-    selection: Literal["one_step", "free_run", "held_out"] = Field(
-        "one_step",
-        description="one_step: the stopping rule's choice; held_out: the candidate model (from several generators) "
-        "that simulates best on data held out from its fit (docs/identification.md); "
+    selection: Literal["held_out_paired", "one_step", "free_run", "held_out"] = Field(
+        "held_out_paired",
+        description="held_out_paired (the default, issue 33): the stopping rule's choice unless a candidate (one_step "
+        "sizes, pruned, noise, simulation search, refined coefficients) simulates clearly better on repeated held-out "
+        "time blocks, by a paired comparison; one_step: the stopping rule's choice (the paper's configs state it); "
+        "held_out: the candidate model "
+        "that simulates best on data held out from its fit, one-standard-error rule (issue 21; docs/identification.md); "
         "free_run: refined by the joint free-run (simulation) error "
         "over the training episodes (prefixes of the forward path, then pruning; docs/identification.md).",
     )
@@ -255,6 +259,22 @@ class OpeParams(Params):
         1, ge=1, description="With selection held_out and generator refined: how many structures get refined "
         "coefficients (the chosen one, then the best of larger sizes; each costs a refinement per fold).",
     )
+    paired_folds: int | None = Field(
+        None, ge=2, description="With selection held_out_paired: time blocks per split (null: 5, or as many as the "
+        "shortest episode allows).",
+    )
+    repeats: int | None = Field(
+        None, ge=1, description="With selection held_out_paired: splits with shifted block boundaries (null: 2 below "
+        "5,000 training rows, else 1).",
+    )
+    paired_threshold: float = Field(
+        1.0, gt=0, description="With selection held_out_paired: standard errors of the paired held-out difference a "
+        "candidate must beat the one-step choice by.",
+    )
+    paired_refine: int | None = Field(
+        None, ge=0, description="With selection held_out_paired: structures whose coefficients are refined on the "
+        "simulation error (null: 3 for a linear candidate set, else 1; 0: none).",
+    )
     generators: list[Literal[GENERATORS]] = Field(  # type: ignore[valid-type]
         default_factory=lambda: list(GENERATORS),
         description="With selection held_out: where candidate models come from: one_step (every size along the ERR "
@@ -270,6 +290,10 @@ class OpeParams(Params):
         if self.estimator == "iv" and (self.noise_lags or self.selection != "one_step"):
             raise ValueError("estimator 'iv' re-estimates a one-step selection without a noise model: set "
                              "selection: one_step and noise_lags: 0, or estimator: ls")
+        paired_only = {"paired_folds", "repeats", "paired_threshold", "paired_refine"} & self.model_fields_set
+        if paired_only and self.selection != "held_out_paired":
+            raise ValueError(f"{', '.join(sorted(paired_only))} only apply to selection held_out_paired; got selection "
+                             f"{self.selection!r}: remove them, or set selection: held_out_paired")
         if self.noise_lags and self.selection == "free_run":
             raise ValueError("noise_lags > 0 with selection 'free_run' is not supported: a free run has no residuals "
                              "to feed the noise terms; choose one (docs/identification.md)")
@@ -324,6 +348,9 @@ def narmax_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
     if params.selection == "held_out":
         selections, extra = _held_out(df, meta, selections, noise, common, params, ctx)
         fits, noise = {}, None
+    if params.selection == "held_out_paired":
+        selections, extra = _held_out_paired(df, meta, selections, noise, common, params, ctx)
+        fits, noise = {}, None
     if params.selection == "free_run":
         selections, summary = simulation_selection(
             df, meta, selections, chunk_rows=params.chunk_rows, refine=params.refine,
@@ -374,6 +401,40 @@ def _held_out(df, meta, selections, noise, common, params: OpeParams, ctx) -> tu
                       for i, c in enumerate(summary["candidates"]))
     meta_keys = ("generator", "n_terms", "held_out_error", "holdout", "folds", "fold_ranges")
     return chosen, {"selection": "held_out", **{f"held_out_{k}": summary[k] for k in meta_keys}}
+
+
+def _held_out_paired(df, meta, selections, noise, common, params: OpeParams, ctx) -> tuple[list, dict]:
+    """selection held_out_paired: the one-step choice unless a candidate beats it clearly on repeated held-out blocks."""
+    episode = meta.get("episode", "episode")
+    rules = {k: v for k, v in common.items() if k != "map_fn"}
+    outputs = [s.output for s in selections]
+    noise_sel = None
+    if "noise" in params.generators:  # as selection held_out: the given noise model, else a 2-lag moving average
+        noise_sel = selections if noise is not None else [
+            s for s, _ in identify_with_noise(df, meta["candidates"], outputs,
+                                              NoiseSettings(2, 1, params.noise_tol, params.noise_max_iter),
+                                              episode=episode, **rules)]
+    if noise is not None:
+        selections = select_from_table(df, meta["candidates"], outputs, **rules)
+    spec = PairedHeldOut(folds=params.paired_folds, repeats=params.repeats, threshold=params.paired_threshold,
+                         refine=params.paired_refine, generators=tuple(params.generators),
+                         min_improvement=params.min_improvement)
+    chosen, summary = paired_selection(df, meta, selections, spec, noise_selections=noise_sel, episode=episode,
+                                       chunk_rows=params.chunk_rows, max_terms=params.max_terms)
+    if summary.get("skipped"):  # a record too short for the default split: the one-step model, with a warning
+        ctx.metric("held_out.generator", "one_step")
+        return chosen, {"selection": "held_out_paired", "held_out_generator": "one_step",
+                        "held_out_reason": summary["reason"]}
+    for name in ("generator", "n_terms", "held_out_error", "anchor_error", "gain", "gain_se", "free_runs"):
+        ctx.metric(f"held_out.{name}", summary[name])
+    for s in chosen:
+        s.path.extend({"output": s.output, "pass": f"held_out:{c['generator']}", "step": i + 1,
+                       "n_terms": c["n_terms"], "term": c["terms"], "err": None, "cumulative_err": None,
+                       "rss": None, "selected": c["selected"], "held_out_error": c["held_out_error"]}
+                      for i, c in enumerate(summary["candidates"]))
+    meta_keys = ("generator", "n_terms", "held_out_error", "anchor_error", "gain", "gain_se", "reason", "holdout",
+                 "folds", "repeats", "units", "fold_ranges")
+    return chosen, {"selection": "held_out_paired", **{f"held_out_{k}": summary[k] for k in meta_keys}}
 
 
 def _instrumental(df, meta: Mapping[str, Any], selections: list, ctx) -> list:
@@ -465,7 +526,7 @@ class IdentifyParams(Params):
     """Parameters of ``narmax.identify``: the candidates as in narmax.regressors, the rules as in narmax.ope."""
 
     regressors: RegressorsParams = Field(description="The candidate set, as narmax.regressors takes it.")
-    ope: OpeParams = Field(default_factory=OpeParams, description="Stopping and pruning rules, as narmax.ope "
+    ope: OpeParams = Field(default_factory=lambda: OpeParams(selection="one_step"), description="Stopping and pruning rules, as narmax.ope "
                            "takes them (the tsqr path: no noise model, one-step selection).")
     slice_rows: int = Field(20_000, ge=1, description="Rows of the data per work item (whole episodes: an "
                             "episode longer than this is a slice of its own).")

@@ -59,12 +59,17 @@ def candidate_lag(candidates: Sequence[str]) -> int:
     return max((f.lag for c in candidates for f in parse_term(c)), default=0)
 
 
-def make_folds(df: pl.DataFrame, folds: int, mode: str, lag: int, episode: str = "episode") -> tuple[Folds, pl.Series]:
+def make_folds(
+    df: pl.DataFrame, folds: int, mode: str, lag: int, episode: str = "episode", shift: float = 0.0,
+) -> tuple[Folds, pl.Series]:
     """Deal a ``narmax.regressors`` table's rows into folds (module docstring, step 1).
 
     Returns the folds and, per row, the label of the piece (episode, or episode and block) the
     scoring segments are cut by. Raises :class:`InputError` saying what to change when the
-    setting cannot work (more folds than episodes, blocks too short for the lags).
+    setting cannot work (more folds than episodes, blocks too short for the lags). With blocks,
+    ``shift`` (a fraction of a block, 0 <= shift < 1) moves every block boundary later by that
+    share of a block; the rows before the first boundary belong to the last fold (a repeat of
+    the time-block split with other boundaries, :mod:`repeated_held_out`).
     """
     if mode not in HOLDOUT_MODES:
         raise InputError(f"holdout must be one of {', '.join(HOLDOUT_MODES)}; got {mode!r}", source="narmax.ope")
@@ -88,18 +93,22 @@ def make_folds(df: pl.DataFrame, folds: int, mode: str, lag: int, episode: str =
         guard = np.zeros(df.height, dtype=bool)
         piece = ep.cast(pl.String)
     else:
-        fold, guard = _blocks(codes, k, folds, lag, labels)
-        piece = pl.Series(PIECE, [f"{e}#{b}" for e, b in zip(ep.cast(pl.String).to_list(), fold.tolist(), strict=True)])
+        fold, guard, run = _blocks(codes, k, folds, lag, labels, shift)
+        piece = pl.Series(PIECE, [f"{e}#{b}" for e, b in zip(ep.cast(pl.String).to_list(), run.tolist(), strict=True)])
     prev = (fold - 1) % folds
     fit_rows = [(fold != f) & ~(guard & (prev == f)) for f in range(folds)]
     ranges = [_fold_range(labels, codes, k, fold == f) for f in range(folds)]
     return Folds(mode, folds, fold, fit_rows, np.zeros(0, np.int64), ranges), piece
 
 
-def _blocks(codes: np.ndarray, k: np.ndarray, folds: int, lag: int, labels: list) -> tuple[np.ndarray, np.ndarray]:
-    """Per row: its block (0..folds-1 in time order within its episode) and whether its lags reach the block before."""
+def _blocks(
+    codes: np.ndarray, k: np.ndarray, folds: int, lag: int, labels: list, shift: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per row: its block's fold (0..folds-1 in time order within its episode, boundaries moved by ``shift`` of a
+    block), whether its lags reach the block before, and the index of its contiguous run of one fold."""
     fold = np.zeros(codes.size, dtype=np.int64)
     guard = np.zeros(codes.size, dtype=bool)
+    run = np.zeros(codes.size, dtype=np.int64)
     need = 2 * lag + 2
     for c in np.unique(codes):
         rows = np.flatnonzero(codes == c)
@@ -110,12 +119,13 @@ def _blocks(codes: np.ndarray, k: np.ndarray, folds: int, lag: int, labels: list
                 f"episode {labels[c]!r} has {n} rows: {folds} time blocks would hold {n // folds} each, fewer than "
                 f"the {need} a block needs with lags up to {lag}; lower folds (at most {max(n // need, 1)})",
                 source="narmax.ope")
-        b = np.arange(n) * folds // n
+        b = (np.arange(n) * folds - int(round(shift * n))) // n % folds
         fold[rows] = b
         start = np.r_[True, b[1:] != b[:-1]]
         first = np.maximum.accumulate(np.where(start, np.arange(n), 0))
-        guard[rows] = (np.arange(n) - first < lag) & (b > 0)
-    return fold, guard
+        guard[rows] = (np.arange(n) - first < lag) & (first > 0)
+        run[rows] = np.cumsum(start) - 1
+    return fold, guard, run
 
 
 def _fold_range(labels: list, codes: np.ndarray, k: np.ndarray, mask: np.ndarray) -> dict:
@@ -129,12 +139,12 @@ def _fold_range(labels: list, codes: np.ndarray, k: np.ndarray, mask: np.ndarray
 
 def held_out_search(
     df: pl.DataFrame, meta: Mapping, outputs: Sequence[str], folds: int, mode: str = "auto",
-    episode: str = "episode", chunk_rows: int = 50_000, functions_meta: Mapping | None = None,
+    episode: str = "episode", chunk_rows: int = 50_000, functions_meta: Mapping | None = None, shift: float = 0.0,
 ) -> tuple[SimulationSearch, Folds]:
     """A :class:`SimulationSearch` whose segments are the held-out pieces, with one R factor per fold."""
     candidates = list(meta["candidates"])
     lag = candidate_lag(candidates)
-    f, piece = make_folds(df, folds, mode, lag, episode)
+    f, piece = make_folds(df, folds, mode, lag, episode, shift)
     pdf = df.with_columns(piece.alias(PIECE))
     seg = training_segments(pdf, candidates, outputs, meta.get("functions"), PIECE)
     columns = [*candidates, *outputs]
