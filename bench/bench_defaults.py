@@ -1,7 +1,8 @@
 """Evidence for narmax.ope's defaults: which stopping rule and pruning find the true structure.
 
 On systems with a known structure, for each rule (criterion aic or bic, prune
-none or backward) over five seeds (0..4, not chosen): the true terms found,
+none or backward, one-step selection; and narmax.ope's default, the paired held-out
+choice of issue 33, which is a simulation mode, not a structure mode) over five seeds (0..4, not chosen): the true terms found,
 the spurious terms kept, and how often the structure is exact. Data sets:
 
 * correlated: 11 strongly correlated "laser sector" ranges (the coarse-coding
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import os
 import sys
+import time
 from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -43,7 +45,9 @@ from plugins.narmax.terms import canonical, format_term, parse_term  # noqa: E40
 SISO = {"inputs": ["u"], "output": "y", "degree": 2, "input_lags": [1, 2], "output_lags": 2}
 PAPER_TRUE = ["1", "u1(k)", "u2(k)", "u3(k)", "u11(k)", "u1(k)*u2(k)", "u4(k)*u11(k)", "u7(k)*u11(k)"]
 CLOSED_TRUE = ["y(k-1)", "y(k-2)", "u(k-1)", "u(k-1)^2"]
-RULES = [("aic", "none"), ("aic", "backward"), ("bic", "none"), ("bic", "backward")]
+#: (criterion, prune, selection): the one-step rules, and narmax.ope's default (held_out_paired, issue 33)
+RULES = [("aic", "none", "one_step"), ("aic", "backward", "one_step"), ("bic", "none", "one_step"),
+         ("bic", "backward", "one_step"), ("bic", "none", "held_out_paired")]
 
 
 def key(term: str) -> str:
@@ -83,21 +87,26 @@ def main() -> None:
             ctx = SimpleContext()
             regs = narmax_regressors({"data": Table(df)}, RegressorsParams(**reg), ctx)
             true = {key(t) for t in truth}
-            for criterion, prune in RULES:
-                params = OpeParams(criterion=criterion, prune=prune, **noise)
+            for criterion, prune, selection in RULES:
+                params = OpeParams(criterion=criterion, prune=prune, selection=selection, **noise)
+                t0 = time.process_time()
                 m = Model.from_table(narmax_ope({"regressors": regs}, params, ctx)["model"]).process()
+                cpu = time.process_time() - t0
                 got = {key(t) for t in m.terms}
                 found, spurious = len(got & true), len(got - true)
-                tally.setdefault((name, criterion, prune), []).append((found, spurious, got == true))
+                tally.setdefault((name, criterion, prune, selection), []).append((found, spurious, got == true, cpu))
     n_true = {name: len(truth) for name, _, _, truth, _ in datasets(0)}
-    print(f"| data set | rule | true terms found (of {len(seeds)} runs) | spurious terms (mean) | exact structure |")
-    print("|---|---|---|---|---|")
-    for (name, criterion, prune), rows in tally.items():
+    print(f"| data set | rule | true terms found (of {len(seeds)} runs) | spurious terms (mean) | exact structure "
+          "| cpu s (mean) |")
+    print("|---|---|---|---|---|---|")
+    for (name, criterion, prune, selection), rows in tally.items():
         found = np.mean([r[0] for r in rows])
         spurious = np.mean([r[1] for r in rows])
         exact = sum(r[2] for r in rows)
         rule = criterion + (", prune backward" if prune == "backward" else "")
-        print(f"| {name} | {rule} | {found:.1f} / {n_true[name]} | {spurious:.1f} | {exact} / {len(rows)} |")
+        rule = "default (held_out_paired, bic)" if selection == "held_out_paired" else rule
+        print(f"| {name} | {rule} | {found:.1f} / {n_true[name]} | {spurious:.1f} | {exact} / {len(rows)} "
+              f"| {np.mean([r[3] for r in rows]):.3f} |")
 
 
 if __name__ == "__main__":

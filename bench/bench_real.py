@@ -238,15 +238,16 @@ class Result:
 def ours(ope: dict) -> Callable[[Problem], Result]:
     def run(p: Problem) -> Result:
         ctx = SimpleContext()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             regs = narmax_regressors({"data": Table(p.train)}, RegressorsParams(**p.regressors()), ctx)
             out = narmax_ope({"regressors": regs}, OpeParams(**{"max_terms": p.max_terms, **ope}), ctx)
-        seconds = time.perf_counter() - t0
+        seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
         model = Model.from_table(out["model"])
         return Result("", free_run_rrse(model, p), list(model.process().terms), seconds,
-                      note="; ".join(w[:60] for w in getattr(ctx, "warnings", [])[:1]))
+                      note="; ".join(w[:60] for w in getattr(ctx, "warnings", [])[:1]),
+                      extra={"cpu": cpu, "generator": model.meta.get("held_out_generator")})
     return run
 
 
@@ -259,6 +260,7 @@ OURS = {
     "ours noise_lags 2": ours({"selection": "one_step", "noise_lags": 2}),
     "ours held_out": ours({"selection": "held_out"}),
 }
+OURS_STRUCTURE: dict[str, Callable] = {}
 OURS_REAL = {"ours held_out, 3 refined": ours({"selection": "held_out", "refine_structures": 3})}
 
 
@@ -367,6 +369,7 @@ def cached(method: str, fn: Callable[[Problem], Result], use_cache: bool) -> Cal
 # --------------------------------------------------------------------------- running
 
 USE_CACHE = True
+WITH_SID = True
 
 
 def sid_methods() -> dict[str, Callable[[Problem], Result]]:
@@ -395,11 +398,14 @@ def print_real(p: Problem, results: list[Result]) -> dict:
     bic = next(r for r in results if r.method == "sysidentpy FROLS LS bic")
     print(f"\n{p.name}: {p.train.height} training, {p.valid.height} validation samples, {p.n_candidates} candidates "
           f"(degree {p.degree}, output lags {p.output_lags}, input lags 1..{p.input_lags})")
-    print(f"  {'method':<30} {'RRSE':>8} {'terms':>5} {'time s':>8}  {'RRSE/best sid':>13} {'sid bic time/ours':>17}")
+    print(f"  {'method':<32} {'RRSE':>8} {'terms':>5} {'time s':>8} {'cpu s':>7}  {'RRSE/best sid':>13} "
+          f"{'sid bic time/ours':>17}")
     for r in results:
         ratio = r.rrse / best.rrse if math.isfinite(best.rrse) else math.nan
         speed = bic.seconds / r.seconds if r.method.startswith("ours") else math.nan
-        print(f"  {r.method:<30} {r.rrse:8.4f} {len(r.terms):5d} {r.seconds:8.3f}  {ratio:13.3f} {speed:17.1f}"
+        cpu = r.extra.get("cpu", math.nan)
+        print(f"  {r.method:<32} {r.rrse:8.4f} {len(r.terms):5d} {r.seconds:8.3f} {cpu:7.2f}  {ratio:13.3f} "
+              f"{speed:17.1f}" + (f"  [{r.extra['generator']}]" if r.extra.get("generator") else "")
               + (f"  ({r.note})" if r.note else ""))
     print(f"  best automatic SysIdentPy: {best.method} ({best.rrse:.4f}); FROLS+BIC terms: {len(bic.terms)}")
     return {"best": best, "bic": bic}
@@ -441,7 +447,9 @@ def summarise_real(per_set: dict[str, list[Result]]) -> None:
             ratios.append(ratio)
             if ONE_STEP in res:
                 vs_one.append(r.rrse / res[ONE_STEP].rrse)
-            cells.append(f"{r.rrse:.4f} {ratio:.2f}x ({len(r.terms)}, {r.seconds:.1f} s)")
+            cpu = r.extra.get("cpu")
+            cells.append(f"{r.rrse:.4f} {ratio:.2f}x ({len(r.terms)}, {r.seconds:.1f} s"
+                         + (f", cpu {cpu:.1f} s" if cpu is not None else "") + ")")
         geo = math.exp(np.mean(np.log(ratios))) if all(math.isfinite(x) and x > 0 for x in ratios) else math.inf
         worst_one = f"{max(vs_one):.3f}x" if vs_one else "-"
         print(f"| {m} | " + " | ".join(cells) + f" | {geo:.3f}x | {max(ratios):.2f}x | "
@@ -453,10 +461,11 @@ def summarise_real(per_set: dict[str, list[Result]]) -> None:
     print("| best SysIdentPy | " + " | ".join(best_cells) + " | 1 | 1 | - | - |")
 
 
-def literature_main(quick: bool) -> None:
+def literature_main(quick: bool, ours_only: set[str] | None = None) -> None:
     seeds = range(2) if quick else range(5)
     print(f"\n== literature systems: 165 candidates, seeds {list(seeds)}; exact = chosen process terms are the true ones")
-    methods = {**OURS, **sid_methods()}
+    methods = {**{k: v for k, v in {**OURS, **OURS_STRUCTURE}.items() if ours_only is None or k in ours_only},
+               **(sid_methods() if WITH_SID else {})}
     skip = SLOW if quick else set()
     tally: dict[str, dict[str, list]] = {}
     for name in LITERATURE:
@@ -465,20 +474,23 @@ def literature_main(quick: bool) -> None:
             truth = {key(t) for t in p.truth}
             for r in run_methods(p, methods, skip):
                 found = process_terms(r.terms)
-                rows = tally.setdefault(r.method, {"exact": [], "rrse": [], "s": [], "spurious": [], "missed": []})
+                rows = tally.setdefault(r.method, {"exact": [], "rrse": [], "s": [], "spurious": [], "missed": [],
+                                                   "cpu": []})
+                rows["cpu"].append(r.extra.get("cpu", math.nan))
                 rows["exact"].append(found == truth)
                 rows["rrse"].append(r.rrse)
                 rows["s"].append(r.seconds)
                 rows["spurious"].append(len(found - truth))
                 rows["missed"].append(len(truth - found))
                 tally.setdefault(f"{r.method} @ {name}", {"exact": []})["exact"].append(found == truth)
-    print(f"  {'method':<30} {'exact':>7} {'spurious':>8} {'missed':>6} {'med RRSE':>8} {'max s':>7} {'mean s':>7}")
+    print(f"  {'method':<32} {'exact':>7} {'spurious':>8} {'missed':>6} {'med RRSE':>8} {'max s':>7} {'mean s':>7}"
+          f" {'mean cpu s':>10}")
     for method, rows in tally.items():
         if "@" in method:
             continue
-        print(f"  {method:<30} {sum(rows['exact']):3d}/{len(rows['exact']):<3d} {np.mean(rows['spurious']):8.2f}"
+        print(f"  {method:<32} {sum(rows['exact']):3d}/{len(rows['exact']):<3d} {np.mean(rows['spurious']):8.2f}"
               f" {np.mean(rows['missed']):6.2f} {np.median(rows['rrse']):8.4f} {max(rows['s']):7.3f}"
-              f" {np.mean(rows['s']):7.3f}")
+              f" {np.mean(rows['s']):7.3f} {np.mean(rows['cpu']):10.3f}")
     print("  exact structure per system:")
     names = [m for m in tally if "@" not in m]
     print("  " + " " * 16 + " ".join(f"{m.replace('sysidentpy ', 'sid ')[:14]:>14}" for m in names))
@@ -494,10 +506,11 @@ def main() -> None:
     ap.add_argument("--sets", nargs="*", default=list(REAL_SETS), help="real data sets to run")
     ap.add_argument("--ours", nargs="*", help="only these of our settings (default: all)")
     ap.add_argument("--no-cache", action="store_true", help=f"recompute SysIdentPy's results (cache: {SID_CACHE})")
+    ap.add_argument("--no-sid", action="store_true", help="literature systems: ours only (no SysIdentPy rows)")
     ap.add_argument("--sid-only", action="store_true", help="only fill the SysIdentPy cache")
     args = ap.parse_args()
-    global USE_CACHE
-    USE_CACHE = not args.no_cache
+    global USE_CACHE, WITH_SID
+    USE_CACHE, WITH_SID = not args.no_cache, not args.no_sid
     if args.sid_only:
         for name in args.sets:
             run_methods(real_problem(name), sid_methods())
@@ -509,7 +522,7 @@ def main() -> None:
     if args.only != "literature":
         real_main(args.quick, args.sets, set(args.ours) if args.ours else None)
     if args.only != "real":
-        literature_main(args.quick)
+        literature_main(args.quick, set(args.ours) if args.ours else None)
 
 
 if __name__ == "__main__":

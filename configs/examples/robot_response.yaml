@@ -51,7 +51,7 @@ stages:
   - id: response
     uses: narmax.ope
     inputs: [terms]
-    with: {criterion: bic}
+    with: {criterion: bic, selection: one_step}  # the structure: exactly the true lags (docs/identification.md, "structure or simulation")
 
   # --- free run on the held-out end, reset from real data, plotted against it ----------------------
   - id: validate

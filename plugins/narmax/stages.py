@@ -349,8 +349,9 @@ def narmax_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
         selections, extra = _held_out(df, meta, selections, noise, common, params, ctx)
         fits, noise = {}, None
     if params.selection == "held_out_paired":
-        selections, extra = _held_out_paired(df, meta, selections, noise, common, params, ctx)
-        fits, noise = {}, None
+        chosen, extra = _held_out_paired(df, meta, selections, noise, common, params, ctx)
+        if extra["held_out_generator"] != "one_step" or noise is None:  # else the NARMAX model itself
+            selections, fits, noise = chosen, {}, None
     if params.selection == "free_run":
         selections, summary = simulation_selection(
             df, meta, selections, chunk_rows=params.chunk_rows, refine=params.refine,
@@ -414,13 +415,15 @@ def _held_out_paired(df, meta, selections, noise, common, params: OpeParams, ctx
             s for s, _ in identify_with_noise(df, meta["candidates"], outputs,
                                               NoiseSettings(2, 1, params.noise_tol, params.noise_max_iter),
                                               episode=episode, **rules)]
-    if noise is not None:
+    anchor = None
+    if noise is not None:  # the candidates are NARX models; the anchor is the NARMAX model's process part
+        anchor = {s.output: [t for t in s.terms if not is_noise(parse_term(t))] for s in selections}
         selections = select_from_table(df, meta["candidates"], outputs, **rules)
     spec = PairedHeldOut(folds=params.paired_folds, repeats=params.repeats, threshold=params.paired_threshold,
                          refine=params.paired_refine, generators=tuple(params.generators),
                          min_improvement=params.min_improvement)
     chosen, summary = paired_selection(df, meta, selections, spec, noise_selections=noise_sel, episode=episode,
-                                       chunk_rows=params.chunk_rows, max_terms=params.max_terms)
+                                       chunk_rows=params.chunk_rows, max_terms=params.max_terms, anchor=anchor)
     if summary.get("skipped"):  # a record too short for the default split: the one-step model, with a warning
         ctx.metric("held_out.generator", "one_step")
         return chosen, {"selection": "held_out_paired", "held_out_generator": "one_step",
@@ -531,12 +534,19 @@ class IdentifyParams(Params):
     slice_rows: int = Field(20_000, ge=1, description="Rows of the data per work item (whole episodes: an "
                             "episode longer than this is a slice of its own).")
 
+    @field_validator("ope", mode="before")
+    @classmethod
+    def _one_step(cls, value: Any) -> Any:
+        """narmax.identify selects one-step only: its ope rules default to selection one_step."""
+        return {"selection": "one_step", **value} if isinstance(value, Mapping) else value
+
     @model_validator(mode="after")
     def _check(self) -> IdentifyParams:
         o = self.ope
         if o.noise_lags or o.selection != "one_step" or o.algorithm == "direct":
             raise ValueError("narmax.identify builds a TSQR factor slice by slice: it takes neither noise_lags, "
-                             "selection free_run nor algorithm direct; use narmax.regressors + narmax.ope for those")
+                             "a selection other than one_step nor algorithm direct; use narmax.regressors + "
+                             "narmax.ope for those")
         return self
 
 

@@ -77,7 +77,7 @@ def identify(df: pl.DataFrame, reg: dict, ope: dict):
 
     ctx = SimpleContext()
     regs = narmax_regressors({"data": Table(df)}, RegressorsParams(**reg), ctx)
-    return narmax_ope({"regressors": regs}, OpeParams(**ope), ctx), regs, ctx
+    return narmax_ope({"regressors": regs}, OpeParams(**{"selection": "one_step", **ope}), ctx), regs, ctx
 
 
 @fuzz_settings(80)

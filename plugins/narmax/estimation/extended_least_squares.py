@@ -304,6 +304,7 @@ def identify_with_noise(
     episode: str = "episode",
     algorithm: str = "auto",
     chunk_rows: int = 50_000,
+    selector: Callable[..., Selection] = select_model,
     **rules: Any,
 ) -> list[tuple[Selection, NoiseFit]]:
     """Identify one NARMAX model per output: process and noise terms selected together.
@@ -318,7 +319,8 @@ def identify_with_noise(
     of the part of ``Z`` outside ``Q``, orthogonalised twice), so an iteration
     costs ``O(N M n_z)``, not another ``O(N M^2)`` QR. ``direct`` runs on
     ``[X Z]`` itself. ``auto`` chooses as :func:`~plugins.narmax.selection.ope.choose_algorithm`
-    does for the augmented size.
+    does for the augmented size. ``selector`` is the selection run on process and noise candidates
+    (:func:`~plugins.narmax.selection.ope.select_model`'s signature; iterative OFR for the structure mode).
     """
     candidates, outputs = list(candidates), list(outputs)
     if df.height == 0:
@@ -343,11 +345,11 @@ def identify_with_noise(
         if used == "direct":
             A = X if Z is None else np.hstack([X, Z])
             n2 = norms2 if Z is None else np.concatenate([norms2, np.einsum("ij,ij->j", Z, Z)])
-            sel = select_model(A, Y[:, j], names, n, output=outputs[j], norms2=n2, **rules)
+            sel = selector(A, Y[:, j], names, n, output=outputs[j], norms2=n2, **rules)
         else:
             F = R if Z is None else _extend_r(Q, R, Z)
             cols = [*range(m), *range(m + len(outputs), F.shape[1])]
-            sel = select_model(F[:, cols], F[:, m + j], names, n, output=outputs[j], **rules)
+            sel = selector(F[:, cols], F[:, m + j], names, n, output=outputs[j], **rules)
         return replace(sel, algorithm=used)
 
     results = []

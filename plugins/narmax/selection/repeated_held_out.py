@@ -222,11 +222,15 @@ class PairedChoice:
 
 
 def choose_paired(units: Units, selections: Sequence[Selection], spec: PairedHeldOut, lag: int, refine: int, *,
-                  noise_terms: Mapping[str, Sequence[str]] | None, max_terms: int, full_segments) -> PairedChoice:
-    """Generate the candidates, score them on every unit, choose by the paired rule, fit the final models."""
+                  noise_terms: Mapping[str, Sequence[str]] | None, max_terms: int, full_segments,
+                  anchor: Mapping[str, Sequence[str]] | None = None) -> PairedChoice:
+    """Generate the candidates, score them on every unit, choose by the paired rule, fit the final models.
+
+    ``anchor`` is the one-step choice's structure (default: the ``selections``' terms; the NARMAX
+    model's process terms when the stage has a noise model)."""
     gens, seen, warnings = spec.generators, set(), []
     cands = [c for c in path_structures(units.searches[0], selections) if c.generator in gens]
-    anchor_c = Candidate("one_step", {s.output: list(s.terms) for s in selections})
+    anchor_c = Candidate("one_step", {s.output: list(anchor[s.output] if anchor else s.terms) for s in selections})
     cands = _unique([anchor_c, *cands], seen)
     if "noise" in gens and noise_terms:
         cands += _unique([Candidate("noise", {o: list(noise_terms[o]) for o in units.searches[0].outputs})], seen)
@@ -282,7 +286,7 @@ def final_models(search: SimulationSearch, chosen: Candidate, full_segments) -> 
 def paired_selection(
     df, meta: Mapping, selections: Sequence[Selection], spec: PairedHeldOut = PairedHeldOut(), *,
     noise_selections: Sequence[Selection] | None = None, episode: str = "episode", chunk_rows: int = 50_000,
-    max_terms: int = 30,
+    max_terms: int = 30, anchor: Mapping[str, Sequence[str]] | None = None,
 ) -> tuple[list[Selection], dict]:
     """``narmax.ope``'s default selection: the one-step ``selections`` replaced by the paired held-out choice.
 
@@ -308,7 +312,7 @@ def paired_selection(
                    if noise_selections else None)
     full = training_segments(df, candidates, outputs, meta.get("functions"), episode) if "refined" in spec.generators else None
     choice = choose_paired(units, selections, spec, lag, refine, noise_terms=noise_terms, max_terms=max_terms,
-                           full_segments=full)
+                           full_segments=full, anchor=anchor)
     fits = units.searches[0].least_squares(choice.chosen.candidate.terms)
     gen = choice.chosen.candidate.generator
     out = []

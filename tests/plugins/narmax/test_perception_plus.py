@@ -38,7 +38,7 @@ def ticks(stage_id: str, tmp_path) -> Table:
 def test_perception_plus_reaches_the_free_run_targets(tmp_path):
     ctx = SimpleContext(files_dir=tmp_path)
     reg = narmax_regressors({"data": ticks("explore_runs", tmp_path)}, RegressorsParams(**stage("perception_plus_terms")), ctx)
-    model = narmax_ope({"regressors": reg}, OpeParams(**stage("perception_plus")), ctx)["model"]
+    model = narmax_ope({"regressors": reg}, OpeParams(**{"selection": "one_step", **stage("perception_plus")}), ctx)["model"]
     assert model.meta["selection"] == "free_run" and "inv_d" in model.meta["functions"]
     assert ctx.metrics["simulation.free_run_error"] < ctx.metrics["simulation.one_step_error"]
     models = models_from_table(model)

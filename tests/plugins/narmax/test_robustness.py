@@ -13,7 +13,7 @@ from plugins.narmax.stages import OpeParams, RegressorsParams, narmax_ope, narma
 def run(df, reg: dict, ope: dict):
     ctx = SimpleContext()
     regs = narmax_regressors({"data": Table(df)}, RegressorsParams(**reg), ctx)
-    out = narmax_ope({"regressors": regs}, OpeParams(**ope), ctx)
+    out = narmax_ope({"regressors": regs}, OpeParams(**{"selection": "one_step", **ope}), ctx)
     return out, ctx
 
 

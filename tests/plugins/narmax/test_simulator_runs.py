@@ -19,7 +19,7 @@ def ticks(tmp_path_factory):
 def identify(ticks, reg: dict, ope: dict):
     ctx = SimpleContext()
     regs = narmax_regressors({"data": Table(ticks)}, RegressorsParams(**reg), ctx)
-    return narmax_ope({"regressors": regs}, OpeParams(**ope), ctx), ctx
+    return narmax_ope({"regressors": regs}, OpeParams(**{"selection": "one_step", **ope}), ctx), ctx
 
 
 def test_recovers_the_hardwired_controller_table_2(ticks):

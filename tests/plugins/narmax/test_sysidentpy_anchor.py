@@ -34,7 +34,7 @@ def sid_fit(df: pl.DataFrame, **kw) -> tuple[list[str], np.ndarray, np.ndarray]:
 def ours(df, tmp_path, **ope) -> tuple[Model, Table]:
     ctx = SimpleContext(files_dir=tmp_path)
     regs = narmax_regressors({"data": Table(df)}, RegressorsParams(**NARX), ctx)
-    return Model.from_table(narmax_ope({"regressors": regs}, OpeParams(**ope), ctx)["model"]), regs
+    return Model.from_table(narmax_ope({"regressors": regs}, OpeParams(**{"selection": "one_step", **ope}), ctx)["model"]), regs
 
 
 @pytest.mark.parametrize("n_terms,noise", [(4, 0.0), (9, 0.02)])

@@ -50,7 +50,7 @@ def key(term: str) -> str:
 def identify(df: pl.DataFrame, ctx=None, **ope) -> tuple[Model, SimpleContext]:
     ctx = ctx or SimpleContext()
     regs = narmax_regressors({"data": Table(df)}, RegressorsParams(**REG), ctx)
-    out = narmax_ope({"regressors": regs}, OpeParams(criterion="bic", **ope), ctx)
+    out = narmax_ope({"regressors": regs}, OpeParams(criterion="bic", **{"selection": "one_step", **ope}), ctx)
     return Model.from_table(out["model"]), ctx
 
 
@@ -235,7 +235,7 @@ def test_mimo_each_output_gets_its_own_noise_model_and_validate_stage_uses_it():
     regs = narmax_regressors({"data": Table(df)}, RegressorsParams(**reg), ctx)
     r2 = {}
     for lags in (0, 2):
-        table = narmax_ope({"regressors": regs}, OpeParams(noise_lags=lags), ctx)["model"]
+        table = narmax_ope({"regressors": regs}, OpeParams(selection="one_step", noise_lags=lags), ctx)["model"]
         models = models_from_table(table)
         if lags:
             assert [key(t) for t in models["a"].noise().terms] == ["e(k-1)"] and not models["b"].has_noise
@@ -250,7 +250,7 @@ def test_noise_model_needs_the_step_column():
     ctx = SimpleContext()
     regs = narmax_regressors({"data": Table(quickstart(n=200))}, RegressorsParams(**REG), ctx)
     with pytest.raises(DataError, match="step column 'k'"):
-        narmax_ope({"regressors": regs.with_df(regs.df.drop("k"))}, OpeParams(noise_lags=1), ctx)
+        narmax_ope({"regressors": regs.with_df(regs.df.drop("k"))}, OpeParams(selection="one_step", noise_lags=1), ctx)
 
 
 def test_alternating_structures_stop_at_the_best_of_the_cycle():

@@ -42,7 +42,7 @@ def episodes(n_episodes: int = 7, n: int = 300, seed: int = 3) -> pl.DataFrame:
 def separate(df: pl.DataFrame, ope: dict) -> dict:
     ctx = SimpleContext()
     regs = narmax_regressors({"data": Table(df)}, RegressorsParams(**REG), ctx)
-    return narmax_ope({"regressors": regs}, OpeParams(algorithm="tsqr", **ope), ctx)
+    return narmax_ope({"regressors": regs}, OpeParams(algorithm="tsqr", **{"selection": "one_step", **ope}), ctx)
 
 
 @pytest.mark.parametrize("ope", [{"criterion": "bic"}, {"criterion": "n_terms", "n_terms": 4, "prune": "backward"}])

@@ -83,8 +83,8 @@ def test_the_stages_estimate_a_known_closed_loop_plant_with_the_excitation_as_in
     ls_table = narmax_regressors({"data": Table(data)}, RegressorsParams(**reg), ctx)
     iv_table = narmax_regressors({"data": Table(data)}, RegressorsParams(**reg, instruments=["r"]), ctx)
     assert iv_table.meta["instruments"] == ["r(k-1)", "r(k-2)", "r(k-3)"]
-    ls = models_from_table(narmax_ope({"regressors": ls_table}, OpeParams(n_terms=2, criterion="n_terms"), ctx)["model"])["y"]
-    iv = models_from_table(narmax_ope({"regressors": iv_table}, OpeParams(n_terms=2, criterion="n_terms",
+    ls = models_from_table(narmax_ope({"regressors": ls_table}, OpeParams(selection="one_step", n_terms=2, criterion="n_terms"), ctx)["model"])["y"]
+    iv = models_from_table(narmax_ope({"regressors": iv_table}, OpeParams(selection="one_step", n_terms=2, criterion="n_terms",
                                                                             estimator="iv"), ctx)["model"])["y"]
     assert abs(ls.coefficient("y(k-1)") - A) > 0.08
     assert iv.coefficient("y(k-1)") == pytest.approx(A, abs=0.03)
@@ -106,4 +106,4 @@ def test_iv_settings_that_cannot_work_say_what_to_change():
         narmax_regressors({"data": Table(data)}, RegressorsParams(**reg, instruments=["excitation"]), SimpleContext())
     table = narmax_regressors({"data": Table(data)}, RegressorsParams(**reg), SimpleContext())
     with pytest.raises(DataError, match="add `instruments: \\[...\\]`"):
-        narmax_ope({"regressors": table}, OpeParams(estimator="iv"), SimpleContext())
+        narmax_ope({"regressors": table}, OpeParams(selection="one_step", estimator="iv"), SimpleContext())

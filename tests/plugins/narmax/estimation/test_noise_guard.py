@@ -43,9 +43,9 @@ def test_the_buck_converter_narmax_model_never_simulates_worse_than_its_narx():
     df = pl.read_parquet(BUCK).filter(pl.col("part") == "train").select("u", "y")
     spec = RegressorsParams(inputs=["u"], output="y", degree=2, input_lags=[1, 2], output_lags=2)
     regs = narmax_regressors({"data": Table(df)}, spec, SimpleContext())
-    narx = Model.from_table(narmax_ope({"regressors": regs}, OpeParams(max_terms=15), SimpleContext())["model"])
+    narx = Model.from_table(narmax_ope({"regressors": regs}, OpeParams(selection="one_step", max_terms=15), SimpleContext())["model"])
     ctx = SimpleContext()
-    model = Model.from_table(narmax_ope({"regressors": regs}, OpeParams(max_terms=15, noise_lags=2), ctx)["model"])
+    model = Model.from_table(narmax_ope({"regressors": regs}, OpeParams(selection="one_step", max_terms=15, noise_lags=2), ctx)["model"])
     seg = Segments.from_arrays([{"u": df["u"].to_numpy(), "y": df["y"].to_numpy()}])
     sim, ref = free_run({"y": model}, seg)["y"][2:, 0], free_run({"y": narx}, seg)["y"][2:, 0]
     y = df["y"].to_numpy()[2:]

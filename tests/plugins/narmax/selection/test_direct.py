@@ -38,7 +38,7 @@ def both(df: pl.DataFrame, reg: dict, ope: dict):
     out = {}
     for algorithm in ("tsqr", "direct"):
         ctx = SimpleContext()
-        res = narmax_ope({"regressors": regs}, OpeParams(**ope, algorithm=algorithm), ctx)
+        res = narmax_ope({"regressors": regs}, OpeParams(**{"selection": "one_step", **ope}, algorithm=algorithm), ctx)
         out[algorithm] = (res, ctx)
     return out
 
@@ -151,7 +151,7 @@ def test_direct_rejects_nan_naming_the_row(narx):
     regs = narmax_regressors({"data": Table(narx)}, RegressorsParams(**NARX), SimpleContext())
     bad = regs.df.with_columns(pl.when(pl.col("k") == 50).then(float("inf")).otherwise(pl.col("y(k-1)")).alias("y(k-1)"))
     with pytest.raises(DataError, match="row 48: column 'y\\(k-1\\)' is inf"):
-        narmax_ope({"regressors": regs.with_df(bad)}, OpeParams(algorithm="direct"), SimpleContext())
+        narmax_ope({"regressors": regs.with_df(bad)}, OpeParams(selection="one_step", algorithm="direct"), SimpleContext())
 
 
 def reference_forward(X: np.ndarray, y: np.ndarray, k: int):

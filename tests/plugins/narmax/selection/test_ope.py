@@ -12,7 +12,7 @@ from plugins.narmax.stages import OpeParams, RegressorsParams, narmax_ope, narma
 def identify(df, tmp_path, reg: dict, ope: dict):
     ctx = SimpleContext(files_dir=tmp_path)
     regs = narmax_regressors({"data": Table(df)}, RegressorsParams(**reg), ctx)
-    out = narmax_ope({"regressors": regs}, OpeParams(**ope), ctx)
+    out = narmax_ope({"regressors": regs}, OpeParams(**{"selection": "one_step", **ope}), ctx)
     return out, ctx, regs
 
 
@@ -178,7 +178,7 @@ class PoolContext(SimpleContext):
 
 def test_tsqr_chunks_on_the_process_executor(narx, true_narx, tmp_path):
     regs = narmax_regressors({"data": Table(narx)}, RegressorsParams(**NARX), SimpleContext())
-    out = narmax_ope({"regressors": regs}, OpeParams(criterion="bic", chunk_rows=100), PoolContext())
+    out = narmax_ope({"regressors": regs}, OpeParams(selection="one_step", criterion="bic", chunk_rows=100), PoolContext())
     assert set(Model.from_table(out["model"]).terms) == set(true_narx)
 
 
@@ -188,7 +188,7 @@ def test_ope_rejects_nan_naming_the_row(narx):
     regs = narmax_regressors({"data": Table(narx)}, RegressorsParams(**NARX), SimpleContext())
     bad = regs.df.with_columns(pl.when(pl.col("k") == 50).then(float("nan")).otherwise(pl.col("u(k-1)")).alias("u(k-1)"))
     with pytest.raises(DataError, match="row 48: column 'u\\(k-1\\)' is nan"):
-        narmax_ope({"regressors": regs.with_df(bad)}, OpeParams(), SimpleContext())
+        narmax_ope({"regressors": regs.with_df(bad)}, OpeParams(selection="one_step"), SimpleContext())
 
 
 @pytest.mark.parametrize("scale", [1e-150, 1e-3, 1e3, 1e150])

@@ -18,7 +18,7 @@ PERCEPTION = {"inputs": ["v", "omega"], "output": ["d", "alpha", "beta"], "degre
 def identify(data: pl.DataFrame, reg: dict, ope: dict | None = None):
     ctx = SimpleContext()
     regs = narmax_regressors({"data": Table(data)}, RegressorsParams(**reg), ctx)
-    return narmax_ope({"regressors": regs}, OpeParams(**(ope or {"criterion": "bic", "max_terms": 6})), ctx), ctx
+    return narmax_ope({"regressors": regs}, OpeParams(**{"selection": "one_step", **(ope or {"criterion": "bic", "max_terms": 6})}), ctx), ctx
 
 
 @pytest.fixture(scope="module")

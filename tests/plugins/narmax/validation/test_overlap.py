@@ -27,7 +27,7 @@ def recording(n: int, seed: int, name: str) -> pl.DataFrame:
 def fitted(train: pl.DataFrame) -> Table:
     regs = narmax_regressors({"data": Table(train)}, RegressorsParams(inputs=["u"], output="y", degree=1, input_lags=[1],
                                                                     output_lags=1), SimpleContext())
-    return narmax_ope({"regressors": regs}, OpeParams(), SimpleContext())["model"]
+    return narmax_ope({"regressors": regs}, OpeParams(selection="one_step"), SimpleContext())["model"]
 
 
 def validate(model: Table, data: pl.DataFrame, **params) -> list[str]:
