@@ -260,7 +260,8 @@ OURS = {
     "ours noise_lags 2": ours({"selection": "one_step", "noise_lags": 2}),
     "ours held_out": ours({"selection": "held_out"}),
 }
-OURS_STRUCTURE: dict[str, Callable] = {}
+#: the structure mode (literature systems only: it aims at the true terms, not at simulation)
+OURS_STRUCTURE = {"ours structure (iOFR, EBIC)": ours({"selection": "structure"})}
 OURS_REAL = {"ours held_out, 3 refined": ours({"selection": "held_out", "refine_structures": 3})}
 
 

@@ -36,6 +36,7 @@ from plugins.narmax.selection.bootstrap import confidence
 from plugins.narmax.selection.choice import GENERATORS, held_out_selection
 from plugins.narmax.selection.criteria import CRITERIA
 from plugins.narmax.selection.frols import ALIAS_TOL
+from plugins.narmax.selection.iterative_ofr import iofr_select, structure_selection
 from plugins.narmax.selection.ope import ALIAS_SCHEMA, PATH_SCHEMA, select_from_r, select_from_table
 from plugins.narmax.selection.repeated_held_out import PairedHeldOut, paired_selection
 from plugins.narmax.selection.simulation_error import simulation_selection
@@ -205,9 +206,11 @@ class OpeParams(Params):
         ALIAS_TOL, gt=0, lt=1e-3, description="Relative remainder below which a candidate is a dependent alias."
     )
     outputs: list[str] | None = Field(None, description="Outputs to identify (default: all of the regressor table's).")
-    selection: Literal["held_out_paired", "one_step", "free_run", "held_out"] = Field(
+    selection: Literal["held_out_paired", "one_step", "free_run", "held_out", "structure"] = Field(
         "held_out_paired",
-        description="held_out_paired (the default, issue 33): the stopping rule's choice unless a candidate (one_step "
+        description="structure: the structure mode, iterative OFR restarted from each selected term, sizes by the "
+        "extended BIC (inside extended least squares with noise_lags); "
+        "held_out_paired (the default, issue 33): the stopping rule's choice unless a candidate (one_step "
         "sizes, pruned, noise, simulation search, refined coefficients) simulates clearly better on repeated held-out "
         "time blocks, by a paired comparison; one_step: the stopping rule's choice (the paper's configs state it); "
         "held_out: the candidate model "
@@ -334,17 +337,21 @@ def narmax_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
     trained = {"trained_on": trained_ranges(df, meta.get("episode", "episode"))}
     if isinstance(df, pl.LazyFrame) and (noise is not None or params.selection != "one_step"):
         df = df.collect()  # the noise model and free-run selection read the whole table
-    if noise is None:
+    structure = {"selector": iofr_select} if params.selection == "structure" else {}
+    if noise is None and structure:
+        selections, fits = structure_selection(df, meta["candidates"], outputs, max_terms=params.max_terms,
+                                               chunk_rows=params.chunk_rows), {}
+    elif noise is None:
         selections, fits = select_from_table(df, meta["candidates"], outputs, **common), {}
     else:
         common.pop("map_fn")  # the noise model runs in memory (see identify_with_noise)
         found = identify_with_noise(df, meta["candidates"], outputs, noise,
-                                    episode=meta.get("episode", "episode"), **common)
+                                    episode=meta.get("episode", "episode"), **structure, **common)
         selections = guard_noise_models(df, meta, [s for s, _ in found], episode=meta.get("episode", "episode"),
                                         **common)
         fits = {s.output: f for s, f in found}  # noise meta only where the noise model was kept
         fits = {s.output: fits[s.output] for s in selections if any(is_noise(parse_term(t)) for t in s.terms)}
-    extra: dict[str, Any] = {}
+    extra: dict[str, Any] = {"selection": "structure"} if structure else {}
     if params.selection == "held_out":
         selections, extra = _held_out(df, meta, selections, noise, common, params, ctx)
         fits, noise = {}, None

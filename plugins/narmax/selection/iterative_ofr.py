@@ -96,3 +96,16 @@ def iofr_select(A: np.ndarray, b: np.ndarray, names: Sequence[str], n: int, *, o
     """:func:`iterative_ofr` with :func:`select_model`'s signature (the stopping rule is ``score``'s, so the
     other rules are not read): the selector of the structure mode, NARX or inside extended least squares."""
     return iterative_ofr(A, b, names, n, output=output, max_terms=max_terms, score=score)[0]
+
+
+def structure_selection(df, candidates: Sequence[str], outputs: Sequence[str], *, max_terms: int = 30,
+                        chunk_rows: int = 50_000, score: str = "ebic") -> list[Selection]:
+    """``narmax.ope``'s ``selection: structure`` without a noise model: one iOFR selection per output on the
+    R factor of ``[X Y]`` (module docstring)."""
+    from plugins.narmax.estimation.r_factor import r_factor
+
+    candidates, outputs = list(candidates), list(outputs)
+    R = r_factor(df, [*candidates, *outputs], chunk_rows)
+    m = len(candidates)
+    return [iofr_select(R[:, :m], R[:, m + j], candidates, df.height, output=o, max_terms=max_terms, score=score)
+            for j, o in enumerate(outputs)]

@@ -36,7 +36,7 @@ def config(logs, cache):
             {"id": "train", "uses": "narmax.regressors", "inputs": {"data": "logs"},
              "with": {"inputs": ["v", "omega"], "output": list(OUTPUTS), "degree": 2, "input_lags": [0, 1],
                       "output_lags": 1}},
-            {"id": "ope", "uses": "narmax.ope", "inputs": ["train"], "with": {"criterion": "aic"}},
+            {"id": "ope", "uses": "narmax.ope", "inputs": ["train"], "with": {"criterion": "aic", "selection": "one_step"}},
             {"id": "validate", "uses": "narmax.validate", "inputs": {"models": ["ope.model"], "data": "logs"},
              "with": {"episodes": {"fraction": 0.5, "part": "last"}, "mode": "both", "plot": False,
                       "correlation_tests": False}},
