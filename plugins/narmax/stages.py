@@ -337,21 +337,8 @@ def narmax_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
     trained = {"trained_on": trained_ranges(df, meta.get("episode", "episode"))}
     if isinstance(df, pl.LazyFrame) and (noise is not None or params.selection != "one_step"):
         df = df.collect()  # the noise model and free-run selection read the whole table
-    structure = {"selector": iofr_select} if params.selection == "structure" else {}
-    if noise is None and structure:
-        selections, fits = structure_selection(df, meta["candidates"], outputs, max_terms=params.max_terms,
-                                               chunk_rows=params.chunk_rows), {}
-    elif noise is None:
-        selections, fits = select_from_table(df, meta["candidates"], outputs, **common), {}
-    else:
-        common.pop("map_fn")  # the noise model runs in memory (see identify_with_noise)
-        found = identify_with_noise(df, meta["candidates"], outputs, noise,
-                                    episode=meta.get("episode", "episode"), **structure, **common)
-        selections = guard_noise_models(df, meta, [s for s, _ in found], episode=meta.get("episode", "episode"),
-                                        **common)
-        fits = {s.output: f for s, f in found}  # noise meta only where the noise model was kept
-        fits = {s.output: fits[s.output] for s in selections if any(is_noise(parse_term(t)) for t in s.terms)}
-    extra: dict[str, Any] = {"selection": "structure"} if structure else {}
+    selections, fits = _first_selection(df, meta, outputs, noise, common, params)
+    extra: dict[str, Any] = {"selection": "structure"} if params.selection == "structure" else {}
     if params.selection == "held_out":
         selections, extra = _held_out(df, meta, selections, noise, common, params, ctx)
         fits, noise = {}, None
@@ -379,6 +366,22 @@ def narmax_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
     _check_feedback(df, meta, params, ctx)
     return ope_tables(selections, fits, meta, params, noise, ctx, {**extra, **trained}, conf,
                       ranges=output_ranges(df, outputs), domain_frame=df if params.domain else None)
+
+
+def _first_selection(df, meta, outputs, noise, common: dict, params: OpeParams) -> tuple[list, dict]:
+    """The one-step selection (or the structure mode's iOFR), NARX or NARMAX, and the noise fits that were kept."""
+    structure = {"selector": iofr_select} if params.selection == "structure" else {}
+    if noise is None and structure:
+        return structure_selection(df, meta["candidates"], outputs, max_terms=params.max_terms,
+                                   chunk_rows=params.chunk_rows), {}
+    if noise is None:
+        return select_from_table(df, meta["candidates"], outputs, **common), {}
+    common.pop("map_fn")  # the noise model runs in memory (see identify_with_noise)
+    found = identify_with_noise(df, meta["candidates"], outputs, noise,
+                                episode=meta.get("episode", "episode"), **structure, **common)
+    selections = guard_noise_models(df, meta, [s for s, _ in found], episode=meta.get("episode", "episode"), **common)
+    fits = {s.output: f for s, f in found}  # noise meta only where the noise model was kept
+    return selections, {s.output: fits[s.output] for s in selections if any(is_noise(parse_term(t)) for t in s.terms)}
 
 
 def _held_out(df, meta, selections, noise, common, params: OpeParams, ctx) -> tuple[list, dict]:
@@ -428,9 +431,9 @@ def _held_out_paired(df, meta, selections, noise, common, params: OpeParams, ctx
         selections = select_from_table(df, meta["candidates"], outputs, **rules)
     spec = PairedHeldOut(folds=params.paired_folds, repeats=params.repeats, threshold=params.paired_threshold,
                          refine=params.paired_refine, generators=tuple(params.generators),
-                         min_improvement=params.min_improvement)
+                         min_improvement=params.min_improvement, max_terms=params.max_terms)
     chosen, summary = paired_selection(df, meta, selections, spec, noise_selections=noise_sel, episode=episode,
-                                       chunk_rows=params.chunk_rows, max_terms=params.max_terms, anchor=anchor)
+                                       chunk_rows=params.chunk_rows, anchor=anchor)
     if summary.get("skipped"):  # a record too short for the default split: the one-step model, with a warning
         ctx.metric("held_out.generator", "one_step")
         return chosen, {"selection": "held_out_paired", "held_out_generator": "one_step",

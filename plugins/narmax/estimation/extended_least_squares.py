@@ -319,8 +319,7 @@ def identify_with_noise(
     of the part of ``Z`` outside ``Q``, orthogonalised twice), so an iteration
     costs ``O(N M n_z)``, not another ``O(N M^2)`` QR. ``direct`` runs on
     ``[X Z]`` itself. ``auto`` chooses as :func:`~plugins.narmax.selection.ope.choose_algorithm`
-    does for the augmented size. ``selector`` is the selection run on process and noise candidates
-    (:func:`~plugins.narmax.selection.ope.select_model`'s signature; iterative OFR for the structure mode).
+    does for the augmented size. ``selector``: the selection (``select_model``'s signature; or iOFR).
     """
     candidates, outputs = list(candidates), list(outputs)
     if df.height == 0:

@@ -232,10 +232,10 @@ def held_out_selection(
     from dataclasses import replace
 
     from plugins.narmax.selection.held_out import candidate_lag, held_out_search
-    from plugins.narmax.selection.simulation_error import functions_meta, training_segments
+    from plugins.narmax.selection.simulation_error import training_segments
 
     outputs = [s.output for s in selections]
-    search, f = held_out_search(df, meta, outputs, folds, holdout, episode, chunk_rows, functions_meta(meta))
+    search, f = held_out_search(df, meta, outputs, folds, holdout, episode, chunk_rows)
     lag = candidate_lag(meta["candidates"])
     noise_terms = None
     if noise_selections:

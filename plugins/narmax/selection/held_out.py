@@ -33,7 +33,11 @@ import polars as pl
 
 from plugins.errors import InputError
 from plugins.narmax.estimation.r_factor import r_factor
-from plugins.narmax.selection.simulation_error import SimulationSearch, training_segments
+from plugins.narmax.selection.simulation_error import (
+    SimulationSearch,
+    functions_meta,
+    training_segments,
+)
 from plugins.narmax.terms import parse_term
 
 #: Simulated values are saturated this many output standard deviations around the mean before scoring.
@@ -139,7 +143,7 @@ def _fold_range(labels: list, codes: np.ndarray, k: np.ndarray, mask: np.ndarray
 
 def held_out_search(
     df: pl.DataFrame, meta: Mapping, outputs: Sequence[str], folds: int, mode: str = "auto",
-    episode: str = "episode", chunk_rows: int = 50_000, functions_meta: Mapping | None = None, shift: float = 0.0,
+    episode: str = "episode", chunk_rows: int = 50_000, shift: float = 0.0,
 ) -> tuple[SimulationSearch, Folds]:
     """A :class:`SimulationSearch` whose segments are the held-out pieces, with one R factor per fold."""
     candidates = list(meta["candidates"])
@@ -159,7 +163,7 @@ def held_out_search(
     fold_of_piece = _piece_folds(pdf, f)
     seg_fold = np.array([fold_of_piece[p] for p in seg.episode], dtype=np.int64)
     f.seg_fold = seg_fold
-    search = SimulationSearch(R, candidates, list(outputs), df.height, seg, dict(functions_meta or {}),
+    search = SimulationSearch(R, candidates, list(outputs), df.height, seg, functions_meta(meta),
                               fold_R=fold_R, fold_of=seg_fold)
     return search, f
 

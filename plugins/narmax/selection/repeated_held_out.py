@@ -60,7 +60,6 @@ from plugins.narmax.selection.held_out import (
 from plugins.narmax.selection.ope import Selection
 from plugins.narmax.selection.simulation_error import (
     SimulationSearch,
-    functions_meta,
     training_segments,
 )
 from plugins.narmax.selection.simulation_search import search_from
@@ -90,6 +89,7 @@ class PairedHeldOut:
     refine: int | None = None  # structures refined; None: LINEAR_REFINE for a linear candidate set, else 1
     generators: tuple[str, ...] = GENERATORS
     min_improvement: float = 0.01
+    max_terms: int = 30  # the simulation search's cap per output
 
     def __post_init__(self) -> None:
         if self.folds is not None and self.folds < 2:
@@ -136,14 +136,15 @@ class Units:
 
     searches: list[SimulationSearch]
     folds: list[Folds]
+    lag: int  # the candidates' largest lag: samples before it in each piece are not scored
 
     @property
     def n(self) -> int:
         return sum(f.n for f in self.folds)
 
-    def errors(self, trials: Sequence[Mapping[str, Sequence[str]]], lag: int) -> np.ndarray:
+    def errors(self, trials: Sequence[Mapping[str, Sequence[str]]]) -> np.ndarray:
         """Least-squares held-out errors, shape ``(len(trials), n_units)``: every repeat's folds side by side."""
-        return np.hstack([fold_errors(s, trials, lag).per_fold for s in self.searches])
+        return np.hstack([fold_errors(s, trials, self.lag).per_fold for s in self.searches])
 
 
 def repeated_units(df: pl.DataFrame, meta: Mapping, outputs: Sequence[str], folds: int, repeats: int,
@@ -152,11 +153,10 @@ def repeated_units(df: pl.DataFrame, meta: Mapping, outputs: Sequence[str], fold
     searches, fs = [], []
     mode = "auto" if repeats == 1 else "blocks"
     for r in range(repeats):
-        s, f = held_out_search(df, meta, outputs, folds, mode, episode, chunk_rows, functions_meta(meta),
-                               shift=r / repeats)
+        s, f = held_out_search(df, meta, outputs, folds, mode, episode, chunk_rows, shift=r / repeats)
         searches.append(s)
         fs.append(f)
-    return Units(searches, fs)
+    return Units(searches, fs, candidate_lag(meta["candidates"]))
 
 
 @dataclass
@@ -221,8 +221,8 @@ class PairedChoice:
     warnings: list[str] = field(default_factory=list)
 
 
-def choose_paired(units: Units, selections: Sequence[Selection], spec: PairedHeldOut, lag: int, refine: int, *,
-                  noise_terms: Mapping[str, Sequence[str]] | None, max_terms: int, full_segments,
+def choose_paired(units: Units, selections: Sequence[Selection], spec: PairedHeldOut, refine: int, *,
+                  noise_terms: Mapping[str, Sequence[str]] | None, full_segments,
                   anchor: Mapping[str, Sequence[str]] | None = None) -> PairedChoice:
     """Generate the candidates, score them on every unit, choose by the paired rule, fit the final models.
 
@@ -234,24 +234,24 @@ def choose_paired(units: Units, selections: Sequence[Selection], spec: PairedHel
     cands = _unique([anchor_c, *cands], seen)
     if "noise" in gens and noise_terms:
         cands += _unique([Candidate("noise", {o: list(noise_terms[o]) for o in units.searches[0].outputs})], seen)
-    scored = [Scored(c, e) for c, e in zip(cands, units.errors([c.terms for c in cands], lag), strict=True)]
+    scored = [Scored(c, e) for c, e in zip(cands, units.errors([c.terms for c in cands]), strict=True)]
     anchor = scored[0]
     chosen = paired_pick(scored, anchor, spec.threshold, spec.min_improvement, units.folds[0].n)
     if "simulation" in gens:
-        found = search_from(units.searches[0], chosen.candidate.terms, forward_paths(selections), lag,
-                            min_improvement=spec.min_improvement, max_terms=max_terms)
+        found = search_from(units.searches[0], chosen.candidate.terms, forward_paths(selections), units.lag,
+                            min_improvement=spec.min_improvement, max_terms=spec.max_terms)
         warnings += found.warnings
         new = _unique([Candidate("simulation", found.terms)], seen)
-        scored += [Scored(c, e) for c, e in zip(new, units.errors([c.terms for c in new], lag), strict=True)]
+        scored += [Scored(c, e) for c, e in zip(new, units.errors([c.terms for c in new]), strict=True)]
         chosen = paired_pick(scored, anchor, spec.threshold, spec.min_improvement, units.folds[0].n)
     if "refined" in gens and refine > 0:
-        scored += _refined(units, scored, chosen, refine, lag)
+        scored += _refined(units, scored, chosen, refine)
         chosen = paired_pick(scored, anchor, spec.threshold, spec.min_improvement, units.folds[0].n)
     models, more = final_models(units.searches[0], chosen.candidate, full_segments)
     return PairedChoice(chosen, anchor, scored, models, warnings + more)
 
 
-def _refined(units: Units, scored: Sequence[Scored], chosen: Scored, count: int, lag: int) -> list[Scored]:
+def _refined(units: Units, scored: Sequence[Scored], chosen: Scored, count: int) -> list[Scored]:
     """Refined candidates scored on the first repeat's folds (NaN on the other repeats' units)."""
     for s in scored:
         s.candidate.error = s.error
@@ -259,7 +259,7 @@ def _refined(units: Units, scored: Sequence[Scored], chosen: Scored, count: int,
     first = units.folds[0].n
     out = []
     for base in targets:
-        c = refined_candidate(units.searches[0], base, units.folds[0], lag)
+        c = refined_candidate(units.searches[0], base, units.folds[0], units.lag)
         row = np.full(units.n, np.nan)
         row[:first] = c.folds
         out.append(Scored(c, row))
@@ -286,7 +286,7 @@ def final_models(search: SimulationSearch, chosen: Candidate, full_segments) -> 
 def paired_selection(
     df, meta: Mapping, selections: Sequence[Selection], spec: PairedHeldOut = PairedHeldOut(), *,
     noise_selections: Sequence[Selection] | None = None, episode: str = "episode", chunk_rows: int = 50_000,
-    max_terms: int = 30, anchor: Mapping[str, Sequence[str]] | None = None,
+    anchor: Mapping[str, Sequence[str]] | None = None,
 ) -> tuple[list[Selection], dict]:
     """``narmax.ope``'s default selection: the one-step ``selections`` replaced by the paired held-out choice.
 
@@ -311,8 +311,8 @@ def paired_selection(
     noise_terms = ({s.output: [t for t in s.terms if not is_noise(parse_term(t))] for s in noise_selections}
                    if noise_selections else None)
     full = training_segments(df, candidates, outputs, meta.get("functions"), episode) if "refined" in spec.generators else None
-    choice = choose_paired(units, selections, spec, lag, refine, noise_terms=noise_terms, max_terms=max_terms,
-                           full_segments=full, anchor=anchor)
+    choice = choose_paired(units, selections, spec, refine, noise_terms=noise_terms, full_segments=full,
+                           anchor=anchor)
     fits = units.searches[0].least_squares(choice.chosen.candidate.terms)
     gen = choice.chosen.candidate.generator
     out = []
