@@ -450,7 +450,10 @@ def _held_out_paired(df, meta, selections, noise, common, params: OpeParams, ctx
     rules = {k: v for k, v in common.items() if k != "map_fn"}
     outputs = [s.output for s in selections]
     noise_sel = None
-    if "noise" in params.generators:  # as selection held_out: the given noise model, else a 2-lag moving average
+    generators = list(params.generators)
+    if meta.get("exclude") and "generators" not in params.model_fields_set:
+        generators.remove("noise")  # the noise model ignores per-output exclusions; the default leaves it out
+    if "noise" in generators:  # as selection held_out: the given noise model, else a 2-lag moving average
         noise_sel = selections if noise is not None else [
             s for s, _ in identify_with_noise(df, meta["candidates"], outputs,
                                               NoiseSettings(2, 1, params.noise_tol, params.noise_max_iter),
@@ -460,7 +463,7 @@ def _held_out_paired(df, meta, selections, noise, common, params: OpeParams, ctx
         anchor = {s.output: [t for t in s.terms if not is_noise(parse_term(t))] for s in selections}
         selections = select_from_table(df, meta["candidates"], outputs, **rules)
     spec = PairedHeldOut(folds=params.paired_folds, repeats=params.repeats, threshold=params.paired_threshold,
-                         refine=params.paired_refine, generators=tuple(params.generators),
+                         refine=params.paired_refine, generators=tuple(generators),
                          min_improvement=params.min_improvement, max_terms=params.max_terms)
     chosen, summary = paired_selection(df, meta, selections, spec, noise_selections=noise_sel, episode=episode,
                                        chunk_rows=params.chunk_rows, anchor=anchor)
