@@ -18,9 +18,11 @@ from plugins.scitos.episode import EpisodeSettings
 from plugins.scitos.episode_set import (
     ControllerSpec,
     Excitation,
+    batch_size,
+    batches,
     episodes_table,
     plan_jobs,
-    simulate_episode,
+    simulate_batch,
     summary_table,
     ticks_table,
 )
@@ -346,7 +348,9 @@ def scitos_simulate(inputs: dict, params: SimulateParams, ctx: StageContext) -> 
     )
     if params.log or params.plot:
         ctx.files_dir.mkdir(parents=True, exist_ok=True)
-    results = ctx.map(simulate_episode, jobs, desc="episodes")
+    # the batched simulator: each item advances its episodes together (per episode: simulate_episode)
+    items = batches(jobs, batch_size(laser, settings))
+    results = [r for batch in ctx.map(simulate_batch, items, desc="episode batches") for r in batch]
     episodes = episodes_table(results)
     summary = summary_table(episodes, len(world.doors), domain_warn=params.domain_warn)
     ticks = ticks_table(results)
