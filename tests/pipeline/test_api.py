@@ -25,6 +25,13 @@ DOC = {
 }
 
 
+@pytest.fixture(autouse=True)
+def _in_a_fresh_folder(tmp_path_factory, monkeypatch):
+    """A dict config's output folder is relative to where it runs: a folder of its own, never the
+    checkout (and never inside the tests' caches)."""
+    monkeypatch.chdir(tmp_path_factory.mktemp("here"))
+
+
 def test_run_a_dict_and_read_tables_meta_files(pm, tmp_path):
     run = pipeline.run(DOC, pm=pm, cache=tmp_path / "cache")
     assert run.ok and run.stages == ["nums", "docs", "scaled", "sum"]
