@@ -51,16 +51,25 @@ class RunsGroup(TyperGroup):
 
 
 app = typer.Typer(cls=PipeGroup, add_completion=True, no_args_is_help=True, pretty_exceptions_enable=False,
-                  help="narmax-pipe: transparent NARMAX controller models from robot logs.")
+                  help="narmax-pipe: transparent NARMAX controller models from robot logs. Tables fit the "
+                  "terminal; piped or redirected they print at their full width, never cut (--json "
+                  "prints the same as JSON).")
 cache_app = typer.Typer(no_args_is_help=True, help="Inspect and clean the cache.")
 app.add_typer(cache_app, name="cache")
 runs_app = typer.Typer(cls=RunsGroup, help="The run history: list runs, show one, diff two "
-                       "(`pipe runs [CONFIG]` lists).")
+                       "(`pipe runs [CONFIG]` lists). Piped, the tables print whole; --json for scripts.")
 app.add_typer(runs_app, name="runs")
 
 out = Console(soft_wrap=True)
 err = Console(stderr=True, soft_wrap=True)
 VERBOSE = {"on": False}
+FULL_WIDTH = 100_000  # "as wide as the content": a rich table never grows past its natural width
+
+
+def fit_width(console: Console) -> None:
+    """A console that is not a terminal (a pipe, a file) prints tables whole instead of cut to 80 columns."""
+    if not console.is_terminal:
+        console.width = FULL_WIDTH
 
 
 def _fail(exc: BaseException) -> None:
@@ -110,6 +119,8 @@ SET_HELP = ("Override a parameter: STAGE.PARAM=VALUE (VALUE read as YAML; nested
 @app.callback()
 def main(verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Show tracebacks.")] = False) -> None:
     VERBOSE["on"] = verbose
+    fit_width(out)
+    fit_width(err)
 
 
 @app.command()

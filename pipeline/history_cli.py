@@ -25,6 +25,8 @@ def _when(t: float | None) -> str:
 def _warn_skipped(history: History) -> None:
     """The rows the history skipped (they do not parse), on stderr: the listing itself stays usable."""
     err = Console(stderr=True)
+    if not err.is_terminal:
+        err.width = 100_000  # piped: whole lines, as the tables on stdout (pipeline/cli.py fit_width)
     for problem in history.problems:
         err.print(f"[yellow]warning[/] {escape(problem)}", highlight=False, soft_wrap=True)
 
