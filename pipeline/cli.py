@@ -171,6 +171,9 @@ def run(
                     out.print(escape(damage_message(runner.cache.describe(p.key), list(p.damage))), highlight=False)
             _print_expansion(pipeline)
             return
+        from pipeline.run_index import remember
+
+        remember(Path.cwd(), pipeline.cache_dir)  # so that `pipe runs` finds this history from here
         summary = runner.run()
     except PipeError as exc:
         if as_json and getattr(exc, "summary", None) is not None:
@@ -181,8 +184,26 @@ def run(
         print(json.dumps(summary, indent=1, default=str))
         return
     _print_summary(summary)
-    if summary.get("run_id"):
-        out.print(f"run {summary['run_id']} (pipe runs show {summary['run_id']})", highlight=False)
+    _print_where(config, cache, pipeline.cache_dir, summary.get("run_id"))
+
+
+def _print_where(config: Path, cache: Path | None, cache_dir: Path, run_id: str | None) -> None:
+    """The run's id with a ``pipe runs show`` line that works from here, and where results went without a root."""
+    from pipeline.history import HISTORY_FILE
+    from pipeline.project import ROOT_MARKERS, marked_root
+    from pipeline.run_index import shown_path
+
+    here = Path.cwd()
+    if cache is None and marked_root(config.resolve().parent) is None:
+        out.print(f"note: no project root ({', '.join(ROOT_MARKERS)}) at or above {shown_path(config.parent, here)}: "
+                  f"the cache is {shown_path(cache_dir, here)} (a pipe.toml marks a project root; cache: and "
+                  "output: in the config or --cache choose the folders)", highlight=False, markup=False)
+    if run_id:
+        default = _cache_root(None, None)
+        found = (default / HISTORY_FILE).resolve() == (cache_dir / HISTORY_FILE).resolve()
+        where = [] if found else ["--cache", shown_path(cache_dir, here)]
+        out.print(f"run {run_id} ({shlex.join(['pipe', 'runs', 'show', run_id, *where])})",
+                  highlight=False, markup=False)
 
 
 def _print_expansion(pipeline) -> None:
@@ -533,7 +554,34 @@ def dag(
     print(dag_mermaid(pipeline) if mermaid else dag_text(pipeline))
 
 
-RUNS_CACHE_HELP = "Cache folder (default: the config's, else the project's)."
+RUNS_CACHE_HELP = ("Cache folder (default: the config's; without a config the project's, ./datasets/cache, "
+                   "and those of the configs `pipe run` ran from this folder).")
+
+
+def _history_roots(cache: Path | None) -> list[Path]:
+    """Where ``pipe runs`` reads without a config: ``--cache``, else the default and the caches used from here."""
+    if cache is not None or os.environ.get("PIPE_CACHE"):
+        return [_cache_root(None, cache)]
+    from pipeline.history import HISTORY_FILE
+    from pipeline.run_index import history_roots
+
+    return history_roots(_cache_root(None, None), Path.cwd(), HISTORY_FILE)
+
+
+def _root_of(cache: Path | None, run_ids: list[str]) -> Path:
+    """The history that holds every one of ``run_ids`` (the first place looked when none does)."""
+    from pipeline.history import History
+    from pipeline.run_index import root_holding
+
+    def holds(root: Path, rid: str) -> bool:
+        try:
+            History(root).get(rid)
+        except (KeyError, PipeError):
+            return False
+        return True
+
+    roots = _history_roots(cache)
+    return roots[0] if len(roots) == 1 else root_holding(roots, run_ids, holds)
 
 
 @runs_app.command("list")
@@ -547,10 +595,31 @@ def runs_list(
     from pipeline.history_cli import list_command
 
     try:
-        name = _load(config, cache)[1].name if config is not None else None
-        list_command(_cache_root(config, cache), name, limit, as_json, out)
+        if config is not None:
+            list_command(_cache_root(config, cache), _load(config, cache)[1].name, limit, as_json, out)
+        else:
+            _list_everywhere(_history_roots(cache), limit, as_json)
     except PipeError as exc:
         _fail(exc)
+
+
+def _list_everywhere(roots: list[Path], limit: int, as_json: bool) -> None:
+    """``pipe runs`` without a config: each history found from here, or where it looked."""
+    from pipeline.history import HISTORY_FILE, History
+    from pipeline.history_cli import list_command
+
+    found = [r for r in roots if (r / HISTORY_FILE).is_file()] or roots[:1]
+    if as_json and len(found) > 1:
+        records = [{**rec.as_dict(), "cache": str(r)} for r in found for rec in History(r).runs(limit=limit)]
+        print(json.dumps(sorted(records, key=lambda d: d["started"] or 0, reverse=True)[:limit], indent=1,
+                         default=str))
+        return
+    for root in found:
+        list_command(root, None, limit, as_json, out)
+    if not as_json and not (found[0] / HISTORY_FILE).is_file():
+        out.print(f"no run history in {found[0]}, and no config was run from {Path.cwd()} (a config's runs are "
+                  "in its cache: 'pipe runs CONFIG' or 'pipe runs --cache FOLDER' lists them)",
+                  highlight=False, markup=False)
 
 
 @runs_app.command("show")
@@ -563,7 +632,7 @@ def runs_show(
     from pipeline.history_cli import show_command
 
     try:
-        show_command(_cache_root(None, cache), run_id, as_json, out)
+        show_command(_root_of(cache, [run_id]), run_id, as_json, out)
     except PipeError as exc:
         _fail(exc)
 
@@ -579,7 +648,7 @@ def runs_diff(
     from pipeline.history_cli import diff_command
 
     try:
-        diff_command(_cache_root(None, cache), a, b, as_json, out)
+        diff_command(_root_of(cache, [a, b]), a, b, as_json, out)
     except PipeError as exc:
         _fail(exc)
 

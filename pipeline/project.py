@@ -11,9 +11,14 @@ from pathlib import Path
 ROOT_MARKERS = ("pyproject.toml", ".git", "pipe.toml")
 
 
-def project_root(start: Path) -> Path:
-    """The nearest folder at or above ``start`` holding a project marker, else ``start``."""
+def marked_root(start: Path) -> Path | None:
+    """The nearest folder at or above ``start`` holding a project marker, else None."""
     for folder in (start, *start.parents):
         if any((folder / m).exists() for m in ROOT_MARKERS):
             return folder
-    return start
+    return None
+
+
+def project_root(start: Path) -> Path:
+    """The nearest folder at or above ``start`` holding a project marker, else ``start``."""
+    return marked_root(start) or start

@@ -33,6 +33,12 @@ def isolated_plugin_manager():
         shared._executors = None
 
 
+@pytest.fixture(autouse=True)
+def private_run_index(tmp_path_factory, monkeypatch):
+    """``pipe run`` records the caches it used per user (pipeline/run_index.py): in a test, not in ~."""
+    monkeypatch.setenv("PIPE_STATE_DIR", str(tmp_path_factory.mktemp("pipe-state")))
+
+
 @pytest.fixture
 def builtin_pm() -> plugins.PluginManager:
     """A fresh manager with the built-in plugins and no entry points."""
