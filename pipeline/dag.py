@@ -1,8 +1,8 @@
 """Print a validated pipeline's graph (``pipe dag``): plain text or a Mermaid flowchart.
 
 Both show the graph the runner runs: matrices expanded into their variants,
-each edge labelled with the input it binds (and the output, when not the
-upstream stage's first one).
+each edge labelled with the input it binds (and the output, when the upstream
+stage has more than one: ``split.train``, never a bare ``split``).
 """
 
 from __future__ import annotations
@@ -19,9 +19,14 @@ def _edges(pipeline: Pipeline, sid: str) -> list[tuple[str, Ref]]:
     return found
 
 
+def _named(pipeline: Pipeline, ref: Ref) -> bool:
+    """Whether an edge names its output: always when the upstream stage has several (``split.train``)."""
+    outputs = pipeline.stages[ref.stage].spec.outputs
+    return len(outputs) > 1 or ref.output != outputs[0]
+
+
 def _ref_text(pipeline: Pipeline, ref: Ref) -> str:
-    first = pipeline.stages[ref.stage].spec.outputs[0]
-    return ref.stage if ref.output == first else str(ref)
+    return str(ref) if _named(pipeline, ref) else ref.stage
 
 
 def dag_text(pipeline: Pipeline) -> str:
@@ -51,7 +56,6 @@ def dag_mermaid(pipeline: Pipeline) -> str:
         lines.append(f'  {ids[sid]}["{_label(sid)}<br/><small>{_label(pipeline.stages[sid].type)}</small>"]')
     for sid in pipeline.order:
         for name, ref in _edges(pipeline, sid):
-            up = pipeline.stages[ref.stage].spec.outputs[0]
-            label = name if ref.output == up else f"{ref.output} -> {name}"
+            label = f"{ref.output} -> {name}" if _named(pipeline, ref) else name
             lines.append(f'  {ids[ref.stage]} -->|"{_label(label)}"| {ids[sid]}')
     return "\n".join(lines)

@@ -257,8 +257,8 @@ def report_view(ws: Workspace, name: str) -> dict[str, Any]:
     p = ws.load(name)
     status = plan_status(ws, p)
     found = _report_stage(p, status)
-    if found is None:
-        raise NotFound(f"pipeline {name!r} has no cached report (a report.markdown stage that has run)")
+    if found is None:  # the header links every pipeline's report: say why there is none, never a 404
+        return {"pipeline": p, "missing": _no_report_reason(p)}
     sid, key = found
     cache = Cache(p.cache_dir)
     problems = cache.verify(key)  # the whole entry: the report and the figures it shows
@@ -268,6 +268,15 @@ def report_view(ws: Workspace, name: str) -> dict[str, Any]:
     html = MarkdownIt("commonmark", {"html": False}).enable("table").render(text)
     runs, _ = _recent_runs(p, limit=1)
     return {"pipeline": p, "stage": sid, "key": key, "html": html, "run": runs[0] if runs else None}
+
+
+def _no_report_reason(p: Pipeline) -> str:
+    """Why pipeline ``p`` shows no report: it has no report stage, or the stage has not run yet."""
+    stages = [sid for sid in p.order if p.stages[sid].type == "report.markdown"]
+    if not stages:
+        return (f"pipeline {p.name!r} has no report stage: a report.markdown stage in its config writes one "
+                "(see 'pipe stages report.markdown')")
+    return f"the report stage {stages[-1]!r} of {p.name!r} has not run for the current config: 'pipe run' writes it"
 
 
 def _report_stage(p: Pipeline, status: dict[str, dict[str, Any]]) -> tuple[str, str] | None:
