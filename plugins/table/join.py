@@ -48,26 +48,30 @@ def _check(df: pl.DataFrame, cols: list[str], side: str) -> None:
 
 
 def _right_columns(left: pl.DataFrame, right: pl.DataFrame, keys: set[str],
-                   columns: list[str] | None) -> list[str]:
+                   columns: list[str] | None, suffix: str) -> dict[str, str]:
+    """The right columns to bring in, each to its name in the output: ``name + suffix`` when the left has it."""
     names = columns if columns is not None else [c for c in right.columns if c not in keys]
     missing = [c for c in names if c not in right.columns]
     if missing:
         raise InputError(f"the right table has no column {', '.join(map(repr, missing))} "
                          f"(columns: {', '.join(right.columns)})")
-    clash = [c for c in names if c in left.columns]
+    renamed = {c: c + suffix if c in left.columns else c for c in names}
+    clash = [new for old, new in renamed.items() if old != new and new in left.columns]
     if clash:
-        raise InputError(f"column {', '.join(map(repr, clash))} is in both tables: list the right "
-                         "table's columns to bring in `columns` (and rename one side upstream)")
-    return names
+        raise InputError(f"column {', '.join(map(repr, clash))} is in both tables even with the suffix "
+                         f"{suffix!r}: choose another `suffix`, or list the right columns to bring in `columns`")
+    return renamed
 
 
 def asof_join(left: pl.DataFrame, right: pl.DataFrame, time: str = "t", by: str | None = "episode",
               tolerance: float | None = None, columns: list[str] | None = None,
-              resolution: float = 1e-6) -> tuple[pl.DataFrame, JoinStats]:
+              resolution: float = 1e-6, suffix: str = "_right") -> tuple[pl.DataFrame, JoinStats]:
     """``left`` with the right table's ``columns`` of the latest row at or before each time.
 
-    Raises ``InputError`` for a missing column, a column present in both tables, or
-    time columns of different kinds.
+    A right column the left table has too (two ingest tables both have ``source``; two
+    ``ingest.topics`` tables both have ``t_ns``) comes in as ``name + suffix``, polars' rule
+    for joins: the left's own column stays as it is. Raises ``InputError`` for a missing column,
+    a suffixed name the left has as well, or time columns of different kinds.
     """
     keys = [time, *([by] if by else [])]
     _check(left, keys, "left")
@@ -75,9 +79,10 @@ def asof_join(left: pl.DataFrame, right: pl.DataFrame, time: str = "t", by: str 
     if left[time].dtype.is_integer() != right[time].dtype.is_integer():
         raise InputError(f"time column {time!r} is {left[time].dtype} on the left and "
                          f"{right[time].dtype} on the right: both seconds or both nanoseconds")
-    names = _right_columns(left, right, set(keys), columns)
+    renamed = _right_columns(left, right, set(keys), columns, suffix)
     lk = left.with_row_index(_ROW).with_columns(_ns(left[time], resolution, "left").alias(_KEY))
-    rk = right.select(*keys, *names).with_columns(_ns(right[time], resolution, "right").alias(_KEY))
+    rk = right.select(*keys, *[pl.col(c).alias(n) for c, n in renamed.items() if c not in keys])
+    rk = rk.with_columns(_ns(right[time], resolution, "right").alias(_KEY))
     rk = rk.drop(time).with_columns(pl.lit(True).alias(_HIT))
     if by:
         rk = rk.with_columns(pl.col(by).cast(left[by].dtype))

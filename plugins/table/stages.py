@@ -77,8 +77,13 @@ class JoinParams(Params):
     )
     columns: list[str] | None = Field(
         None,
-        description="Right-table columns to bring in; null: all but `time` and `by`. A column "
-        "in both tables is an error (rename one side upstream).",
+        description="Right-table columns to bring in; null: all but `time` and `by`. One the "
+        "left table has too (`source`, `t_ns` of two ingest tables) comes in with `suffix`.",
+    )
+    suffix: str = Field(
+        "_right", min_length=1,
+        description="Appended to a right column whose name the left table has too "
+        "(`source` -> `source_right`); the left's own column is kept as it is.",
     )
     resolution: float = Field(
         1e-6, gt=0, description="Float times are rounded to this (s) before comparing."
@@ -91,7 +96,7 @@ def table_join(inputs: dict[str, Table], params: JoinParams, ctx: StageContext) 
     left, right = inputs["left"], inputs["right"]
     try:
         out, stats = asof_join(left.df, right.df, params.time, params.by, params.tolerance,
-                               params.columns, params.resolution)
+                               params.columns, params.resolution, params.suffix)
     except InputError as exc:
         where = f"{left.source or 'left'} join {right.source or 'right'}"
         raise InputError(exc.detail, source=where, where=exc.where) from None

@@ -57,10 +57,22 @@ def test_stage_warns_of_episodes_named_differently_and_counts():
                for w in ctx.warnings)
 
 
-def test_clashing_column_and_missing_column_are_errors_naming_both_tables():
+def test_a_column_of_both_tables_comes_in_with_the_suffix():
     right = imu().with_columns(r=pl.lit(1.0))
-    with pytest.raises(DataError, match=r"scans join imu.*'r' is in both tables"):
-        table_join({"left": Table(scans(), source="scans"), "right": Table(right, source="imu")},
+    out = table_join({"left": Table(scans(), source="scans"), "right": Table(right, source="imu")},
+                     JoinParams(), SimpleContext()).df
+    assert out["r"].to_list() == scans()["r"].to_list()  # the left's own column, unchanged
+    assert set(out["r_right"].drop_nulls().to_list()) == {1.0}
+    out = table_join({"left": Table(scans(), source="scans"), "right": Table(right, source="imu")},
+                     JoinParams(columns=["r"], suffix="_imu"), SimpleContext()).df
+    assert "r_imu" in out.columns and "ax" not in out.columns
+
+
+def test_a_suffixed_name_the_left_has_and_a_missing_column_are_errors_naming_both_tables():
+    right = imu().with_columns(r=pl.lit(1.0))
+    left = scans().with_columns(r_right=pl.lit(0.0))
+    with pytest.raises(DataError, match=r"scans join imu.*'r_right' is in both tables even with the suffix"):
+        table_join({"left": Table(left, source="scans"), "right": Table(right, source="imu")},
                    JoinParams(), SimpleContext())
     with pytest.raises(DataError, match="right table has no column 'gz'"):
         table_join({"left": Table(scans(), source="scans"), "right": Table(imu(), source="imu")},
