@@ -9,7 +9,9 @@ times 1.4826: their standard deviation for normal jitter, unmoved by the
 pauses between runs) and the longest interval; whether the messages carry a header stamp (decoded
 from the first ``SAMPLE`` messages: present, zero, or no header); and for
 ``sensor_msgs/LaserScan`` topics the beam count, field of view, angle
-increment and range limits of the first scan.
+increment and range limits of the first scan. Of the bag, what ``ros2 bag info`` and
+``mcap info`` show: start, end, duration, size, and from its index or metadata the
+serialization, compression and each topic's QoS where the format has them (``bag_info.py``).
 
 From that it suggests the lines of a config, by stated rules:
 
@@ -20,8 +22,12 @@ From that it suggests the lines of a config, by stated rules:
 * ``columns:`` of ``ingest.topics``: the command's and the odometry's linear.x
   and angular.z (``clock:`` the odometry topic), for identifying the response
   to commands;
-* ``rate:`` of ``table.resample``: the command topic's rate (the controller's),
-  to three significant digits;
+* ``rate:`` of ``table.resample``: the command topic's nominal rate (the controller's): the
+  measured rate rounded to the nearest common rate (1, 2, 2.5, 4, 5, 8, 10, 12.5, 15, 20, 25,
+  30, 40, 50, 60, 100, ... Hz) when within 2% of it, else to three significant digits (a
+  recorder's clock makes 20 Hz read 19.9); the measured rate is shown beside it;
+* a line for each suggestion it could not make, with the reason (no odometry for the response
+  model, and what could stand in: an IMU's yaw rate);
 * ``episodes: gap`` when the scan topic falls silent for longer than ten of
   its periods, with ``gap`` the geometric mean of ten periods and the longest
   silence (three significant digits): far from both.
@@ -36,6 +42,7 @@ import json
 import math
 import mmap
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -46,9 +53,10 @@ from rosbags.typesys.msg import normalize_msgtype
 
 from plugins.errors import InputError
 from plugins.ingest import ros1_stream
+from plugins.ingest.bag_info import bag_details
 from plugins.ingest.cdr import canonical_type
 from plugins.ingest.fields import header_stamp_ns
-from plugins.ingest.inspect_suggest import SCAN_T, TF_T, suggest
+from plugins.ingest.inspect_suggest import SCAN_T, TF_T, nominal_rate, suggest, unsuggested
 from plugins.ingest.mcap_reader import schema_deserializer
 from plugins.ingest.rosbag_reader import resolve_bags
 
@@ -74,6 +82,7 @@ class TopicStats:
             mad = float(np.median(np.abs(dt - med)))
             out.update(duration_s=float((t[-1] - t[0]) / 1e9),
                        rate_hz=1e9 / med if med > 0 else None,
+                       nominal_hz=nominal_rate(1e9 / med) if med > 0 else None,
                        jitter_ms=1.4826 * mad / 1e6, max_interval_s=float(dt.max() / 1e9))
         out["header_stamps"] = self._stamps()
         if self.type == SCAN_T and self.samples:
@@ -222,13 +231,23 @@ def inspect_bag(path: Path) -> dict:
     except Exception as exc:  # noqa: BLE001 - a reader's own error types
         raise InputError(f"cannot read it ({type(exc).__name__}: {exc}); ingest.rosbag with "
                          "on_error: skip keeps its readable part", source=str(path)) from None
-    topics = [stats[t].summary() for t in sorted(stats)]
+    details, per_topic = bag_details(path, fmt)
+    topics = [{**stats[t].summary(), **per_topic.get(t, {})} for t in sorted(stats)]
     times = [t for s in stats.values() for t in s.times]
     out = {"path": str(path), "format": fmt, "messages": len(times),
            "duration_s": (max(times) - min(times)) / 1e9 if times else 0.0, "topics": topics}
+    if times:
+        out.update(start_ns=min(times), end_ns=max(times), start=_utc(min(times)), end=_utc(max(times)))
+    out.update(details)
     if note:
         out["note"] = note
     return out
+
+
+def _utc(ns: int) -> str:
+    """A log time as ``2024-07-03 09:46:40.125 UTC`` (the clock of the recording machine)."""
+    stamp = datetime.fromtimestamp(ns / 1e9, tz=UTC)
+    return stamp.strftime("%Y-%m-%d %H:%M:%S.") + f"{stamp.microsecond // 1000:03d} UTC"
 
 
 def _format(path: Path) -> str:
@@ -248,4 +267,4 @@ def _format(path: Path) -> str:
 def inspect_path(path: str) -> dict:
     """Every bag ``path`` names (as ingest.rosbag resolves it), and the suggested config lines."""
     bags = [inspect_bag(p) for p in resolve_bags(path)]
-    return {"path": path, "bags": bags, "suggest": suggest(bags, path)}
+    return {"path": path, "bags": bags, "suggest": suggest(bags, path), "not_suggested": unsuggested(bags)}

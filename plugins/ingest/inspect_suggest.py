@@ -12,8 +12,23 @@ TF_T = "tf2_msgs/msg/TFMessage"
 BASE_FRAMES = ("base_link", "base_footprint")
 
 
+IMU_T = "sensor_msgs/msg/Imu"
+ODOM_T = "nav_msgs/msg/Odometry"
+# the rates drivers and controllers are configured at; a measured rate within NOMINAL_TOLERANCE
+# of one is that rate (a recorder's clock and transport make 20 Hz read 19.9)
+COMMON_RATES = (1.0, 2.0, 2.5, 4.0, 5.0, 8.0, 10.0, 12.5, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0, 60.0,
+                100.0, 120.0, 125.0, 200.0, 250.0, 400.0, 500.0, 1000.0)
+NOMINAL_TOLERANCE = 0.02
+
+
 def _sig3(x: float) -> float:
     return float(f"{x:.3g}")
+
+
+def nominal_rate(measured: float) -> float:
+    """The common rate nearest ``measured`` (Hz) when within 2% of it, else ``measured`` to 3 digits."""
+    nearest = min(COMMON_RATES, key=lambda r: abs(r - measured))
+    return nearest if abs(nearest - measured) <= NOMINAL_TOLERANCE * nearest else _sig3(measured)
 
 
 def _first(topics: list[dict], types: tuple[str, ...], prefer: str = "") -> dict | None:
@@ -71,18 +86,52 @@ def suggest(bags: list[dict], path: str) -> dict:
                                 "columns": {"cmd_v": cv, "cmd_w": cw, "odom_v": ov, "odom_w": ow},
                                 "time_source": "header" if stamped else "log"}
     if cmd and cmd.get("rate_hz"):
-        out["table.resample"] = {"rate": _sig3(cmd["rate_hz"]), "rule": "latest"}
+        out["table.resample"] = {"rate": nominal_rate(cmd["rate_hz"]), "rule": "latest"}
     return out
+
+
+def unsuggested(bags: list[dict]) -> list[str]:
+    """One line per suggestion ``suggest`` could not make: which, and why (and what could stand in)."""
+    topics = list({t["topic"]: t for b in bags for t in b["topics"]}.values())
+    scan, cmd = _first(topics, (SCAN_T,)), _first(topics, CMD_TYPES, prefer="cmd_vel")
+    odom, imu = _first(topics, (ODOM_T,)), _first(topics, (IMU_T,))
+    lines = []
+    if not scan:
+        lines.append("no ingest.rosbag lines (the door features, path A): no sensor_msgs/LaserScan topic")
+    if not cmd:
+        lines.append("no ingest.topics lines for the response to commands (path B) and no table.resample "
+                     "rate: no geometry_msgs/Twist or TwistStamped command topic")
+    elif not odom:
+        why = ("no ingest.topics lines for the response to commands (path B): no nav_msgs/Odometry topic "
+               "for the response")
+        if imu:
+            cw = _twist_fields(cmd)[1]
+            why += (f"; the IMU {imu['topic']} ({IMU_T}) could stand in for the yaw rate: clock: "
+                    f"{imu['topic']}, columns: {{cmd_w: {cw}, imu_w: {imu['topic']}.angular_velocity.z}}")
+        lines.append(why)
+    if cmd and not cmd.get("rate_hz"):
+        lines.append(f"no table.resample rate: the command topic {cmd['topic']} has fewer than two messages")
+    return lines
 
 
 def _num(x) -> str:
     return "-" if x is None else f"{x:.4g}"
 
 
+def _rate(t: dict) -> str:
+    """``20 Hz (19.9 measured)``: the nominal rate, and the measured one when they differ."""
+    measured, nominal = t.get("rate_hz"), t.get("nominal_hz")
+    if measured is None or nominal is None or f"{nominal:.4g}" == f"{measured:.4g}":
+        return f"{_num(measured):>7} Hz"
+    return f"{_num(nominal):>7} Hz ({measured:.4g} measured)"
+
+
 def _topic_line(t: dict) -> str:
-    line = (f"  {t['topic']:<28} {t['type']:<40} {t['count']:>7}  {_num(t.get('rate_hz')):>7} Hz"
+    line = (f"  {t['topic']:<28} {t['type']:<40} {t['count']:>7}  {_rate(t)}"
             f"  jitter {_num(t.get('jitter_ms'))} ms  max gap {_num(t.get('max_interval_s'))} s"
             f"  header: {t['header_stamps']}")
+    if t.get("qos"):
+        line += f"\n      qos: {t['qos']}"
     if "laser" in t:
         las = t["laser"]
         line += (f"\n      laser: {las['beams']} beams over {las['fov_deg']:.4g} deg "
@@ -116,6 +165,7 @@ def render(report: dict) -> str:
     for bag in report["bags"]:
         out.append(f"{bag['path']}: {bag['format']}, {bag['messages']} messages over "
                    f"{bag['duration_s']:.4g} s")
+        out.append("  " + _bag_line(bag))
         if bag.get("note"):
             out.append(f"  note: {bag['note']}")
         out.append(f"  {'topic':<28} {'type':<40} {'count':>7}  {'rate':>10}")
@@ -129,4 +179,24 @@ def render(report: dict) -> str:
             out.extend(_yaml(params, 6))
     else:
         out.append("No LaserScan, command or odometry topics found to suggest config lines for.")
+    out.extend(f"Not suggested: {line}" for line in report.get("not_suggested", []))
     return "\n".join(out)
+
+
+def _size(n: int) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if n < 1024 or unit == "GiB":
+            return f"{n:.4g} {unit}" if unit != "B" else f"{n} B"
+        n /= 1024
+    return f"{n} B"
+
+
+def _bag_line(bag: dict) -> str:
+    """``start ..., end ..., size ..., serialization ..., compression ...``: what ros2 bag info shows."""
+    formats = sorted({t["serialization"] for t in bag["topics"] if t.get("serialization")})
+    parts = [f"start {bag['start']}" if bag.get("start") else None,
+             f"end {bag['end']}" if bag.get("end") else None,
+             f"size {_size(bag['size_bytes'])}" if "size_bytes" in bag else None,
+             f"serialization {', '.join(formats)}" if formats else None,
+             f"compression {bag['compression']}" if bag.get("compression") else None]
+    return ", ".join(p for p in parts if p)
