@@ -36,6 +36,7 @@ DEFAULT_PLUGINS: tuple[str, ...] = (
     "plugins.stability.plugin",
     "plugins.report.plugin",
     "plugins.table.plugin",
+    "plugins.excite.plugin",
 )
 
 

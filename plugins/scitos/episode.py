@@ -19,7 +19,7 @@ All published scans go to the log (:class:`ScanStream`); the ticks stay one
 row per control tick. Without ``rate_hz`` the scan is taken at each tick,
 bit for bit as before.
 
-A designed excitation (:mod:`plugins.scitos.excitation`) is an ``(n, 2)``
+A designed excitation (:mod:`plugins.excitation`) is an ``(n, 2)``
 signal drawn before the run and added to the controller's command (after the
 command noise, before the limits); the log keeps the controller's own
 command (the demonstrator's label) and the signal beside the applied one.

@@ -28,11 +28,11 @@ import numpy as np
 import polars as pl
 
 from plugins.errors import InputError
+from plugins.excitation import ExcitationSpec, signal
 from plugins.laser.coarse import CoarseCoding
 from plugins.narmax.model import models_from_table
 from plugins.scitos.controllers import COMMANDS, FEATURES, ModelController
 from plugins.scitos.episode import EpisodeLog, EpisodeSettings, run_episode
-from plugins.scitos.excitation import ExcitationSpec, signal
 from plugins.scitos.laser import LaserSpec
 from plugins.scitos.mcap_log import write_episode_mcap
 from plugins.scitos.robot import RobotSpec

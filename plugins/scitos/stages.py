@@ -12,6 +12,7 @@ from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from pipeline import DataError, Params, StageContext, Table, data_errors
 from plugins.errors import InputError
+from plugins.excitation import KINDS, ExcitationSpec
 from plugins.laser.coding_params import SectorCodingParams
 from plugins.narmax.validation.domain import roc_auc
 from plugins.scitos.episode import EpisodeSettings
@@ -24,7 +25,6 @@ from plugins.scitos.episode_set import (
     summary_table,
     ticks_table,
 )
-from plugins.scitos.excitation import KINDS, ExcitationSpec
 from plugins.scitos.laser import LaserSpec
 from plugins.scitos.plots import plot_trajectories
 from plugins.scitos.robot import RobotSpec
@@ -102,7 +102,7 @@ class RobotParams(Params):
 
 
 class ExcitationParams(Params):
-    """A designed excitation added to the controller's commands (plugins/scitos/excitation.py)."""
+    """A designed excitation added to the controller's commands (plugins/excitation.py)."""
 
     kind: Literal[KINDS] = Field(  # type: ignore[valid-type]
         "gaussian", description="prbs (random binary), multisine (flat in the band) or gaussian (band-limited noise)."

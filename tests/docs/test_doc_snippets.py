@@ -134,7 +134,7 @@ def test_path_a_snippets_run_on_a_bag_with_an_imu(project, monkeypatch):
     path_a, _, _ = guide_stage_lists()
     summary, runner = run(merged(EXAMPLES / "own_robot.yaml", path_a), project, monkeypatch)
     by_id = {s["id"]: s for s in summary["stages"]}
-    assert by_id["scans_imu"]["status"] == "run" and by_id["validate"]["status"] == "run"
+    assert {by_id[s]["status"] for s in ("scans_imu", "validate", "design")} == {"run"}
     assert not by_id["scans_imu"].get("warnings"), by_id["scans_imu"]  # every scan has its IMU row
     key = {p.stage_id: p.key for p in runner.plan()}["scans_imu"]
     joined = runner.cache.load(key, "out").df

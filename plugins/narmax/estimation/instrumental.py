@@ -11,7 +11,7 @@ in a closed loop the inputs do too, because the controller feeds the noise back 
 (two-stage least squares: the regressors' projection on the instruments replaces them; with as
 many instruments as terms it is the basic IV estimate ``(Z^T X)^-1 Z^T y``). In a closed loop
 the one signal that is independent of the noise is the external excitation added to the
-commands (:mod:`plugins.scitos.excitation`), so it is the instrument of choice; delayed inputs
+commands (:mod:`plugins.excitation`), so it is the instrument of choice; delayed inputs
 are valid instruments in open loop (the noise does not reach the input) and for a white
 equation error.
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from plugins.errors import InputError
-from plugins.scitos.excitation import KINDS, ExcitationSpec, signal
+from plugins.excitation import KINDS, ExcitationSpec, signal
 
 DT = 0.25
 

@@ -10,9 +10,9 @@ from mcap_ros2.decoder import DecoderFactory
 from pydantic import ValidationError
 
 from pipeline import SimpleContext
+from plugins.excitation import ExcitationSpec, signal
 from plugins.narmax.model import Model
 from plugins.narmax.stages import models_to_table
-from plugins.scitos.excitation import ExcitationSpec, signal
 from plugins.scitos.robot import clearance
 from plugins.scitos.stages import SimulateParams, scitos_simulate
 from plugins.scitos.world import load_world

@@ -20,6 +20,10 @@ a frequency band per command:
     a standard deviation equal to the amplitude: excites amplitudes as well as frequencies, which
     nonlinear (polynomial) models need.
 
+A published library module (numpy only, no engine, no plugin): the simulator's ``excitation:``
+(:mod:`plugins.scitos`) adds these signals to its controller's commands, and ``excite.design``
+(:mod:`plugins.excite`) writes them as a command sequence to replay on a real robot.
+
 Every signal is a function of the seed and the tick only: the same seed gives the same signal,
 whatever the robot does, which is what makes it an instrument (:mod:`plugins.narmax.estimation.
 instrumental` can use the logged excitation as the instrument of an IV estimate).
