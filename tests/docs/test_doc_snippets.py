@@ -4,7 +4,7 @@ The rule that places each snippet:
 
 - a list of stages (``- id: ...``) of own-logs.md joins the example config of its path, a stage of
   the same id replaced by the snippet's: Path A's on ``configs/examples/own_robot.yaml``, Path B's
-  (``${bag}``) on ``configs/examples/robot_response.yaml``; the file names the guide uses for the
+  (those of its section) on ``configs/examples/robot_response.yaml``; the file names the guide uses for the
   reader's own bag (``my.bag``) and the committed training bag stand for one generated bag: the
   committed ``train.bag`` with an IMU topic added, so the guide's ``table.join`` of the scans with
   an IMU table meets real data;
@@ -84,9 +84,18 @@ def project(tmp_path_factory) -> Path:
     return root
 
 
+def path_b_lines() -> range:
+    """The guide's lines of Path B: from its section heading to the next one."""
+    lines = GUIDE.read_text().splitlines()
+    start = next(i for i, line in enumerate(lines, 1) if line.startswith("## ") and "Path B" in line)
+    end = next((i for i, line in enumerate(lines, 1) if i > start and line.startswith("## ")), len(lines) + 1)
+    return range(start, end)
+
+
 def guide_stage_lists() -> tuple[list[dict], list[dict], list[str]]:
     """The guide's stage snippets of Path A and of Path B, and its simulator ``with:`` snippets."""
     path_a, path_b, simulator = [], [], []
+    in_b = path_b_lines()
     for line, text in snippets(GUIDE):
         doc = yaml.safe_load(text)
         if isinstance(doc, dict) and set(doc) == {"with"}:
@@ -97,7 +106,7 @@ def guide_stage_lists() -> tuple[list[dict], list[dict], list[str]]:
             if stage["uses"] == "scitos.simulate":
                 simulator.append(yaml.safe_dump({"with": stage.get("with", {})}))
             else:
-                (path_b if "${bag}" in text else path_a).append(stage)
+                (path_b if line in in_b else path_a).append(stage)
     return path_a, path_b, simulator
 
 
@@ -126,7 +135,8 @@ def test_the_snippets_are_found():
     path_a, path_b, simulator = guide_stage_lists()
     assert {s["uses"] for s in path_a} >= {"ingest.rosbag", "ingest.topics", "table.join", "table.resample",
                                            "door.features", "narmax.regressors", "narmax.ope", "narmax.validate"}
-    assert [s["id"] for s in path_b] == ["log"] and len(simulator) == 2
+    assert [s["id"] for s in path_b][:1] == ["log"] and "narmax.analyze" in {s["uses"] for s in path_b}
+    assert len(simulator) == 2
     assert len(snippets(README)) >= 2
 
 
