@@ -1,1 +1,1 @@
-"""Built-in plugin: excite.design, a designed command sequence (PRBS, multisine, Gaussian) for a real robot."""
+"""Built-in plugin: ``excite.design``, a designed command sequence (PRBS, multisine, Gaussian) for a real robot."""

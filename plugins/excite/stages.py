@@ -1,4 +1,4 @@
-"""excite.design's parameters and stage function: a designed command sequence as a table and files."""
+"""Stages of the excite plugin: ``excite.design``, a designed command sequence as a table and files."""
 
 from __future__ import annotations
 
