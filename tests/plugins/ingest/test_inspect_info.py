@@ -65,3 +65,17 @@ def test_qos_profiles_as_ros2_humble_and_jazzy_store_them():
     jazzy = [{"history": "keep_last", "depth": 10, "reliability": "best_effort", "durability": "volatile"}]
     assert qos_summary(jazzy) == "best_effort, volatile, keep_last 10"
     assert qos_summary([]) is None and qos_summary("not: [yaml") is None
+
+
+def test_a_ros2_bags_stored_qos_is_read_from_its_metadata(tmp_path):
+    from plugins.ingest.bag_info import bag_details
+
+    bag = write_bag(tmp_path / "run_db3", "sqlite3", n=5)
+    meta = bag / "metadata.yaml"
+    meta.write_text(meta.read_text().replace("offered_qos_profiles: []", (
+        "offered_qos_profiles:\n      - history: 1\n        depth: 10\n        reliability: 1\n"
+        "        durability: 1\n        liveliness: 1\n        avoid_ros_namespace_conventions: false"), 1))
+    info, topics = bag_details(bag, "ROS 2 bag (sqlite3)")
+    assert info["compression"] == "none" and info["size_bytes"] > 1000
+    assert topics["/scan"] == {"serialization": "cdr", "qos": "reliable, transient_local, keep_last 10"}
+    assert "qos" not in topics["/cmd_vel"]
