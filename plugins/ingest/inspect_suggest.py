@@ -176,11 +176,23 @@ def render(report: dict) -> str:
         for uses, params in report["suggest"].items():
             out.append(f"  - uses: {uses}")
             out.append("    with:")
-            out.extend(_yaml(params, 6))
+            lines = _yaml(params, 6)
+            if uses == "table.resample":
+                lines = [line + _measured(report) if line.strip().startswith("rate:") else line for line in lines]
+            out.extend(lines)
     else:
         out.append("No LaserScan, command or odometry topics found to suggest config lines for.")
     out.extend(f"Not suggested: {line}" for line in report.get("not_suggested", []))
     return "\n".join(out)
+
+
+def _measured(report: dict) -> str:
+    """``  # measured 19.9 Hz`` beside a suggested rate that is a rounded one, else nothing."""
+    topics = [t for b in report["bags"] for t in b["topics"]]
+    cmd = _first(topics, CMD_TYPES, prefer="cmd_vel")
+    if not cmd or cmd.get("rate_hz") is None or f"{cmd['rate_hz']:.4g}" == f"{cmd.get('nominal_hz'):.4g}":
+        return ""
+    return f"  # nominal; measured {cmd['rate_hz']:.4g} Hz on {cmd['topic']}"
 
 
 def _size(n: int) -> str:

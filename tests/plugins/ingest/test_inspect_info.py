@@ -26,6 +26,7 @@ def test_the_suggested_rate_is_nominal_with_the_measured_one_beside_it():
     report = {"bags": [bag], "suggest": suggest([bag], "b.bag"), "not_suggested": []}
     assert report["suggest"]["table.resample"]["rate"] == 20.0
     assert "20 Hz (19.9 measured)" in render(report)
+    assert "rate: 20.0  # nominal; measured 19.9 Hz on /cmd_vel" in render(report)
 
 
 def test_without_odometry_it_says_why_and_that_the_imu_could_stand_in(tmp_path):
