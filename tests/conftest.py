@@ -11,6 +11,8 @@ plugin only).
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from pipeline import plugins
@@ -33,10 +35,20 @@ def isolated_plugin_manager():
         shared._executors = None
 
 
-@pytest.fixture(autouse=True)
-def private_run_index(tmp_path_factory, monkeypatch):
-    """``pipe run`` records the caches it used per user (pipeline/run_index.py): in a test, not in ~."""
-    monkeypatch.setenv("PIPE_STATE_DIR", str(tmp_path_factory.mktemp("pipe-state")))
+@pytest.fixture(autouse=True, scope="session")
+def private_run_index(tmp_path_factory):
+    """``pipe run`` records the caches it used per user (pipeline/run_index.py): in the tests', not in ~.
+
+    Session-scoped, so the module- and session-scoped fixtures that run pipelines (and the
+    subprocesses they start, which inherit the environment) write there too.
+    """
+    before = os.environ.get("PIPE_STATE_DIR")
+    os.environ["PIPE_STATE_DIR"] = str(tmp_path_factory.mktemp("pipe-state"))
+    yield
+    if before is None:
+        os.environ.pop("PIPE_STATE_DIR", None)
+    else:
+        os.environ["PIPE_STATE_DIR"] = before
 
 
 @pytest.fixture
