@@ -139,6 +139,9 @@ def run(
     cache: Annotated[Path | None, typer.Option(help="Cache folder (overrides the config).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a machine-readable run summary.")] = False,
     set_: Annotated[list[str] | None, typer.Option("--set", help=SET_HELP)] = None,
+    rehash: Annotated[bool, typer.Option("--rehash", help="Hash the content of the files ingest stages read "
+                                         "and rerun those whose content changed, even with the same size and "
+                                         "mtime (config: `inputs: hash`).")] = False,
 ) -> None:
     """Run a pipeline, reusing every cached stage whose code, params and inputs are unchanged."""
     from pipeline.cache import damage_message
@@ -151,7 +154,7 @@ def run(
                         executor=executor or ("dask" if scheduler else None),
                         executor_options={"scheduler": scheduler} if scheduler else None,
                         force=list(force or []), until=until,
-                        progress=(not as_json) and sys.stderr.isatty())
+                        progress=(not as_json) and sys.stderr.isatty(), rehash=rehash)
         if dry_run:
             plan = runner.plan(verify=True)
             if as_json:
@@ -376,7 +379,9 @@ def cache_ls(
 
     try:
         root = _cache_root(config, cache)
-        entries = list(Cache(root).entries())
+        store = Cache(root)
+        entries = list(store.entries())
+        unlisted = store.unlisted()
     except PipeError as exc:
         _fail(exc)
         return
@@ -392,6 +397,21 @@ def cache_ls(
                       ", ".join(f"{k}={v}" for k, v in (r["rows"] or {}).items()), f"{r['bytes'] / 1e6:.2f} MB")
     out.print(table)
     out.print(f"{len(rows)} entries, {sum(r['bytes'] for r in rows) / 1e6:.2f} MB")
+    _report_unlisted(root, unlisted)
+
+
+def _report_unlisted_warning(root: Path, unlisted: list[tuple[str, str]]) -> None:
+    for folder, problem in unlisted:
+        err.print(f"warning: {root / folder} {problem}; its entries are left as they are",
+                  markup=False, highlight=False)
+
+
+def _report_unlisted(root: Path, unlisted: list[tuple[str, str]]) -> None:
+    """Folders of ``objects/`` that could not be listed: named on stderr, exit 1 (the listing is incomplete)."""
+    for folder, problem in unlisted:
+        err.print(f"Error: {root / folder} {problem}", markup=False, highlight=False)
+    if unlisted:
+        raise typer.Exit(1)
 
 
 @cache_app.command("clear")
@@ -411,10 +431,19 @@ def cache_clear(
         for cfg in keep or []:
             pm, pipeline = _load(cfg, cache)
             root = root or pipeline.cache_dir
-            keep_keys |= {p.key for p in Runner(pipeline, pm).plan()}
+            runner = Runner(pipeline, pm)
+            keep_keys |= {p.key for p in runner.plan()}
+            if runner.unavailable:  # its keys are not those of its entries: keeping "them" would keep nothing
+                sid, why = next(iter(runner.unavailable.items()))
+                raise PipeError(f"--keep {cfg}: cannot tell which entries it uses, because stage {sid!r} cannot "
+                                f"read its inputs ({why}); nothing removed: restore them, or clear without "
+                                f"--keep {cfg}")
         root = root or _cache_root(None, None)
         store = Cache(root)
-        doomed = [e for e in store.entries() if e.key not in keep_keys]
+        entries = list(store.entries())
+        doomed = [e for e in entries if e.key not in keep_keys]
+        kept = len(entries) - len(doomed)
+        _report_unlisted_warning(root, store.unlisted())
         if not doomed:
             out.print("nothing to remove")
             return
@@ -426,7 +455,7 @@ def cache_clear(
     except PipeError as exc:
         _fail(exc)
         return
-    out.print(f"removed {len(doomed)} entries from {root}; kept {len(keep_keys)}")
+    out.print(f"removed {len(doomed)} entries from {root}; kept {kept}")
 
 
 @cache_app.command("verify")
@@ -451,6 +480,7 @@ def cache_verify(
             store = Cache(_cache_root(None, cache))
             store.check_root()
             keys = store.entry_keys()
+        unlisted = store.unlisted() if config is None else []
         report = [{"key": k, "entry": store.describe(k), "problems": store.verify(k)} for k in keys]
     except PipeError as exc:
         _fail(exc)
@@ -468,7 +498,8 @@ def cache_verify(
         r["quarantined"] = str(where) if where else None
     if as_json:
         print(json.dumps({"root": str(store.root), "checked": len(report), "damaged": damaged,
-                          "unverifiable": [r["key"] for r in legacy]}, indent=1))
+                          "unverifiable": [r["key"] for r in legacy],
+                          "unlisted": [{"folder": f, "problem": p} for f, p in unlisted]}, indent=1))
     else:
         for r in damaged:
             err.print(damage_message(r["entry"], r["problems"]), markup=False, highlight=False)
@@ -479,9 +510,13 @@ def cache_verify(
         for r in legacy:
             err.print(f"unverifiable: {r['entry']} {NO_HASHES}; no run of this version uses it "
                       "(`pipe cache clear --keep CONFIG` removes it)", markup=False, highlight=False)
+        for folder, problem in unlisted:
+            err.print(f"{store.root / folder} {problem}", markup=False, highlight=False)
         out.print(f"checked {len(report)} entries in {store.root}: {len(damaged)} damaged"
-                  + (", moved to quarantine" if repair and damaged else ""), highlight=False)
-    if damaged:
+                  + (", moved to quarantine" if repair and damaged else "")
+                  + (f"; {len(unlisted)} folders of objects/ could not be listed, their entries unchecked"
+                     if unlisted else ""), highlight=False)
+    if damaged or unlisted:
         raise typer.Exit(1)
 
 

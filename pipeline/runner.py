@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from pipeline import inputs as outside  # the files stages read from outside the cache
 from pipeline import output_folder
 from pipeline.cache import CODE_MEMO, TAG, Cache, Staging, damage_message
 from pipeline.codehash import code_hash, remembered
@@ -114,6 +115,7 @@ class Runner:
         until: str | None = None,
         progress: bool = False,
         record: bool = True,
+        rehash: bool = False,
     ):
         self.pipeline = pipeline
         self.history = History(pipeline.cache_dir) if record else None
@@ -121,6 +123,7 @@ class Runner:
         self.pm = pipeline.plugin_manager or pm  # the manager holding the config's own plugins
         self.cache = Cache(pipeline.cache_dir)
         self.cache.check_root()  # a folder that is not a cache is refused before anything is read or written
+        output_folder.check_place(pipeline.output_dir, pipeline.cache_dir)
         self.jobs, jobs_note = cap_jobs(jobs)
         self.notes = [jobs_note] if jobs_note else []  # the run's own warnings, besides the history's
         # --executor / --scheduler win over the config's ``executor:`` mapping
@@ -131,6 +134,10 @@ class Runner:
         self.executor_name = executor or kind
         self.executor_options = {**configured, **(executor_options or {})}
         self.force = set(force or ())
+        # hash the content of every cached stage's input files and rerun those that changed (pipeline/inputs.py)
+        self.rehash = rehash or getattr(pipeline, "inputs", "stat") == "hash"
+        self.unavailable: dict[str, str] = {}  # stage id -> why its outside inputs could not be fingerprinted
+        self._rehashed: dict[str, str] = {}  # stage id -> why --rehash reruns it
         self.until = until
         self.progress_ui = Progress(enabled=progress)
         self._tables: dict[tuple[str, str], Table] = {}
@@ -174,6 +181,9 @@ class Runner:
                 node = self.pipeline.stages[sid]
                 keys[sid] = self.stage_key(node, keys)
                 cached = self.cache.present(keys[sid])
+                if self.rehash and cached and sid not in forced and (why := self._inputs_changed(node, keys[sid])):
+                    self._rehashed[sid] = why
+                    forced |= {sid} | self.pipeline.downstream(sid)
                 damage = tuple(self.cache.verify(keys[sid])) if verify and cached and sid not in forced else ()
                 plan.append(PlannedStage(sid, node.type, keys[sid], cached, sid in forced, damage))
         return plan
@@ -192,6 +202,7 @@ class Runner:
                 external = node.spec.fingerprint(node.params)
             except PipeError as exc:  # e.g. no files match: the stage runs and reports it
                 external = f"unavailable: {exc}"
+                self.unavailable[node.id] = str(exc)
         recipe = {
             "format": CACHE_FORMAT,
             "external": external,
@@ -202,6 +213,16 @@ class Runner:
             "inputs": inputs,
         }
         return hashlib.sha256(json.dumps(recipe, sort_keys=True).encode()).hexdigest()[:32]
+
+    def _inputs_changed(self, node: StageNode, key: str) -> str | None:
+        """Why ``--rehash`` reruns a cached stage (its input files' content changed), or None."""
+        if node.spec.input_files is None:
+            return None
+        try:
+            recorded = self.cache.entry(key).manifest.get(outside.FIELD)
+        except PipeError:
+            return None  # a damaged entry: the run finds it, quarantines and rebuilds it anyway
+        return outside.changed(recorded, outside.of_stage(node.spec, node.params))
 
     # -- running ------------------------------------------------------------
     def run(self) -> dict[str, Any]:
@@ -251,8 +272,9 @@ class Runner:
         }
         results: dict[str, dict[str, Any]] = {}
         # refuse a foreign output folder before anything runs (stages that run are checked when linked)
-        output_folder.check(self.pipeline.output_dir, [
-            p.stage_id for p in plan if p.action == "hit" and os.path.isdir(self.cache.entry_dir(p.key) / "files")])
+        output_folder.check(self.pipeline.output_dir, {
+            p.stage_id: files for p in plan if p.action == "hit" and os.path.isdir(files := self._files_of(p.key))},
+            self._files_of)
         self.pm.hook.pipe_before_run(pipeline=self.pipeline, plan=plan)
         factory = self.pm.executors().get(self.executor_name)
         if factory is None:
@@ -379,7 +401,10 @@ class Runner:
                 for name in entry.manifest["outputs"]
             },
             "metrics": entry.manifest.get("metrics", {}),
-            "warnings": [*([damage] if damage else []), *entry.manifest.get("warnings", [])],
+            "warnings": [*([damage] if damage else []),
+                         *([f"--rehash: {self._rehashed[p.stage_id]}; recomputed"] if p.stage_id in self._rehashed
+                           else []),
+                         *entry.manifest.get("warnings", [])],
         }
         if cached:
             result["run_seconds"] = entry.manifest.get("seconds")
@@ -394,7 +419,7 @@ class Runner:
         Checked under the key's lock, so two runs never quarantine each other's
         fresh rebuild.
         """
-        with self.cache.lock(p.key):
+        with self.cache.lock(p.key, reading=True):  # unlocked on a read-only cache: it serves, never quarantines
             if not self.cache.present(p.key):
                 return ""
             problems = self.cache.verify(p.key)
@@ -414,6 +439,9 @@ class Runner:
                 inputs[name] = [self._load(r, keys, name in lazy) for r in bound]
             else:
                 inputs[name] = self._load(bound, keys, name in lazy)
+        # on request only (it reads every input file once more): before the stage reads them, so an edit during
+        # the run is seen by the next --rehash
+        content = outside.of_stage(node.spec, node.params) if self.rehash else None
         staging: Staging = self.cache.begin(p.key)
         ctx = RunContext(node.id, staging.files_dir.resolve(), staging.scratch_dir.resolve(), executor,
                          self.progress_ui)
@@ -447,6 +475,7 @@ class Runner:
                 "metrics": ctx.metrics,
                 "warnings": ctx.warnings,
                 "seconds": round(time.perf_counter() - t0, 3),
+                **({outside.FIELD: content} if content is not None else {}),
             }
             self.cache.commit(staging, outputs, manifest, replace=p.forced)
         except BaseException:
@@ -469,9 +498,13 @@ class Runner:
     def _materialise(self, plan: list[PlannedStage]) -> None:
         """Link the files stages produced into the run's output folder, for users to open.
 
-        Only folders the tool wrote are replaced (``pipeline/output_folder.py``).
+        Only files the tool wrote there are replaced or removed (``pipeline/output_folder.py``).
         """
         for p in plan:
-            entry_files = self.cache.entry_dir(p.key) / "files"
+            entry_files = self._files_of(p.key)
             if os.path.isdir(entry_files):
-                output_folder.link_stage(self.pipeline.output_dir, p.stage_id, p.key, entry_files)
+                output_folder.link_stage(self.pipeline.output_dir, p.stage_id, p.key, entry_files, self._files_of)
+
+    def _files_of(self, key: str) -> Path:
+        """The folder of the files entry ``key``'s stage wrote (the output folder links them)."""
+        return self.cache.entry_dir(key) / "files"
