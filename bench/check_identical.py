@@ -142,6 +142,8 @@ def _narx(n: int, seed: int, episodes: int = 1) -> pl.DataFrame:
                          "u": u2, "r": r, "y": y, "z": 0.7 * y + 0.1 * u2})
 
 
+#: The cases without a selection are one-step ones (stated in ``stage_hashes``: the default of the
+#: recorded code, which issue 33 changed to held_out_paired).
 STAGE_CASES: dict[str, dict] = {
     "default": {},
     "aic_backward": {"criterion": "aic", "prune": "backward"},
@@ -205,6 +207,7 @@ def stage_hashes() -> dict[str, str]:
     for data_name, df in {"one": _narx(600, 0), "episodes": _narx(900, 1, episodes=3)}.items():
         regs = narmax_regressors({"data": Table(df)}, RegressorsParams(**reg_params), SimpleContext())
         for case, params in STAGE_CASES.items():
+            params = {"selection": "one_step", **params}  # the default before issue 33 made it held_out_paired
             flat = _stage_case(narmax_ope, OpeParams, regs, params)
             out.update({f"stage/{data_name}/{case}{k}": v for k, v in flat.items()})
             if nest is not None:  # the nested spelling gives the same bytes as the flat one

@@ -36,9 +36,9 @@ from plugins.narmax.simulation.prediction import Segments, free_run, k_step, set
 from plugins.narmax.types import (
     CandidateTable,
     Estimator,
+    HeldOutPaired,
     IdentSpec,
     LeastSquaresFit,
-    OneStep,
     Rules,
     Strategy,
 )
@@ -96,7 +96,8 @@ class NARX:
         a list such as ``[0, 1]`` includes ``x(k)``)
     rules : Rules, optional
         Stopping and pruning rules (default ``Rules(criterion="bic")``, ``narmax.ope``'s)
-    strategy : OneStep, NoiseModel, FreeRunSearch or HeldOut (``plugins.narmax.types``)
+    strategy : HeldOutPaired (the default, as ``narmax.ope``'s), OneStep, NoiseModel, FreeRunSearch, HeldOut or
+        Structure (``plugins.narmax.types``)
     estimator : LeastSquaresFit or InstrumentalFit
     constant : bool, include the constant term
     """
@@ -125,7 +126,7 @@ class NARX:
 
     def spec(self) -> IdentSpec:
         """The identification spec of these settings (what ``narmax.ope`` with the same settings builds)."""
-        return IdentSpec(self.rules or Rules(criterion="bic"), self.strategy or OneStep(),
+        return IdentSpec(self.rules or Rules(criterion="bic"), self.strategy or HeldOutPaired(),
                          self.estimator or LeastSquaresFit())
 
     def candidate_spec(self, inputs: Sequence[str], outputs: Sequence[str]) -> CandidateSpec:

@@ -47,6 +47,7 @@ from plugins.narmax.types import (
     Chosen,
     FreeRunSearch,
     HeldOut,
+    HeldOutPaired,
     Identified,
     IdentSpec,
     InstrumentalFit,
@@ -56,6 +57,7 @@ from plugins.narmax.types import (
     OneStep,
     Rules,
     Strategy,
+    Structure,
 )
 from plugins.narmax.validation.compare import Candidate, Scores, compare
 from plugins.narmax.validation.meaning import with_meaning
@@ -267,7 +269,55 @@ class HeldOutSelection(Params):
     )
 
 
-SelectionParams = Annotated[OneStepSelection | FreeRunSelection | HeldOutSelection, Field(discriminator="method")]
+class HeldOutPairedSelection(Params):
+    """``selection: {method: held_out_paired, ...}`` (the default): the one-step choice unless a candidate beats it.
+
+    A candidate replaces the one-step choice only when it simulates clearly better on repeated
+    held-out time blocks, by a paired comparison (issue 33, docs/identification.md).
+    """
+
+    method: Literal["held_out_paired"] = "held_out_paired"
+    folds: int | None = Field(
+        None, ge=2, description="Time blocks per split (null: 5, or as many as the shortest episode allows).",
+    )
+    repeats: int | None = Field(
+        None, ge=1, description="Splits with shifted block boundaries (null: 2 below 5,000 training rows, else 1).",
+    )
+    threshold: float = Field(
+        1.0, gt=0, description="Standard errors of the paired held-out difference a candidate must beat the one-step "
+        "choice by.",
+    )
+    refine: int | None = Field(
+        None, ge=0, description="Structures whose coefficients are refined on the simulation error (null: 3 for a "
+        "linear candidate set, else 1; 0: none).",
+    )
+    generators: list[Literal[GENERATORS]] = Field(  # type: ignore[valid-type]
+        default_factory=lambda: list(GENERATORS),
+        description="Where candidate models come from, as in held_out (by default all; without noise when "
+        "narmax.regressors excludes variables per output, which the noise model ignores).",
+    )
+    min_improvement: float = Field(
+        0.01, gt=0, lt=1, description="The margin of the add/prune search (a fraction of the current error).",
+    )
+    generator_noise: NoiseParams = Field(
+        default_factory=lambda: NoiseParams(lags=2), description="The noise generator's noise model when the stage "
+        "has no `noise` (with one, that model's selections are the noise generator's)."
+    )
+
+
+class StructureSelection(Params):
+    """``selection: {method: structure}``: iterative OFR restarted from each selected term, sizes by the extended BIC.
+
+    The structure mode (issue 33, docs/identification.md); with a noise model, inside extended least squares.
+    """
+
+    method: Literal["structure"] = "structure"
+
+
+SelectionParams = Annotated[
+    HeldOutPairedSelection | OneStepSelection | FreeRunSelection | HeldOutSelection | StructureSelection,
+    Field(discriminator="method"),
+]
 
 
 class OpeParams(Params):
@@ -299,8 +349,13 @@ class OpeParams(Params):
     )
     outputs: list[str] | None = Field(None, description="Outputs to identify (default: all of the regressor table's).")
     selection: SelectionParams = Field(
-        default_factory=OneStepSelection,
-        description="The strategy, by method: {method: one_step} the stopping rule's choice; {method: free_run, "
+        default_factory=HeldOutPairedSelection,
+        description="The strategy, by method: {method: held_out_paired, folds, repeats, threshold, refine, generators, "
+        "min_improvement, generator_noise} (the default, issue 33) the one-step choice unless a candidate (one_step "
+        "sizes, pruned, noise, simulation search, refined coefficients) simulates clearly better on repeated held-out "
+        "time blocks, by a paired comparison; {method: one_step} the stopping rule's choice (the paper's configs "
+        "state it); {method: structure} iterative OFR restarted from each selected term, sizes by the extended BIC "
+        "(inside extended least squares with a noise model); {method: free_run, "
         "min_improvement, folds, refine, start} refined by the joint free-run error over the training episodes; "
         "{method: held_out, folds, holdout, generators, refine_structures, min_improvement, generator_noise} the "
         "candidate model that simulates best on data held out from its fit (docs/identification.md). A bare "
@@ -364,6 +419,12 @@ class OpeParams(Params):
         if isinstance(sel, HeldOutSelection):
             return HeldOut(sel.folds, sel.holdout, tuple(sel.generators), sel.refine_structures, sel.min_improvement,
                            noise, sel.generator_noise.settings())
+        if isinstance(sel, HeldOutPairedSelection):
+            generators = tuple(sel.generators) if "generators" in sel.model_fields_set else None
+            return HeldOutPaired(sel.folds, sel.repeats, sel.threshold, sel.refine, generators, sel.min_improvement,
+                                 noise, sel.generator_noise.settings())
+        if isinstance(sel, StructureSelection):
+            return Structure(noise)
         if isinstance(sel, FreeRunSelection):
             return FreeRunSearch(sel.min_improvement, sel.folds, sel.refine, sel.start)
         return NoiseModel(noise) if noise else OneStep()
@@ -380,8 +441,15 @@ FLAT_SELECTION_KEYS = {
     "free_run": {"min_improvement": "min_improvement", "folds": "folds", "refine": "refine", "search_start": "start"},
     "held_out": {"holdout": "holdout", "holdout_folds": "folds", "refine_structures": "refine_structures",
                  "generators": "generators", "min_improvement": "min_improvement"},
+    "held_out_paired": {"paired_folds": "folds", "repeats": "repeats", "paired_threshold": "threshold",
+                        "paired_refine": "refine", "generators": "generators", "min_improvement": "min_improvement"},
     "one_step": {},
+    "structure": {},
 }
+#: Flat keys issue 33 added (never ignored by another method: an error there, as they were).
+PAIRED_ONLY_KEYS = ("paired_folds", "repeats", "paired_threshold", "paired_refine")
+#: narmax.ope's selection when none is given.
+DEFAULT_METHOD = "held_out_paired"
 FLAT_NOISE_KEYS = {"noise_lags": "lags", "noise_degree": "degree", "noise_tol": "tol", "noise_max_iter": "max_iter"}
 
 
@@ -405,7 +473,7 @@ def nest_flat_ope_keys(data: Mapping[str, Any]) -> tuple[dict[str, Any], list[st
     (they were ignored). Data already nested is returned as it is.
     """
     data = dict(data)
-    method = data.get("selection", "one_step")
+    method = data.get("selection", DEFAULT_METHOD)
     flat_sel = [k for k in data if any(k in keys for keys in FLAT_SELECTION_KEYS.values())]
     flat_noise = [k for k in data if k in FLAT_NOISE_KEYS]
     if not flat_sel and not flat_noise:
@@ -415,6 +483,10 @@ def nest_flat_ope_keys(data: Mapping[str, Any]) -> tuple[dict[str, Any], list[st
     if not isinstance(method, str):
         raise ValueError(f"flat parameter(s) {', '.join(flat_sel + flat_noise)} beside a nested selection: write them "
                          "inside selection: {method: ..., ...}")
+    paired_only = sorted(k for k in flat_sel if k in PAIRED_ONLY_KEYS)
+    if paired_only and method != "held_out_paired":
+        raise ValueError(f"{', '.join(paired_only)} only apply to selection held_out_paired; got selection "
+                         f"{method!r}: remove them, or set selection: held_out_paired")
     keys = FLAT_SELECTION_KEYS.get(method, {})
     selection = {"method": method}
     ignored = [k for k in flat_sel if k not in keys]  # read by another method only: ignored, as before
@@ -426,7 +498,7 @@ def nest_flat_ope_keys(data: Mapping[str, Any]) -> tuple[dict[str, Any], list[st
     new: dict[str, Any] = {"selection": selection}
     if noise.get("lags"):
         new["noise"] = data["noise"] = noise
-    elif method == "held_out" and ({"tol", "max_iter"} & set(noise)):
+    elif method in ("held_out", "held_out_paired") and ({"tol", "max_iter"} & set(noise)):
         selection["generator_noise"] = {"lags": 2, **{k: noise[k] for k in ("tol", "max_iter") if k in noise}}
     data["selection"] = selection
     spelled = ", ".join(f"{k}: {_flow(v)}" for k, v in new.items())
@@ -475,10 +547,17 @@ class IdentifyParams(Params):
     """Parameters of ``narmax.identify``: the candidates as in narmax.regressors, the rules as in narmax.ope."""
 
     regressors: RegressorsParams = Field(description="The candidate set, as narmax.regressors takes it.")
-    ope: OpeParams = Field(default_factory=OpeParams, description="Stopping and pruning rules, as narmax.ope "
-                           "takes them (the tsqr path: no noise model, one-step selection).")
+    ope: OpeParams = Field(default_factory=lambda: OpeParams(selection="one_step"), description="Stopping and "
+                           "pruning rules, as narmax.ope takes them (the tsqr path: no noise model, one-step "
+                           "selection).")
     slice_rows: int = Field(20_000, ge=1, description="Rows of the data per work item (whole episodes: an "
                             "episode longer than this is a slice of its own).")
+
+    @field_validator("ope", mode="before")
+    @classmethod
+    def _one_step(cls, value: Any) -> Any:
+        """narmax.identify selects one-step only: its ope rules default to selection one_step."""
+        return {"selection": "one_step", **value} if isinstance(value, Mapping) else value
 
     @model_validator(mode="after")
     def _check(self) -> IdentifyParams:

@@ -10,7 +10,8 @@ travel as ``**rules`` / ``**common`` dicts.
 * :class:`NoiseSettings`, :class:`NoiseFit` -- a NARMAX noise model asked for, and how its
   extended-least-squares iteration went;
 * the strategies of :func:`plugins.narmax.identification.identify`: :class:`OneStep`,
-  :class:`NoiseModel`, :class:`FreeRunSearch`, :class:`HeldOut`; the estimators
+  :class:`NoiseModel`, :class:`FreeRunSearch`, :class:`HeldOut`, :class:`HeldOutPaired`,
+  :class:`Structure`; the estimators
   :class:`LeastSquaresFit` and :class:`InstrumentalFit`; and :class:`IdentSpec`, which holds
   one of each with the run's settings.
 """
@@ -169,7 +170,45 @@ class HeldOut:
     name: Literal["held_out"] = "held_out"
 
 
-Strategy = OneStep | NoiseModel | FreeRunSearch | HeldOut
+@dataclass(frozen=True)
+class HeldOutPaired:
+    """The one-step choice unless a candidate simulates clearly better on repeated held-out time blocks (issue 33).
+
+    Each candidate is compared with the one-step choice on the same folds, and kept only when it
+    beats it by ``threshold`` paired standard errors (``selection/repeated_held_out.py``). None
+    means the stated default rule: ``folds`` 5 (or as many as the shortest episode allows),
+    ``repeats`` 2 below 5,000 training rows, ``refine`` 3 structures for a linear candidate set
+    (else 1), ``generators`` all of them (without ``noise`` where ``narmax.regressors`` excludes
+    variables per output). ``noise`` is the noise model asked for (its guarded selections are the
+    noise generator's, and the anchor its process part); without one, the noise generator uses
+    ``generator_noise``.
+    """
+
+    folds: int | None = None
+    repeats: int | None = None
+    threshold: float = 1.0
+    refine: int | None = None
+    generators: tuple[str, ...] | None = None
+    min_improvement: float = 0.01
+    noise: NoiseSettings | None = None
+    generator_noise: NoiseSettings = NoiseSettings(2, 1)
+    name: Literal["held_out_paired"] = "held_out_paired"
+
+
+@dataclass(frozen=True)
+class Structure:
+    """The structure mode: iterative OFR restarted from each selected term, sizes by ``score`` (extended BIC).
+
+    With ``noise``, the iOFR selection runs inside extended least squares (then guarded, as the
+    noise model's).
+    """
+
+    noise: NoiseSettings | None = None
+    score: Literal["ebic", "bic", "aic"] = "ebic"
+    name: Literal["structure"] = "structure"
+
+
+Strategy = OneStep | NoiseModel | FreeRunSearch | HeldOut | HeldOutPaired | Structure
 
 
 # -- estimators: the coefficients of the chosen terms ---------------------------------------------

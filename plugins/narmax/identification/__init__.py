@@ -6,6 +6,9 @@
   then guarded (invertible, no worse than NARX in a free run);
 * ``simulation_search`` -- the one-step choice refined by the joint free-run error;
 * ``held_out`` -- the candidate that simulates best on data held out from its fit;
+* ``held_out_paired`` -- ``narmax.ope``'s default: the one-step choice unless a candidate beats it
+  clearly on repeated held-out time blocks (a paired comparison, issue 33);
+* ``structure`` -- the structure mode: iterative OFR, sizes by the extended BIC (issue 33);
 * ``estimators`` -- least squares or instrumental variables for the chosen terms;
 * ``identify`` -- the entry point: strategy, estimator, bootstrap, data checks;
 * ``results`` -- an identification as models, shared metadata, path and aliases.

@@ -21,7 +21,7 @@ from plugins.narmax.identification.noise_model import guard_noise_models, noise_
 from plugins.narmax.identification.one_step import one_step_selections
 from plugins.narmax.identification.protocol import MapFn
 from plugins.narmax.selection.choice import choose as choose_candidate
-from plugins.narmax.selection.free_run_scorer import functions_meta, training_segments
+from plugins.narmax.selection.free_run_scorer import training_segments
 from plugins.narmax.selection.held_out import candidate_lag, held_out_search
 from plugins.narmax.selection.outputs import select_from_table
 from plugins.narmax.terms import is_noise, parse_term
@@ -68,7 +68,7 @@ def held_out_selection(
     """
     df, meta, episode, generators = data.df, data.meta, data.episode, how.generators
     outputs = [s.output for s in selections]
-    search, f = held_out_search(df, meta, outputs, how.folds, how.holdout, episode, chunk_rows, functions_meta(meta))
+    search, f = held_out_search(df, meta, outputs, how.folds, how.holdout, episode, chunk_rows)
     lag = candidate_lag(meta["candidates"])
     noise_terms = None
     if noise_selections:

@@ -14,7 +14,14 @@ import polars as pl
 
 from plugins.errors import InputError
 from plugins.narmax.basis.exclusion import violations
-from plugins.narmax.identification import held_out, noise_model, one_step, simulation_search
+from plugins.narmax.identification import (
+    held_out,
+    held_out_paired,
+    noise_model,
+    one_step,
+    simulation_search,
+    structure,
+)
 from plugins.narmax.identification.estimators import estimate
 from plugins.narmax.identification.protocol import MapFn, Strategy
 from plugins.narmax.selection.bootstrap import confidence
@@ -22,10 +29,12 @@ from plugins.narmax.types import (
     CandidateTable,
     FreeRunSearch,
     HeldOut,
+    HeldOutPaired,
     Identified,
     IdentSpec,
     NoiseModel,
     OneStep,
+    Structure,
 )
 from plugins.narmax.validation.closed_loop import closed_loop_message
 from plugins.narmax.validation.feedback import granger_check
@@ -38,6 +47,8 @@ STRATEGIES: dict[type, Strategy] = {
     NoiseModel: noise_model.choose,
     FreeRunSearch: simulation_search.choose,
     HeldOut: held_out.choose,
+    HeldOutPaired: held_out_paired.choose,
+    Structure: structure.choose,
 }
 
 

@@ -10,11 +10,10 @@ process part that simulates no worse than the NARX model of the same data
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 
 import numpy as np
-import polars as pl
 
 from plugins.errors import InputError
 from plugins.narmax.estimation.columns import dense_columns
@@ -48,20 +47,19 @@ from plugins.narmax.types import (
 
 
 def identify_with_noise(
-    df: pl.DataFrame,
-    candidates: Sequence[str],
-    outputs: Sequence[str],
+    data: CandidateTable,
     noise: NoiseSettings,
     rules: Rules,
     *,
-    episode: str = "episode",
     algorithm: str = "auto",
     chunk_rows: int = 50_000,
+    selector: Callable[..., Selection] = select_model,
 ) -> list[tuple[Selection, NoiseFit]]:
     """Identify one NARMAX model per output: process and noise terms selected together.
 
-    ``df`` is a ``narmax.regressors`` table (columns ``episode``, ``k``, the
-    outputs, the candidates); ``rules`` are the selections' stopping and pruning rules.
+    ``data.df`` is a ``narmax.regressors`` table (columns ``episode``, ``k``, the
+    outputs, the candidates), in memory; ``rules`` are the selections' stopping and pruning rules;
+    ``selector`` the selection (``select_model``'s signature; or iOFR, the structure mode's).
     Each output starts from its NARX model, selected the same way.
 
     The candidate matrix is held in memory (the residuals and noise columns
@@ -72,7 +70,7 @@ def identify_with_noise(
     ``[X Z]`` itself. ``auto`` chooses as :func:`~plugins.narmax.selection.outputs.choose_algorithm`
     does for the augmented size.
     """
-    candidates, outputs = list(candidates), list(outputs)
+    df, candidates, outputs, episode = data.df, data.candidates, list(data.outputs), data.episode
     if df.height == 0:
         raise InputError("the regressor table has no rows", source="regressor table")
     if "k" not in df.columns:
@@ -95,11 +93,11 @@ def identify_with_noise(
         if used == "direct":
             A = X if Z is None else np.hstack([X, Z])
             n2 = norms2 if Z is None else np.concatenate([norms2, np.einsum("ij,ij->j", Z, Z)])
-            sel = select_model(A, Y[:, j], names, n, output=outputs[j], norms2=n2, **rules.kwargs())
+            sel = selector(A, Y[:, j], names, n, output=outputs[j], norms2=n2, **rules.kwargs())
         else:
             F = R if Z is None else extend_r(Q, R, Z)
             cols = [*range(m), *range(m + len(outputs), F.shape[1])]
-            sel = select_model(F[:, cols], F[:, m + j], names, n, output=outputs[j], **rules.kwargs())
+            sel = selector(F[:, cols], F[:, m + j], names, n, output=outputs[j], **rules.kwargs())
         return replace(sel, algorithm=used)
 
     results = []
@@ -147,10 +145,11 @@ def guard_noise_models(data: CandidateTable, narmax: Sequence[Selection], spec: 
     return [replace(s, warnings=[*s.warnings, warnings[s.output]]) if s.output in warnings else s for s in chosen]
 
 
-def noise_selections(data: CandidateTable, spec: IdentSpec, noise: NoiseSettings) -> list[tuple[Selection, NoiseFit]]:
-    """Every output's NARMAX selection with ``noise``, by ``spec``'s rules, before the guard."""
-    return identify_with_noise(data.df, data.candidates, list(data.outputs), noise, spec.rules, episode=data.episode,
-                               algorithm=spec.algorithm, chunk_rows=spec.chunk_rows)
+def noise_selections(data: CandidateTable, spec: IdentSpec, noise: NoiseSettings,
+                     selector: Callable[..., Selection] = select_model) -> list[tuple[Selection, NoiseFit]]:
+    """Every output's NARMAX selection with ``noise``, by ``spec``'s rules (or ``selector``), before the guard."""
+    return identify_with_noise(data, noise, spec.rules, algorithm=spec.algorithm, chunk_rows=spec.chunk_rows,
+                               selector=selector)
 
 
 def choose(data: CandidateTable, spec: IdentSpec, map_fn: MapFn | None = None) -> Chosen:

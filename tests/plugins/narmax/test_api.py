@@ -12,7 +12,16 @@ from pipeline import SimpleContext, Table
 from plugins.narmax import NARX
 from plugins.narmax.model import models_to_frame
 from plugins.narmax.stages import OpeParams, RegressorsParams, narmax_ope, narmax_regressors
-from plugins.narmax.types import FreeRunSearch, HeldOut, NoiseModel, NoiseSettings, Rules
+from plugins.narmax.types import (
+    FreeRunSearch,
+    HeldOut,
+    HeldOutPaired,
+    NoiseModel,
+    NoiseSettings,
+    OneStep,
+    Rules,
+    Structure,
+)
 from tests.plugins.narmax.conftest import TRUE_NARX, narx_series
 
 
@@ -30,7 +39,10 @@ def ipc(df: pl.DataFrame) -> bytes:
 @pytest.mark.parametrize(("api", "ope"), [
     ({}, {}),
     ({"rules": Rules(criterion="aic", prune="backward")}, {"criterion": "aic", "prune": "backward"}),
-    ({"strategy": NoiseModel(NoiseSettings(2))}, {"noise": {"lags": 2}}),
+    ({"strategy": OneStep()}, {"selection": {"method": "one_step"}}),
+    ({"strategy": NoiseModel(NoiseSettings(2))}, {"selection": {"method": "one_step"}, "noise": {"lags": 2}}),
+    ({"strategy": HeldOutPaired(noise=NoiseSettings(2))}, {"noise": {"lags": 2}}),
+    ({"strategy": Structure()}, {"selection": {"method": "structure"}}),
     ({"strategy": FreeRunSearch(min_improvement=0.02)}, {"selection": {"method": "free_run", "min_improvement": 0.02}}),
     ({"strategy": HeldOut(generators=("one_step", "pruned"))},
      {"selection": {"method": "held_out", "generators": ["one_step", "pruned"]}}),
