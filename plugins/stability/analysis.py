@@ -41,7 +41,7 @@ from plugins.stability.certify_batch import (
 from plugins.stability.closed_loop import simulate_batch, simulate_starts, start_grid
 from plugins.stability.derivatives import derivatives, hessian_matrix
 from plugins.stability.findings import reading_text
-from plugins.stability.grid import Grid, sweep_grid
+from plugins.stability.grid import Grid, SweepResult, recount, sweep_grid
 from plugins.stability.intervals import Unsupported
 from plugins.stability.plants import STATES, ClosedLoop, closed_loop, plant_from_spec, symbol
 from plugins.stability.roa import estimate_roa
@@ -90,7 +90,7 @@ class Analysis:
 
 
 _MEMO: dict[tuple, object] = {}  # the symbolic work of the last few analyses, by what determines it
-_MEMO_SIZE = 8
+_MEMO_SIZE = 16
 
 
 def _memo(key: tuple, build: Callable[[], object]) -> object:
@@ -142,7 +142,7 @@ def analyse(loop: ClosedLoop, candidate_spec: str, s: Settings, progress=lambda 
     for k in s.sweep_values:
         p = {**fixed, name: float(k)}
         values.append({**p, **cand.values(p)})
-    res = sweep_grid(vd_sep, v_sep, values, s.grid, s.tol, s.exclude_radius)
+    res = _sweep(key, vd_sep, v_sep, values, s)
     bounds = s.grid.box.bounds
     rows = []
     for i, val in enumerate(progress(values)):
@@ -151,7 +151,7 @@ def analyse(loop: ClosedLoop, candidate_spec: str, s: Settings, progress=lambda 
     sweep = pl.DataFrame(rows).with_columns(pl.col(s.sweep_name).cast(pl.Float64))
     chosen = _select(sweep, s.sweep_name, s.select)
     chosen_row = sweep.filter(pl.col(s.sweep_name) == chosen).row(0, named=True) if chosen is not None else None
-    roa = _roa(vd_sep, v_sep, values, fam, s, sweep, res)
+    roa = _roa(key, vd_sep, v_sep, values, fam, s, sweep, res)
     sim = _simulate(loop, values, s, chosen)
     selection = {
         "parameter": s.sweep_name,
@@ -165,6 +165,23 @@ def analyse(loop: ClosedLoop, candidate_spec: str, s: Settings, progress=lambda 
         "reading": reading_text(sweep, s.sweep_name, s.tol, s.exclude_radius, loop.plant, cand.name, chosen),
     }
     return Analysis(loop, cand, der, sweep, selection, roa, sim, values, vd_sep, chosen)
+
+
+def _grid_key(compiled: tuple, values: list[dict], s: Settings) -> tuple:
+    """What a grid pass depends on besides ``tol``: the compiled functions, the values, grid and radius."""
+    return (compiled, tuple(tuple(sorted((k.name, v) for k, v in val.items())) for val in values), s.grid,
+            s.exclude_radius)
+
+
+def _sweep(compiled: tuple, vd_sep, v_sep, values: list[dict], s: Settings) -> SweepResult:
+    """:func:`sweep_grid`, or the same values' earlier pass with the violations recounted at this ``tol``.
+
+    The main job checks the paper's plant with and without a tolerance on the same sweep: the
+    second stage counts V-dot > tol again, only for the values whose maximum exceeds it.
+    """
+    key = ("sweep", *_grid_key(compiled, values, s))
+    tol, res = _memo(key, lambda: (s.tol, sweep_grid(vd_sep, v_sep, values, s.grid, s.tol, s.exclude_radius)))  # type: ignore[misc]
+    return res if tol == s.tol else recount(res, vd_sep, values, s.grid, s.tol, s.exclude_radius)
 
 
 def _compile(loop: ClosedLoop, candidate_spec: str, s: Settings) -> tuple:
@@ -319,9 +336,12 @@ def _select(sweep: pl.DataFrame, name: str, rule: str) -> float | None:
     return float(ok[name].max() if rule == "largest_pass" else ok[name].min())
 
 
-def _roa(vd_sep, v_sep, values, fam: _Families, s: Settings, sweep: pl.DataFrame, res) -> pl.DataFrame:
-    """Grid estimate of c* per value; certified on {V <= 0.99 c*} when the box is not already certified."""
-    est = estimate_roa(vd_sep, v_sep, values, s.grid, first_pass=res)  # its first pass made by the sweep
+def _roa(key, vd_sep, v_sep, values, fam: _Families, s: Settings, sweep: pl.DataFrame, res) -> pl.DataFrame:
+    """Grid estimate of c* per value; certified on {V <= 0.99 c*} when the box is not already certified.
+
+    The estimate depends on the grid pass alone (not on ``tol``): memoised with it.
+    """
+    est = _memo(("roa", *_grid_key(key, values, s)), lambda: estimate_roa(vd_sep, v_sep, values, s.grid, first_pass=res))
     todo = [
         i for i in range(len(values))
         if sweep["status"][i] != "certified" and s.certify and sweep["positive_definite"][i]

@@ -13,7 +13,7 @@ so a function of alpha alone is computed once per alpha, with identical values.
 from __future__ import annotations
 
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import sympy as sp
@@ -187,6 +187,38 @@ def sweep_grid(
     zero = np.zeros(1)
     v0 = v.evaluate(values, zero, zero, zero)[:, 0]
     return SweepResult(points, violations, max_vdot, worst, min_v, v0, lvl_vdot, lvl_face)
+
+
+def recount(
+    res: SweepResult,
+    vdot: Separable,
+    values: Sequence[Mapping[sp.Symbol, float]],
+    grid: Grid,
+    tol: float,
+    exclude_radius: float = 0.0,
+    max_points: int = 50_000,
+) -> SweepResult:
+    """``res`` (a :func:`sweep_grid` of the same V-dot, values, grid and radius) at another ``tol``.
+
+    Only ``violations`` depends on ``tol``. A value whose grid maximum is at most ``tol`` has none;
+    the others are counted again on V-dot alone (the same blocks and the same products, so the
+    same numbers), without V, the region of attraction's levels or the maximum. The main job sweeps
+    the paper's plant twice, with and without a tolerance: the second pass costs about half the first.
+    """
+    rows = np.flatnonzero(res.max_vdot > tol)
+    violations = np.zeros_like(res.violations)
+    if rows.size:
+        with threadpool_limits(1):
+            s_vdot = vdot.scalars(values) if vdot.split else None
+            for d3, a3, b3 in grid.blocks(max_points):
+                r2 = (d3 * d3 + a3 * a3 + b3 * b3).reshape(-1)
+                keep = r2 >= exclude_radius**2
+                if not keep.any():
+                    continue
+                vd = (s_vdot @ vdot.coefficients_on(d3, a3, b3) if s_vdot is not None
+                      else vdot.evaluate(values, *_flat(d3, a3, b3)))[rows]
+                violations[rows] += np.count_nonzero((vd if keep.all() else vd[:, keep]) > tol, axis=1)
+    return replace(res, violations=violations)
 
 
 def _flat(d3: np.ndarray, a3: np.ndarray, b3: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

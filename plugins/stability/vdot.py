@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import sympy as sp
@@ -67,7 +68,15 @@ class Separable:
     symbols: tuple[sp.Symbol, ...]  # parameters and aux, in the order ``scalars`` expects
     scalar_fn: Callable[..., Sequence[float]] | None
     coeff_fns: tuple[ArrayFn, ...]
-    direct_fn: Callable[..., np.ndarray]
+
+    @cached_property
+    def direct_fn(self) -> Callable[..., np.ndarray]:
+        """``expr`` as one numpy function of (states, symbols), compiled on first use.
+
+        Only expressions that do not split need it (and tests comparing both ways): the
+        lambdify with ``cse`` of a large V-dot was a tenth of the analysis's symbolic work.
+        """
+        return sp.lambdify((*STATES, *self.symbols), self.expr, "numpy", cse=True)
 
     @property
     def split(self) -> bool:
@@ -110,7 +119,6 @@ class Separable:
 def compile_separable(expr: sp.Expr, params: Sequence[sp.Symbol], aux: Sequence[sp.Symbol]) -> Separable:
     """Split ``expr`` into parameter-by-state products and lambdify both sides to numpy."""
     symbols = (*params, *aux)
-    direct = sp.lambdify((*STATES, *symbols), expr, "numpy", cse=True)
     gens = [*params, *[1 / p for p in params], *aux]
     scalar_fn = None
     coeff_fns: tuple[ArrayFn, ...] = ()
@@ -126,4 +134,4 @@ def compile_separable(expr: sp.Expr, params: Sequence[sp.Symbol], aux: Sequence[
     else:
         scalar_fn = sp.lambdify((), [sp.Integer(1)], "numpy")
         coeff_fns = (sp.lambdify(STATES, expr, "numpy", cse=True),)
-    return Separable(expr, tuple(symbols), scalar_fn, coeff_fns, direct)
+    return Separable(expr, tuple(symbols), scalar_fn, coeff_fns)
