@@ -72,8 +72,10 @@ def plot_sweep(sweep: pl.DataFrame, name: str, chosen: float | None, tol: float,
     ax2.set_xlabel(name)
     ax2.set_ylabel("max dV/dt on the grid")
     for ax in (ax1, ax2):
+        ax.xaxis.set_major_locator(MaxNLocator(5))  # 0, 5, 10, ... rather than 11 ticks every 2.5
         if chosen is not None:
             ax.axvline(chosen, color="g", lw=0.8, ls="--", label=f"chosen {name} = {chosen:g}")
+    ax1.yaxis.set_major_locator(MaxNLocator(5))
     ax2.legend(fontsize=8)
     fig.subplots_adjust(left=0.07, right=0.98, bottom=0.14, top=0.95, wspace=0.28)
     fig.savefig(path, dpi=90, pil_kwargs={"compress_level": 3})  # zlib level 3, not PIL's 6: faster, files slightly larger
