@@ -14,7 +14,8 @@
 
 Usage: /work/venv/bin/python bench/bench_lyapunov.py [--quick] [--baseline REV]
 (--quick: the baselines for lyapunov_exact only; the figures are drawn in every run, they are
-part of the stages.)
+part of the stages. ``--baseline main`` measures a branch against main, four stages each, with
+the totals' ratio.)
 """
 
 from __future__ import annotations
@@ -118,8 +119,13 @@ def stages(quick: bool, baseline: str) -> None:
     print(f"lyapunov_exact: {t:.2f} s wall / {c:.2f} s CPU; reference path (same code otherwise) {rt:.2f} / {rc:.2f} s "
           f"({rc / c:.1f}x CPU, {rt / t:.1f}x wall); code before issue 24's stability work {bt:.2f} / {bc:.2f} s "
           f"({bc / c:.1f}x CPU, {bt / t:.1f}x wall; target 20x)")
-    print(f"the four stages together: {sum(x[0] for x in now.values()):.2f} s wall, "
-          f"{sum(x[1] for x in now.values()):.2f} s CPU (target 2 s on the quiet machine)")
+    total, total_cpu = sum(x[0] for x in now.values()), sum(x[1] for x in now.values())
+    before_line = ""
+    if set(before) == set(now):  # not --quick: the baseline ran all four
+        b_wall, b_cpu = sum(x[0] for x in before.values()), sum(x[1] for x in before.values())
+        before_line = f"; before ({baseline}) {b_wall:.2f} s wall, {b_cpu:.2f} s CPU ({b_cpu / total_cpu:.2f}x CPU)"
+    print(f"the four stages together: {total:.2f} s wall, {total_cpu:.2f} s CPU{before_line} "
+          f"(target 2 s on the quiet machine)")
     print(f"stages, after: {_load()}")
 
 

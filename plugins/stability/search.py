@@ -99,12 +99,13 @@ def search(
     exact = grad is not None and (v is None or level is None)
 
     best_val, best_x = -np.inf, x0s[0]
+    box = scipy.optimize.Bounds(lo, hi)  # built once: minimize converts a list of pairs on every call
     # One BLAS thread: L-BFGS-B's vector operations on 3 unknowns gain nothing from threads, and
     # OpenBLAS's waking and spinning of its threads made each minimisation 6x slower (same results).
     with threadpool_limits(1):
         for x0 in x0s:
             res = scipy.optimize.minimize(with_gradient if exact else objective, x0, method="L-BFGS-B",
-                                          jac=exact or None, bounds=list(zip(lo, hi, strict=True)))
+                                          jac=exact or None, bounds=box)
             if penalty(res.x) > 0:
                 continue
             val = vdot(*res.x)
