@@ -47,7 +47,7 @@ def plot_vdot_slices(
             ax.contour(np.degrees(be), np.degrees(al), z, levels=[0.0], colors="k", linewidths=0.8)
         ax.xaxis.set_major_locator(MaxNLocator(4))  # fewer ticks: each costs a few ms to build and draw
         ax.yaxis.set_major_locator(MaxNLocator(4))
-        ax.set_title(f"d = {d:g} m")
+        ax.set_title(f"d = {d:g} m", y=1.0)  # a fixed place: matplotlib measured every tick label to find it
         ax.set_xlabel("beta (deg)")
         ax.set_ylabel("alpha (deg)")
         fig.colorbar(mesh, ax=ax, label="dV/dt", ticks=MaxNLocator(4))
