@@ -103,6 +103,31 @@ class SweepResult:
         return (np.abs(self.v_at_origin) <= 1e-12) & (self.min_v > 0)
 
 
+class BlockBuffers:
+    """Output arrays reused from one grid block to the next, by name and shape.
+
+    A sweep's (values x points) products and masks are megabytes per block; a fresh array for
+    each is fresh pages from the system for each block (measured on the 2-core machine: the
+    product into a new array 2 to 7 ms, into a reused one 1.3 ms). Every element is computed
+    by the same operation as without ``out=``, so the values are identical.
+    """
+
+    def __init__(self) -> None:
+        self._arrays: dict[tuple, np.ndarray] = {}
+
+    def __call__(self, name: str, shape: tuple[int, ...], dtype: type = float) -> np.ndarray:
+        key = (name, shape, dtype)
+        if key not in self._arrays:
+            self._arrays[key] = np.empty(shape, dtype=dtype)
+        return self._arrays[key]
+
+    def product(self, name: str, s: np.ndarray, sep: Separable, d3, a3, b3) -> np.ndarray:
+        """``s @ sep.coefficients_on(d3, a3, b3)`` with both arrays from the buffers."""
+        points = int(np.prod(np.broadcast_shapes(d3.shape, a3.shape, b3.shape)))
+        coeffs = sep.coefficients_on(d3, a3, b3, out=self(f"{name}:c", (len(sep.coeff_fns), points)))
+        return np.matmul(s, coeffs, out=self(name, (s.shape[0], points)))
+
+
 def one_blas_thread(fn):
     """Run ``fn`` with one BLAS thread: the sweep's products are (values x terms) @ (terms x points)
     with 2 to 9 terms, memory bound; OpenBLAS's threads only add their waking and spinning
@@ -153,19 +178,23 @@ def sweep_grid(
     lo, hi = grid.box.bounds[:, 0], grid.box.bounds[:, 1]
     s_vdot = vdot.scalars(values) if vdot.split else None
     s_v = v.scalars(values) if v.split else None
+    buf = BlockBuffers()
     for d3, a3, b3 in grid.blocks(max_points):
         shape = np.broadcast_shapes(d3.shape, a3.shape, b3.shape)
         r2 = (d3 * d3 + a3 * a3 + b3 * b3).reshape(-1)  # the same sums as on flat arrays
         keep = r2 >= exclude_radius**2
-        vd = s_vdot @ vdot.coefficients_on(d3, a3, b3) if s_vdot is not None else vdot.evaluate(values, *_flat(d3, a3, b3))
-        vv = s_v @ v.coefficients_on(d3, a3, b3) if s_v is not None else v.evaluate(values, *_flat(d3, a3, b3))
+        vd = buf.product("vd", s_vdot, vdot, d3, a3, b3) if s_vdot is not None else vdot.evaluate(values, *_flat(d3, a3, b3))
+        vv = buf.product("v", s_v, v, d3, a3, b3) if s_v is not None else v.evaluate(values, *_flat(d3, a3, b3))
         # reductions with where= rather than masked copies of the (values x points) arrays
         nonzero = r2 > 0
         if nonzero.any():
             min_v = np.minimum(min_v, np.min(vv, axis=1, where=nonzero, initial=np.inf))
         # the region of attraction's first pass (plugins/stability/roa.py), on the same values
         away = r2 > ROA_ORIGIN_RADIUS**2
-        lvl_vdot = np.minimum(lvl_vdot, np.min(vv, axis=1, where=(vd >= 0) & away, initial=np.inf))
+        mask = np.greater_equal(vd, 0, out=buf("mask", vd.shape, bool))
+        if not away.all():
+            mask &= away
+        lvl_vdot = np.minimum(lvl_vdot, np.min(vv, axis=1, where=mask, initial=np.inf))
         face = ((d3 == hi[0]) | (a3 == lo[1]) | (a3 == hi[1]) | (b3 == lo[2]) | (b3 == hi[2]))
         face = np.broadcast_to(face, shape).reshape(-1)
         if face.any():
@@ -176,7 +205,7 @@ def sweep_grid(
         if not whole:
             vd = vd[:, keep]
         points += vd.shape[1]
-        violations += np.count_nonzero(vd > tol, axis=1)
+        violations += np.count_nonzero(np.greater(vd, tol, out=buf("above", vd.shape, bool)), axis=1)
         idx = np.argmax(vd, axis=1)
         best = vd[np.arange(n), idx]
         better = best > max_vdot
@@ -210,12 +239,13 @@ def recount(
     if rows.size:
         with threadpool_limits(1):
             s_vdot = vdot.scalars(values) if vdot.split else None
+            buf = BlockBuffers()
             for d3, a3, b3 in grid.blocks(max_points):
                 r2 = (d3 * d3 + a3 * a3 + b3 * b3).reshape(-1)
                 keep = r2 >= exclude_radius**2
                 if not keep.any():
                     continue
-                vd = (s_vdot @ vdot.coefficients_on(d3, a3, b3) if s_vdot is not None
+                vd = (buf.product("vd", s_vdot, vdot, d3, a3, b3) if s_vdot is not None
                       else vdot.evaluate(values, *_flat(d3, a3, b3)))[rows]
                 violations[rows] += np.count_nonzero((vd if keep.all() else vd[:, keep]) > tol, axis=1)
     return replace(res, violations=violations)

@@ -21,7 +21,13 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from plugins.stability.grid import ROA_ORIGIN_RADIUS, Grid, SweepResult, one_blas_thread
+from plugins.stability.grid import (
+    ROA_ORIGIN_RADIUS,
+    BlockBuffers,
+    Grid,
+    SweepResult,
+    one_blas_thread,
+)
 from plugins.stability.vdot import Separable
 
 
@@ -55,9 +61,11 @@ def estimate_roa(
     n = len(values)
     s_vd, s_v = vdot.scalars(values) if vdot.split else None, v.scalars(values) if v.split else None
 
-    def v_only(d, a, b):  # broadcastable axes of a grid block (Grid.blocks)
+    buf = BlockBuffers()
+
+    def v_only(d, a, b):  # broadcastable axes of a grid block (Grid.blocks); valid until the next call
         if s_v is not None:
-            return s_v @ v.coefficients_on(d, a, b)
+            return buf.product("v", s_v, v, d, a, b)
         return v.evaluate(values, *(np.broadcast_to(x, np.broadcast_shapes(d.shape, a.shape, b.shape)).reshape(-1)
                                     for x in (d, a, b)))
 
@@ -69,7 +77,8 @@ def estimate_roa(
     limited = ["V-dot >= 0" if lv < lf else "box boundary" for lv, lf in zip(lvl_vdot, lvl_face, strict=True)]
     inside = np.zeros(n, dtype=np.int64)
     for d, a, b in grid.blocks(max_points):
-        inside += np.count_nonzero(v_only(d, a, b) < level[:, None], axis=1)
+        vv = v_only(d, a, b)
+        inside += np.count_nonzero(np.less(vv, level[:, None], out=buf("inside", vv.shape, bool)), axis=1)
     return RoaResult(level, limited, inside / grid.size)
 
 

@@ -93,16 +93,19 @@ class Separable:
             out[i] = fn(d, alpha, beta)  # broadcasts constants
         return out
 
-    def coefficients_on(self, d: np.ndarray, alpha: np.ndarray, beta: np.ndarray) -> np.ndarray:
+    def coefficients_on(self, d: np.ndarray, alpha: np.ndarray, beta: np.ndarray,
+                        out: np.ndarray | None = None) -> np.ndarray:
         """:meth:`coefficients` on a tensor grid given as broadcastable axes: (n_terms, points), C order.
 
         ``d, alpha, beta`` of shapes (nd, 1, 1), (1, na, 1), (1, 1, nb): each function of the
         state is evaluated by numpy broadcasting, so sin(alpha) is computed na times rather than
         nd*na*nb times; every element is the same operation on the same numbers as in
-        :meth:`coefficients` on the flattened grid, so the values are identical.
+        :meth:`coefficients` on the flattened grid, so the values are identical. ``out``: an
+        (n_terms, points) array to fill (reused from block to block by the sweeps).
         """
         shape = np.broadcast_shapes(d.shape, alpha.shape, beta.shape)
-        out = np.empty((len(self.coeff_fns), int(np.prod(shape))))
+        if out is None:
+            out = np.empty((len(self.coeff_fns), int(np.prod(shape))))
         for i, fn in enumerate(self.coeff_fns):
             out[i] = np.broadcast_to(fn(d, alpha, beta), shape).reshape(-1)
         return out
