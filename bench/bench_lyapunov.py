@@ -117,7 +117,7 @@ def stages(quick: bool, baseline: str) -> None:
         print(f"{sid}: {t:.2f} s wall, {c:.2f} s CPU{extra}")
     (t, c), (rt, rc), (bt, bc) = now["lyapunov_exact"], ref["lyapunov_exact"], before["lyapunov_exact"]
     print(f"lyapunov_exact: {t:.2f} s wall / {c:.2f} s CPU; reference path (same code otherwise) {rt:.2f} / {rc:.2f} s "
-          f"({rc / c:.1f}x CPU, {rt / t:.1f}x wall); code before issue 24's stability work {bt:.2f} / {bc:.2f} s "
+          f"({rc / c:.1f}x CPU, {rt / t:.1f}x wall); baseline ({baseline}) {bt:.2f} / {bc:.2f} s "
           f"({bc / c:.1f}x CPU, {bt / t:.1f}x wall; target 20x)")
     total, total_cpu = sum(x[0] for x in now.values()), sum(x[1] for x in now.values())
     before_line = ""

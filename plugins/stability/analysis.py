@@ -98,7 +98,8 @@ def _memo(key: tuple, build: Callable[[], object]) -> object:
 
     The main job analyses the same closed loop and candidate twice (the paper's plant with and
     without a tolerance; the exact unicycle over a sweep and at K = 10); the symbolic derivation
-    and the compiled functions depend only on the key, so the second stage reuses them. Every
+    and the compiled functions depend only on the key, so the second stage reuses them (and the
+    paper's second sweep, which differs only in tol, its grid pass: :func:`_sweep`). Every
     cached object is immutable in use; a race between two threads only computes a value twice.
     """
     if key in _MEMO:
