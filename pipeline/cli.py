@@ -51,16 +51,25 @@ class RunsGroup(TyperGroup):
 
 
 app = typer.Typer(cls=PipeGroup, add_completion=True, no_args_is_help=True, pretty_exceptions_enable=False,
-                  help="narmax-pipe: transparent NARMAX controller models from robot logs.")
+                  help="narmax-pipe: transparent NARMAX controller models from robot logs. Tables fit the "
+                  "terminal; piped or redirected they print at their full width, never cut (--json "
+                  "prints the same as JSON).")
 cache_app = typer.Typer(no_args_is_help=True, help="Inspect and clean the cache.")
 app.add_typer(cache_app, name="cache")
 runs_app = typer.Typer(cls=RunsGroup, help="The run history: list runs, show one, diff two "
-                       "(`pipe runs [CONFIG]` lists).")
+                       "(`pipe runs [CONFIG]` lists). Piped, the tables print whole; --json for scripts.")
 app.add_typer(runs_app, name="runs")
 
 out = Console(soft_wrap=True)
 err = Console(stderr=True, soft_wrap=True)
 VERBOSE = {"on": False}
+FULL_WIDTH = 100_000  # "as wide as the content": a rich table never grows past its natural width
+
+
+def fit_width(console: Console) -> None:
+    """A console that is not a terminal (a pipe, a file) prints tables whole instead of cut to 80 columns."""
+    if not console.is_terminal:
+        console.width = FULL_WIDTH
 
 
 def _fail(exc: BaseException) -> None:
@@ -110,6 +119,8 @@ SET_HELP = ("Override a parameter: STAGE.PARAM=VALUE (VALUE read as YAML; nested
 @app.callback()
 def main(verbose: Annotated[bool, typer.Option("--verbose", "-v", help="Show tracebacks.")] = False) -> None:
     VERBOSE["on"] = verbose
+    fit_width(out)
+    fit_width(err)
 
 
 @app.command()
@@ -128,6 +139,9 @@ def run(
     cache: Annotated[Path | None, typer.Option(help="Cache folder (overrides the config).")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print a machine-readable run summary.")] = False,
     set_: Annotated[list[str] | None, typer.Option("--set", help=SET_HELP)] = None,
+    rehash: Annotated[bool, typer.Option("--rehash", help="Hash the content of the files ingest stages read "
+                                         "and rerun those whose content changed, even with the same size and "
+                                         "mtime (config: `inputs: hash`).")] = False,
 ) -> None:
     """Run a pipeline, reusing every cached stage whose code, params and inputs are unchanged."""
     from pipeline.cache import damage_message
@@ -140,7 +154,7 @@ def run(
                         executor=executor or ("dask" if scheduler else None),
                         executor_options={"scheduler": scheduler} if scheduler else None,
                         force=list(force or []), until=until,
-                        progress=(not as_json) and sys.stderr.isatty())
+                        progress=(not as_json) and sys.stderr.isatty(), rehash=rehash)
         if dry_run:
             plan = runner.plan(verify=True)
             if as_json:
@@ -160,6 +174,9 @@ def run(
                     out.print(escape(damage_message(runner.cache.describe(p.key), list(p.damage))), highlight=False)
             _print_expansion(pipeline)
             return
+        from pipeline.run_index import remember
+
+        remember(Path.cwd(), pipeline.cache_dir)  # so that `pipe runs` finds this history from here
         summary = runner.run()
     except PipeError as exc:
         if as_json and getattr(exc, "summary", None) is not None:
@@ -170,8 +187,26 @@ def run(
         print(json.dumps(summary, indent=1, default=str))
         return
     _print_summary(summary)
-    if summary.get("run_id"):
-        out.print(f"run {summary['run_id']} (pipe runs show {summary['run_id']})", highlight=False)
+    _print_where(config, cache, pipeline.cache_dir, summary.get("run_id"))
+
+
+def _print_where(config: Path, cache: Path | None, cache_dir: Path, run_id: str | None) -> None:
+    """The run's id with a ``pipe runs show`` line that works from here, and where results went without a root."""
+    from pipeline.history import HISTORY_FILE
+    from pipeline.project import ROOT_MARKERS, marked_root
+    from pipeline.run_index import shown_path
+
+    here = Path.cwd()
+    if cache is None and marked_root(config.resolve().parent) is None:
+        out.print(f"note: no project root ({', '.join(ROOT_MARKERS)}) at or above {shown_path(config.parent, here)}: "
+                  f"the cache is {shown_path(cache_dir, here)} (a pipe.toml marks a project root; cache: and "
+                  "output: in the config or --cache choose the folders)", highlight=False, markup=False)
+    if run_id:
+        default = _cache_root(None, None)
+        found = (default / HISTORY_FILE).resolve() == (cache_dir / HISTORY_FILE).resolve()
+        where = [] if found else ["--cache", shown_path(cache_dir, here)]
+        out.print(f"run {run_id} ({shlex.join(['pipe', 'runs', 'show', run_id, *where])})",
+                  highlight=False, markup=False)
 
 
 def _print_expansion(pipeline) -> None:
@@ -344,7 +379,9 @@ def cache_ls(
 
     try:
         root = _cache_root(config, cache)
-        entries = list(Cache(root).entries())
+        store = Cache(root)
+        entries = list(store.entries())
+        unlisted = store.unlisted()
     except PipeError as exc:
         _fail(exc)
         return
@@ -360,6 +397,21 @@ def cache_ls(
                       ", ".join(f"{k}={v}" for k, v in (r["rows"] or {}).items()), f"{r['bytes'] / 1e6:.2f} MB")
     out.print(table)
     out.print(f"{len(rows)} entries, {sum(r['bytes'] for r in rows) / 1e6:.2f} MB")
+    _report_unlisted(root, unlisted)
+
+
+def _report_unlisted_warning(root: Path, unlisted: list[tuple[str, str]]) -> None:
+    for folder, problem in unlisted:
+        err.print(f"warning: {root / folder} {problem}; its entries are left as they are",
+                  markup=False, highlight=False)
+
+
+def _report_unlisted(root: Path, unlisted: list[tuple[str, str]]) -> None:
+    """Folders of ``objects/`` that could not be listed: named on stderr, exit 1 (the listing is incomplete)."""
+    for folder, problem in unlisted:
+        err.print(f"Error: {root / folder} {problem}", markup=False, highlight=False)
+    if unlisted:
+        raise typer.Exit(1)
 
 
 @cache_app.command("clear")
@@ -379,10 +431,19 @@ def cache_clear(
         for cfg in keep or []:
             pm, pipeline = _load(cfg, cache)
             root = root or pipeline.cache_dir
-            keep_keys |= {p.key for p in Runner(pipeline, pm).plan()}
+            runner = Runner(pipeline, pm)
+            keep_keys |= {p.key for p in runner.plan()}
+            if runner.unavailable:  # its keys are not those of its entries: keeping "them" would keep nothing
+                sid, why = next(iter(runner.unavailable.items()))
+                raise PipeError(f"--keep {cfg}: cannot tell which entries it uses, because stage {sid!r} cannot "
+                                f"read its inputs ({why}); nothing removed: restore them, or clear without "
+                                f"--keep {cfg}")
         root = root or _cache_root(None, None)
         store = Cache(root)
-        doomed = [e for e in store.entries() if e.key not in keep_keys]
+        entries = list(store.entries())
+        doomed = [e for e in entries if e.key not in keep_keys]
+        kept = len(entries) - len(doomed)
+        _report_unlisted_warning(root, store.unlisted())
         if not doomed:
             out.print("nothing to remove")
             return
@@ -394,7 +455,7 @@ def cache_clear(
     except PipeError as exc:
         _fail(exc)
         return
-    out.print(f"removed {len(doomed)} entries from {root}; kept {len(keep_keys)}")
+    out.print(f"removed {len(doomed)} entries from {root}; kept {kept}")
 
 
 @cache_app.command("verify")
@@ -419,6 +480,7 @@ def cache_verify(
             store = Cache(_cache_root(None, cache))
             store.check_root()
             keys = store.entry_keys()
+        unlisted = store.unlisted() if config is None else []
         report = [{"key": k, "entry": store.describe(k), "problems": store.verify(k)} for k in keys]
     except PipeError as exc:
         _fail(exc)
@@ -436,7 +498,8 @@ def cache_verify(
         r["quarantined"] = str(where) if where else None
     if as_json:
         print(json.dumps({"root": str(store.root), "checked": len(report), "damaged": damaged,
-                          "unverifiable": [r["key"] for r in legacy]}, indent=1))
+                          "unverifiable": [r["key"] for r in legacy],
+                          "unlisted": [{"folder": f, "problem": p} for f, p in unlisted]}, indent=1))
     else:
         for r in damaged:
             err.print(damage_message(r["entry"], r["problems"]), markup=False, highlight=False)
@@ -447,9 +510,13 @@ def cache_verify(
         for r in legacy:
             err.print(f"unverifiable: {r['entry']} {NO_HASHES}; no run of this version uses it "
                       "(`pipe cache clear --keep CONFIG` removes it)", markup=False, highlight=False)
+        for folder, problem in unlisted:
+            err.print(f"{store.root / folder} {problem}", markup=False, highlight=False)
         out.print(f"checked {len(report)} entries in {store.root}: {len(damaged)} damaged"
-                  + (", moved to quarantine" if repair and damaged else ""), highlight=False)
-    if damaged:
+                  + (", moved to quarantine" if repair and damaged else "")
+                  + (f"; {len(unlisted)} folders of objects/ could not be listed, their entries unchecked"
+                     if unlisted else ""), highlight=False)
+    if damaged or unlisted:
         raise typer.Exit(1)
 
 
@@ -528,7 +595,34 @@ def dag(
     print(dag_mermaid(pipeline) if mermaid else dag_text(pipeline))
 
 
-RUNS_CACHE_HELP = "Cache folder (default: the config's, else the project's)."
+RUNS_CACHE_HELP = ("Cache folder (default: the config's; without a config the project's, ./datasets/cache, "
+                   "and those of the configs `pipe run` ran from this folder).")
+
+
+def _history_roots(cache: Path | None) -> list[Path]:
+    """Where ``pipe runs`` reads without a config: ``--cache``, else the default and the caches used from here."""
+    if cache is not None or os.environ.get("PIPE_CACHE"):
+        return [_cache_root(None, cache)]
+    from pipeline.history import HISTORY_FILE
+    from pipeline.run_index import history_roots
+
+    return history_roots(_cache_root(None, None), Path.cwd(), HISTORY_FILE)
+
+
+def _root_of(cache: Path | None, run_ids: list[str]) -> Path:
+    """The history that holds every one of ``run_ids`` (the first place looked when none does)."""
+    from pipeline.history import History
+    from pipeline.run_index import root_holding
+
+    def holds(root: Path, rid: str) -> bool:
+        try:
+            History(root).get(rid)
+        except (KeyError, PipeError):
+            return False
+        return True
+
+    roots = _history_roots(cache)
+    return roots[0] if len(roots) == 1 else root_holding(roots, run_ids, holds)
 
 
 @runs_app.command("list")
@@ -542,10 +636,31 @@ def runs_list(
     from pipeline.history_cli import list_command
 
     try:
-        name = _load(config, cache)[1].name if config is not None else None
-        list_command(_cache_root(config, cache), name, limit, as_json, out)
+        if config is not None:
+            list_command(_cache_root(config, cache), _load(config, cache)[1].name, limit, as_json, out)
+        else:
+            _list_everywhere(_history_roots(cache), limit, as_json)
     except PipeError as exc:
         _fail(exc)
+
+
+def _list_everywhere(roots: list[Path], limit: int, as_json: bool) -> None:
+    """``pipe runs`` without a config: each history found from here, or where it looked."""
+    from pipeline.history import HISTORY_FILE, History
+    from pipeline.history_cli import list_command
+
+    found = [r for r in roots if (r / HISTORY_FILE).is_file()] or roots[:1]
+    if as_json and len(found) > 1:
+        records = [{**rec.as_dict(), "cache": str(r)} for r in found for rec in History(r).runs(limit=limit)]
+        print(json.dumps(sorted(records, key=lambda d: d["started"] or 0, reverse=True)[:limit], indent=1,
+                         default=str))
+        return
+    for root in found:
+        list_command(root, None, limit, as_json, out)
+    if not as_json and not (found[0] / HISTORY_FILE).is_file():
+        out.print(f"no run history in {found[0]}, and no config was run from {Path.cwd()} (a config's runs are "
+                  "in its cache: 'pipe runs CONFIG' or 'pipe runs --cache FOLDER' lists them)",
+                  highlight=False, markup=False)
 
 
 @runs_app.command("show")
@@ -558,7 +673,7 @@ def runs_show(
     from pipeline.history_cli import show_command
 
     try:
-        show_command(_cache_root(None, cache), run_id, as_json, out)
+        show_command(_root_of(cache, [run_id]), run_id, as_json, out)
     except PipeError as exc:
         _fail(exc)
 
@@ -574,7 +689,7 @@ def runs_diff(
     from pipeline.history_cli import diff_command
 
     try:
-        diff_command(_cache_root(None, cache), a, b, as_json, out)
+        diff_command(_root_of(cache, [a, b]), a, b, as_json, out)
     except PipeError as exc:
         _fail(exc)
 
