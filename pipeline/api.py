@@ -27,6 +27,7 @@ import polars as pl
 from pipeline.cache import Cache
 from pipeline.config import Pipeline, _hint, load_pipeline, pipeline_from_dict
 from pipeline.errors import ConfigError, PipeError, Problem
+from pipeline.executors import default_jobs
 from pipeline.matrix import split_ref
 from pipeline.plugins import PluginManager, get_plugin_manager
 from pipeline.runner import Runner
@@ -51,7 +52,7 @@ def load(config: str | Path | Mapping[str, Any], *, set: Overrides = None, cache
 
 
 def run(config: str | Path | Mapping[str, Any], *, set: Overrides = None, until: str | None = None,
-        force: bool | str | Iterable[str] | None = None, jobs: int = 1, executor: str | None = None,
+        force: bool | str | Iterable[str] | None = None, jobs: int = 0, executor: str | None = None,
         cache: str | Path | None = None, pm: PluginManager | None = None, progress: bool = False) -> Run:
     """Run a pipeline, reusing cached stages, and return a :class:`Run` to read its outputs.
 
@@ -65,7 +66,8 @@ def run(config: str | Path | Mapping[str, Any], *, set: Overrides = None, until:
         or ``["terms.degree=3"]`` (values read as YAML), as ``pipe run --set``.
     until, force, jobs, executor:
         As ``pipe run``: run only ``until`` and what it needs; rerun the
-        named stages (``True``: all) and what depends on them; ``executor``
+        named stages (``True``: all) and what depends on them; ``jobs`` 0
+        (the default) runs one job per core, 1 runs serially; ``executor``
         None takes the config's ``executor:`` (default ``process``).
     pm:
         A plugin manager (default: built-ins and installed plugins).
@@ -79,7 +81,7 @@ def run(config: str | Path | Mapping[str, Any], *, set: Overrides = None, until:
     else:
         forced = list(force or ())
     pm = pipe.plugin_manager or pm  # with the config's own plugins
-    runner = Runner(pipe, pm, jobs=jobs, executor=executor, force=forced, until=until,
+    runner = Runner(pipe, pm, jobs=jobs or default_jobs(), executor=executor, force=forced, until=until,
                     progress=progress)
     return Run(pipe, runner.run(), runner.cache, pm)
 

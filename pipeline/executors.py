@@ -3,7 +3,9 @@
 An executor has ``map(fn, items, on_done=None) -> list`` (results in item
 order; ``on_done`` is called once per finished item, for progress) and
 ``close()``, and optionally ``prepare(cache_root)`` (a start-up check the
-runner calls before any stage runs). Plugins add executors through the
+runner calls before any stage runs) and ``submit(fn, arg) -> Future`` (one
+call in a worker: the runner then runs whole stages there when several run
+at once, ``pipeline/scheduler.py``). Plugins add executors through the
 ``pipe_register_executors`` hook; the built-ins are registered the same way:
 ``serial``, ``process`` (a local process pool) and ``dask``
 (``pipeline.dask_executor``, imported only when chosen).
@@ -14,7 +16,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_EXCEPTION, Future, ProcessPoolExecutor, wait
 from typing import Any
 
 from pipeline import hookimpl
@@ -68,6 +70,10 @@ class ProcessExecutor:
                 initargs=(os.getpid(), dict(PATH_PLUGINS)),
             )
         return self._pool
+
+    def submit(self, fn: Callable, arg: Any) -> Future:
+        """``fn(arg)`` in a worker: a whole stage that runs beside others (``pipeline/scheduler.py``)."""
+        return self._get_pool().submit(fn, arg)
 
     def map(self, fn: Callable, items: Sequence, on_done: Callable[[], None] | None = None) -> list:
         items = list(items)

@@ -3,10 +3,11 @@
 Loading, saving, caching and hook calls happen only here (kedro's
 ``_run_node_sequential``: load -> before hook -> run -> after hook -> save);
 stage functions stay pure. With ``jobs > 1`` independent branches of the DAG
-run at once (threads in this process, since stage functions mostly release
-the GIL in numpy and polars) and per-item work inside stages runs in a process
-pool; results are identical to a serial run because every stage is a
-deterministic function of its inputs and parameters.
+run at once, side by side in the run's worker processes, and per-item work
+inside a stage that runs alone spreads over the same pool
+(``pipeline/scheduler.py`` says which runs where); results are identical to a
+serial run because every stage is a deterministic function of its inputs and
+parameters.
 """
 
 from __future__ import annotations
@@ -16,30 +17,30 @@ import dataclasses
 import hashlib
 import json
 import os
+import pickle
 import resource
 import threading
 import time
-import traceback
-from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
-from dataclasses import dataclass, field
+from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from pipeline import output_folder
-from pipeline.cache import CODE_MEMO, TAG, Cache, Staging, damage_message
+from pipeline.cache import CODE_MEMO, TAG, Cache, damage_message
 from pipeline.codehash import code_hash, remembered
 from pipeline.config import Pipeline, Ref, StageNode, _hint, project_root
 from pipeline.errors import ConfigError, PipeError, Problem, StageError
+from pipeline.execute import InputRef, RunContext, StageJob, StageNodeView, execute, run_in_worker
 from pipeline.history import History
-from pipeline.parts import Parts, map_parts
 from pipeline.plugins import PluginManager
 from pipeline.progress import Progress
-from pipeline.slices import run_partitioned
-from pipeline.table import Table, as_table
+from pipeline.scheduler import run_dag
+from pipeline.table import Table
 from pipeline.workers import one_blas_thread
 
 CACHE_FORMAT = "2"  # bump when the cache layout or key recipe changes (2: content hashes, page checksums)
+__all__ = ["CACHE_FORMAT", "PlannedStage", "RunContext", "Runner", "canonical_params"]
 
 
 @dataclass
@@ -57,41 +58,6 @@ class PlannedStage:
         if self.forced or not self.cached:
             return "run"
         return "damaged" if self.damage else "hit"
-
-
-@dataclass
-class RunContext:
-    """The ``StageContext`` a stage gets during a run."""
-
-    stage_id: str
-    files_dir: Path
-    scratch_dir: Path
-    executor: Any
-    progress_ui: Progress
-    metrics: dict[str, Any] = field(default_factory=dict)
-    warnings: list[str] = field(default_factory=list)
-
-    def map(self, fn: Callable, items: Sequence, desc: str = "") -> list:
-        items = list(items)
-        with self.progress_ui.task(desc or f"{self.stage_id}", total=len(items)) as advance:
-            return self.executor.map(fn, items, on_done=advance)
-
-    def map_parts(self, fn: Callable, items: Sequence, desc: str = "") -> Parts:
-        return map_parts(self, fn, items, desc)
-
-    def progress(self, items: Iterable, total: int | None = None, desc: str = "") -> Iterable:
-        if total is None and hasattr(items, "__len__"):
-            total = len(items)  # type: ignore[arg-type]
-        with self.progress_ui.task(desc or self.stage_id, total=total) as advance:
-            for item in items:
-                yield item
-                advance()
-
-    def metric(self, name: str, value: Any) -> None:
-        self.metrics[name] = value
-
-    def warn(self, message: str) -> None:
-        self.warnings.append(str(message))
 
 
 def canonical_params(node: StageNode) -> str:
@@ -265,7 +231,11 @@ class Runner:
             # one BLAS thread: the bytes do not depend on cores or executor. Set here, in the main
             # thread: OpenBLAS ignored the limit when threadpoolctl set it from a stage's thread
             with self.progress_ui, one_blas_thread():
-                error = self._schedule(plan, by_id, results, executor)
+                computes = {p.stage_id for p in plan if p.action != "hit"}
+                upstream = {sid: self.pipeline.stages[sid].upstream for sid in by_id}
+                results, error = run_dag([p.stage_id for p in plan], upstream, computes, self.jobs,
+                                         lambda sid, beside: self._stage(by_id[sid], executor, beside),
+                                         lambda sid, exc: self._failed(by_id[sid], exc))
         finally:
             executor.close()
         for p in plan:
@@ -286,49 +256,6 @@ class Runner:
             raise error
         return summary
 
-    def _schedule(self, plan, by_id, results, executor) -> BaseException | None:
-        pending = {p.stage_id for p in plan}
-        done: set[str] = set()
-        running: dict[Future, str] = {}
-        failure: BaseException | None = None
-        with ThreadPoolExecutor(max_workers=self.jobs) as threads:
-            while pending or running:
-                if failure is None:
-                    ready = [
-                        sid for sid in self.pipeline.order
-                        if sid in pending and all(u in done for u in self.pipeline.stages[sid].upstream)
-                    ]
-                    for sid in ready:
-                        if len(running) >= self.jobs:
-                            break
-                        pending.discard(sid)
-                        if self.jobs == 1:
-                            try:
-                                results[sid] = self._stage(by_id[sid], executor)
-                                done.add(sid)
-                            except BaseException as exc:  # noqa: BLE001 - reported, then re-raised
-                                failure = exc
-                                results[sid] = self._failed(by_id[sid], exc)
-                            break
-                        running[threads.submit(self._stage, by_id[sid], executor)] = sid
-                if not running:
-                    if failure is not None or not pending:
-                        break
-                    continue
-                finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    sid = running.pop(fut)
-                    exc = fut.exception()
-                    if exc is None:
-                        results[sid] = fut.result()
-                        done.add(sid)
-                    else:
-                        failure = failure or exc
-                        results[sid] = self._failed(by_id[sid], exc)
-                if failure is not None:
-                    pending.clear()
-        return failure
-
     def _failed(self, p: PlannedStage, exc: BaseException) -> dict[str, Any]:
         return {"id": p.stage_id, "type": p.stage_type, "status": "failed", "key": p.key,
                 "error": str(exc)}
@@ -347,7 +274,7 @@ class Runner:
                 self._tables[k] = dataclasses.replace(loaded, source=str(ref), variant=variant)
             return self._tables[k]
 
-    def _stage(self, p: PlannedStage, executor) -> dict[str, Any]:
+    def _stage(self, p: PlannedStage, executor, beside: bool = False) -> dict[str, Any]:
         node = self.pipeline.stages[p.stage_id]
         keys = self._keys
         t0 = time.perf_counter()
@@ -361,7 +288,7 @@ class Runner:
                 if self.cache.has(p.key) and not p.forced:
                     cached = True  # a concurrent run built it while we waited
                 else:
-                    self._execute(node, p, keys, executor)
+                    self._execute(node, p, keys, executor, beside)
         self._trusted.add(p.key)
         entry = self.cache.entry(p.key)
         result = {
@@ -402,66 +329,50 @@ class Runner:
         what = f"entry {p.key[:12]} (stage {p.stage_id}, {p.stage_type})"
         return f"{damage_message(what, problems)}; {moved}; recomputed"
 
-    def _execute(self, node: StageNode, p: PlannedStage, keys: dict[str, str], executor) -> None:
-        inputs: dict[str, Table | list[Table]] = {}
+    def _execute(self, node: StageNode, p: PlannedStage, keys: dict[str, str], executor, beside: bool) -> None:
+        """Run the stage and commit its entry: here, or in a worker when it runs beside others."""
+        job = self._job(node, p, keys)
+        remote = beside and hasattr(executor, "submit") and _pickles(job)
+        with self.progress_ui.stage(node.id, node.type):
+            if remote:
+                failure = executor.submit(run_in_worker, job).result()
+            else:
+                failure = execute(job, self.cache, self._load_input, executor, self.progress_ui)
+        if failure is not None:
+            exc = failure.error
+            self.pm.hook.pipe_on_stage_error(stage_id=node.id, stage_type=node.type, error=exc)
+            err = StageError(node.id, node.type, exc)
+            if not isinstance(exc, PipeError):
+                err.traceback = failure.traceback  # type: ignore[attr-defined]
+            raise err from exc
+
+    def _job(self, node: StageNode, p: PlannedStage, keys: dict[str, str]) -> StageJob:
+        """What running ``node`` needs, picklable: its inputs by key, the manifest's fields."""
         partition = node.spec.partition
         lazy = {i.name for i in node.spec.input_specs if i.lazy} | ({partition.input} if partition else set())
-        for name, bound in node.inputs.items():
-            if isinstance(bound, list):
-                inputs[name] = [self._load(r, keys, name in lazy) for r in bound]
-            else:
-                inputs[name] = self._load(bound, keys, name in lazy)
-        staging: Staging = self.cache.begin(p.key)
-        ctx = RunContext(node.id, staging.files_dir.resolve(), staging.scratch_dir.resolve(), executor,
-                         self.progress_ui)
-        t0 = time.perf_counter()
-        try:
-            try:
-                with self.progress_ui.stage(node.id, node.type):
-                    if partition is not None:
-                        returned = run_partitioned(node, inputs, ctx)
-                    else:
-                        returned = node.spec.func(inputs, node.params, ctx)
-                outputs = self._normalise_outputs(node, returned)
-            except PipeError as exc:
-                self.pm.hook.pipe_on_stage_error(stage_id=node.id, stage_type=node.type, error=exc)
-                raise StageError(node.id, node.type, exc) from exc
-            except Exception as exc:
-                self.pm.hook.pipe_on_stage_error(stage_id=node.id, stage_type=node.type, error=exc)
-                err = StageError(node.id, node.type, exc)
-                err.traceback = traceback.format_exc()  # type: ignore[attr-defined]
-                raise err from exc
-            manifest = {
-                "stage_id": node.id,
-                "type": node.type,
-                "version": node.spec.version,
-                "plugin": node.spec.plugin,
-                "pipeline": self.pipeline.name,
-                "config": str(self.pipeline.path),
-                "params": json.loads(canonical_params(node)),
-                "inputs": {n: [str(r) for r in b] if isinstance(b, list) else str(b)
-                           for n, b in node.inputs.items()},
-                "metrics": ctx.metrics,
-                "warnings": ctx.warnings,
-                "seconds": round(time.perf_counter() - t0, 3),
-            }
-            self.cache.commit(staging, outputs, manifest, replace=p.forced)
-        except BaseException:
-            self.cache.abort(staging)
-            raise
 
-    @staticmethod
-    def _normalise_outputs(node: StageNode, returned: Any) -> dict[str, Table]:
-        declared = node.spec.outputs
-        if not isinstance(returned, dict):
-            if len(declared) != 1:
-                raise TypeError(f"{node.type} declares outputs {declared} and must return a dict of them")
-            returned = {declared[0]: returned}
-        missing = [n for n in declared if n not in returned]
-        extra = [n for n in returned if n not in declared]
-        if missing or extra:
-            raise TypeError(f"{node.type} returned outputs {sorted(returned)}, declared {list(declared)}")
-        return {name: as_table(returned[name]) for name in declared}
+        def ref(r: Ref, name: str) -> InputRef:
+            key = keys[r.stage]
+            return InputRef(str(r), r.stage, r.output, key, name in lazy, key not in self._trusted,
+                            dict(self.pipeline.stages[r.stage].variant))
+
+        inputs = {name: [ref(r, name) for r in bound] if isinstance(bound, list) else ref(bound, name)
+                  for name, bound in node.inputs.items()}
+        manifest = {
+            "stage_id": node.id,
+            "type": node.type,
+            "version": node.spec.version,
+            "plugin": node.spec.plugin,
+            "pipeline": self.pipeline.name,
+            "config": str(self.pipeline.path),
+            "params": json.loads(canonical_params(node)),
+            "inputs": {n: [str(r) for r in b] if isinstance(b, list) else str(b) for n, b in node.inputs.items()},
+        }
+        view = StageNodeView(node.id, node.type, node.spec, node.params)
+        return StageJob(view, inputs, self.cache.root, p.key, manifest, p.forced)
+
+    def _load_input(self, ref: InputRef) -> Table:
+        return self._load(Ref(ref.stage, ref.output), {ref.stage: ref.key}, ref.lazy)
 
     def _materialise(self, plan: list[PlannedStage]) -> None:
         """Link the files stages produced into the run's output folder, for users to open.
@@ -472,3 +383,12 @@ class Runner:
             entry_files = self.cache.entry_dir(p.key) / "files"
             if os.path.isdir(entry_files):
                 output_folder.link_stage(self.pipeline.output_dir, p.stage_id, p.key, entry_files)
+
+
+def _pickles(job: StageJob) -> bool:
+    """Whether ``job`` can go to a worker process (a stage function defined inside a test cannot)."""
+    try:
+        pickle.dumps(job)
+    except Exception:  # noqa: BLE001 - pickle raises many types; any means: run it here
+        return False
+    return True

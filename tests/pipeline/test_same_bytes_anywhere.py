@@ -76,3 +76,52 @@ def test_the_model_is_byte_identical_across_blas_threads_and_executors(built, tm
     assert model_bytes(built, tmp_path, 2, jobs=2) == one
     pytest.importorskip("distributed")
     assert model_bytes(built, tmp_path, 2, jobs=2, executor="dask") == one
+
+
+BRANCHES = """name: branches
+stages:
+  - {id: runs, uses: scitos.simulate, with: {scenario: door, region: A, episodes: 4, seed: 11, plot: false}}
+  - {id: more_runs, uses: scitos.simulate, with: {scenario: door, region: A, episodes: 3, seed: 12, plot: false}}
+  - {id: logs, uses: ingest.mcap, inputs: {files: runs}}
+  - {id: more_logs, uses: ingest.mcap, inputs: {files: more_runs}}
+  - {id: features, uses: door.features, inputs: [logs]}
+  - {id: more_features, uses: door.features, inputs: [more_logs]}
+  - id: terms
+    uses: narmax.regressors
+    inputs: [features]
+    with: {inputs: [d, alpha, beta], output: [v, omega], degree: 2}
+  - {id: model, uses: narmax.ope, inputs: [terms], with: {criterion: bic}}
+  - {id: check, uses: narmax.validate, inputs: {models: [model], data: more_features}, with: {mode: one_step}}
+  - id: closed
+    uses: scitos.simulate
+    inputs: {models: [model]}
+    with: {scenario: door, region: A, episodes: 3, controller: model, seed: 3, plot: false}
+  - id: lyapunov
+    uses: stability.lyapunov
+    inputs: {models: [model]}
+    with: {plant: paper, candidate: paper, restructure: paper, sweep: {K: {values: [10]}}, search: false,
+           simulate: false, plot: false}
+"""
+
+
+def entry_files(cache: Path) -> dict[str, dict[str, str]]:
+    """Every entry of ``cache``: key -> {file: SHA-256 of its bytes}."""
+    return {entry.name: {str(f.relative_to(entry)): hashlib.sha256(f.read_bytes()).hexdigest()
+                         for f in sorted(entry.rglob("*")) if f.is_file() and f.name != "manifest.json"}
+            for entry in sorted((cache / "objects").glob("*/*"))}
+
+
+def test_stages_side_by_side_store_the_bytes_of_a_serial_run(tmp_path):
+    """Branches of the main job's shape, built serially and with two jobs on fresh caches: every file equal."""
+    caches = {}
+    for jobs in (1, 2):
+        root = tmp_path / f"jobs{jobs}"
+        root.mkdir()
+        (root / "pyproject.toml").touch()
+        (root / "pipe.yaml").write_text(BRANCHES)
+        pm = PluginManager()
+        summary = Runner(load_pipeline(root / "pipe.yaml", pm), pm, jobs=jobs).run()
+        assert {s["status"] for s in summary["stages"]} == {"run"}
+        caches[jobs] = entry_files(root / "datasets" / "cache")
+    assert len(caches[1]) == 11
+    assert caches[2] == caches[1]

@@ -115,6 +115,23 @@ def run_means(inputs, params, ctx):
     return Table(df.with_columns(pl.col("x").mean().over("g").alias("mean")), meta={"kind": "means"})
 
 
+class WhereParams(Params):
+    items: int = Field(2, ge=0, description="Items mapped through ctx.map.")
+    sleep: float = Field(0.0, ge=0, description="Seconds to sleep in the stage itself.")
+
+
+def _pid(i: int) -> int:
+    return os.getpid()
+
+
+def where(inputs, params: WhereParams, ctx):
+    """Where the stage and its ``ctx.map`` items ran (process ids, as metrics); its table is fixed."""
+    time.sleep(params.sleep)
+    ctx.metric("stage_pid", os.getpid())
+    ctx.metric("item_pids", sorted(set(ctx.map(_pid, range(params.items)))))
+    return pl.DataFrame({"x": [float(i) for i in range(params.items)]})
+
+
 @hookimpl
 def pipe_register_stages(register):
     register(StageSpec("toy.numbers", numbers, NumbersParams, outputs=("out",), doc="Rows 0..n-1."))
@@ -125,6 +142,8 @@ def pipe_register_stages(register):
     register(StageSpec("toy.fail", fail, FailParams, inputs=(Input("data", optional=True),), doc="Fails."))
     register(StageSpec("toy.lazy", lazy, NumbersParams, doc="Lazy output over scratch parts."))
     register(StageSpec("toy.parts", parts, NumbersParams, doc="Blocks written through ctx.map_parts."))
+    register(StageSpec("toy.where", where, WhereParams, inputs=(Input("data", optional=True),),
+                       doc="Reports the process ids it ran in."))
     register(StageSpec("toy.groups", groups, NumbersParams, doc="Runs of g of lengths 1..n."))
     register(StageSpec("toy.run_means", run_means, inputs=("data",), doc="Means per run of g, in slices.",
                        partition=Partitioned("data", rows=5, by="g", sum_metrics=("rows",))))
