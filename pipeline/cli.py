@@ -131,6 +131,17 @@ def run(
     set_: Annotated[list[str] | None, typer.Option("--set", help=SET_HELP)] = None,
 ) -> None:
     """Run a pipeline, reusing every cached stage whose code, params and inputs are unchanged."""
+    if not (dry_run or force or executor or scheduler):
+        from pipeline.warm import replay
+
+        try:  # nothing changed since the last run: its record answers, no plugin is imported
+            summary = replay(config, cache=cache, overrides=set_, until=until, jobs=jobs)
+        except PipeError as exc:
+            _fail(exc)
+            return
+        if summary is not None:
+            _report_run(summary, as_json)
+            return
     from pipeline.cache import damage_message
     from pipeline.executors import default_jobs
     from pipeline.runner import Runner
@@ -167,6 +178,10 @@ def run(
             print(json.dumps(exc.summary, indent=1, default=str))
         _fail(exc)
         return
+    _report_run(summary, as_json)
+
+
+def _report_run(summary: dict[str, Any], as_json: bool) -> None:
     if as_json:
         print(json.dumps(summary, indent=1, default=str))
         return

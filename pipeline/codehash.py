@@ -539,6 +539,16 @@ def code_hash(spec: StageSpec) -> str:
     return h.hexdigest()
 
 
+def sources(spec: StageSpec) -> frozenset[Path]:
+    """Every source file whose bytes :func:`code_hash` of ``spec`` reads (for ``pipeline/warm.py``)."""
+    found = reach(spec)
+    modules = {getattr(obj, "__module__", None) for obj in (spec.func, spec.params, spec.fingerprint,
+                                                            spec.references, getattr(spec.partition, "by", None),
+                                                            getattr(spec.partition, "merge_metrics", None))}
+    origins = {_origin(m) for m in modules if isinstance(m, str)}
+    return frozenset(found.files | {p for p in origins if p is not None})
+
+
 def clear_caches() -> None:
     """Forget every parsed module and located file (for tests that edit sources in place)."""
     for cached in (_origin, _package_roots, _read, _tree, _imports, _package_data, _index, _reach):

@@ -45,7 +45,7 @@ from pipeline.errors import ConfigError, PipeError, Problem
 from pipeline.graph import Pipeline, Ref, StageNode
 from pipeline.overrides import apply_overrides, param_path, parse_overrides
 from pipeline.plugins import PluginManager
-from pipeline.project import ROOT_MARKERS, project_root  # noqa: F401 - re-exported: their old home
+from pipeline.project import ROOT_MARKERS, locations, project_root  # noqa: F401 - re-exported: their old home
 from pipeline.stage import Input, Params, StageSpec
 from pipeline.yamlpos import Marks, load_yaml
 
@@ -391,7 +391,7 @@ def _build_pipeline(doc: Any, c: _Collector, path: Path, base_dir: Path, pm: Plu
     if c.problems:
         raise ConfigError(c.problems)
     nodes, order, variants = matrix_.expand(nodes, order, sweeps)
-    cache, output = _locations(doc, name, project_root(base_dir), cache_dir)
+    cache, output = locations(doc, name, project_root(base_dir), cache_dir)
     return Pipeline(name, path, cache, output, nodes, order, loaded, str(doc.get("description") or ""),
                     variants, {".".join(o.keys): o.value for o in parsed},
                     executor=_executor(doc, c), plugin_manager=pm)
@@ -486,16 +486,6 @@ def _check_upstream_names(sid: str, raw: Any, ipath: tuple, known_ids: list[str]
         up = parsed[0].removesuffix("[*]") if parsed else None
         if up is not None and up != sid and up not in known_ids:
             c.add(f"input refers to unknown stage {up!r}{_hint(up, known_ids)}", path, sid)
-
-
-def _locations(doc: dict, name: str, root: Path, cache_dir: str | Path | None) -> tuple[Path, Path]:
-    """The cache and output folders: given, or from the config, resolved against the project root."""
-    cache = Path(cache_dir) if cache_dir else None
-    if cache is None:
-        cache = Path(doc["cache"]) if isinstance(doc.get("cache"), str) else Path("datasets/cache")
-        cache = cache if cache.is_absolute() else root / cache
-    output = Path(doc["output"]) if isinstance(doc.get("output"), str) else Path("datasets/runs") / name
-    return cache, output if output.is_absolute() else root / output
 
 
 def _check_references(node: StageNode, wpath: tuple, c: _Collector) -> None:

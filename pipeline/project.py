@@ -17,3 +17,13 @@ def project_root(start: Path) -> Path:
         if any((folder / m).exists() for m in ROOT_MARKERS):
             return folder
     return start
+
+
+def locations(doc: dict, name: str, root: Path, cache_dir: str | Path | None) -> tuple[Path, Path]:
+    """The cache and output folders of a config ``doc``: given, or from the config, resolved against ``root``."""
+    cache = Path(cache_dir) if cache_dir else None
+    if cache is None:
+        cache = Path(doc["cache"]) if isinstance(doc.get("cache"), str) else Path("datasets/cache")
+        cache = cache if cache.is_absolute() else root / cache
+    output = Path(doc["output"]) if isinstance(doc.get("output"), str) else Path("datasets/runs") / name
+    return cache, output if output.is_absolute() else root / output

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pipeline import output_folder
+from pipeline import output_folder, warm
 from pipeline.cache import CODE_MEMO, TAG, Cache, damage_message
 from pipeline.codehash import code_hash, remembered
 from pipeline.config import Pipeline, Ref, StageNode, _hint, project_root
@@ -36,6 +36,7 @@ from pipeline.history import History
 from pipeline.plugins import PluginManager
 from pipeline.progress import Progress
 from pipeline.scheduler import run_dag
+from pipeline.summary import stage_result
 from pipeline.table import Table
 from pipeline.workers import one_blas_thread
 
@@ -189,6 +190,7 @@ class Runner:
             raise
         self.history.finish(self.run_id, summary)
         self._history_warnings(summary)
+        warm.record(self, summary)  # the next unchanged run can replay it without loading plugins
         return summary
 
     def _history_warnings(self, summary: dict[str, Any] | None) -> None:
@@ -291,22 +293,8 @@ class Runner:
                     self._execute(node, p, keys, executor, beside)
         self._trusted.add(p.key)
         entry = self.cache.entry(p.key)
-        result = {
-            "id": p.stage_id,
-            "type": p.stage_type,
-            "status": "hit" if cached else "run",
-            **({"variant": dict(node.variant)} if node.variant else {}),
-            "seconds": round(time.perf_counter() - t0, 3),
-            "key": p.key,
-            "outputs": {
-                name: {"path": str(entry.dir / f"{name}.parquet"), "rows": entry.manifest["rows"].get(name)}
-                for name in entry.manifest["outputs"]
-            },
-            "metrics": entry.manifest.get("metrics", {}),
-            "warnings": [*([damage] if damage else []), *entry.manifest.get("warnings", [])],
-        }
-        if cached:
-            result["run_seconds"] = entry.manifest.get("seconds")
+        result = stage_result(p.stage_id, p.stage_type, node.variant, p.key, entry.dir, entry.manifest,
+                              cached=cached, seconds=time.perf_counter() - t0, damage=damage)
         self.pm.hook.pipe_after_stage(stage_id=p.stage_id, stage_type=p.stage_type, result=result)
         return result
 

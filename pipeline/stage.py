@@ -18,6 +18,7 @@ import inspect
 import re
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict
@@ -99,6 +100,11 @@ class StageSpec:
     #: string that changes when that data changes (e.g. paths, sizes and mtimes). Evaluated when
     #: the run is planned and made part of the cache key, so new or edited files rerun the stage.
     fingerprint: Callable[[Any], str] | None = None
+    #: For stages with a ``fingerprint``: the files and folders it reads (``params -> paths``;
+    #: folders count with everything under them). A warm rerun compares their sizes and times
+    #: with the last run's before any plugin is imported (``pipeline/warm.py``); a pipeline with
+    #: a fingerprint and no ``watch`` always takes the full path.
+    watch: Callable[[Any], Iterable[str | Path]] | None = None
     requires: tuple[str, ...] = ()
     #: For stages whose params name other stages' outputs (a report's tables): returns
     #: ``(reference, path inside the params)`` pairs, checked against the stage's inputs at config load.

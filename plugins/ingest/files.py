@@ -54,6 +54,17 @@ def _common_parts(parts: list[tuple[str, ...]]) -> tuple[str, ...]:
     return tuple(common)
 
 
+def watch_root(path: str) -> Path:
+    """The file or folder that holds everything ``path`` (a file, a folder or a glob) can name.
+
+    For a glob, the folder before its first wildcard: files appearing there, or under it, change
+    what the glob matches.
+    """
+    parts = Path(path).expanduser().parts
+    wild = next((i for i, part in enumerate(parts) if any(c in part for c in "*?[")), len(parts))
+    return Path(*parts[:wild]) if wild else Path(".")
+
+
 def fingerprint_paths(path: str | None, pattern: str) -> str:
     """A digest of the files ``path`` names (path, size, mtime): the cache reruns ingest when they change."""
     if path is None:

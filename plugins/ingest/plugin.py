@@ -11,6 +11,7 @@ from plugins.ingest.stages import (
     ingest_mcap,
     ingest_rosbag,
     ingest_topics,
+    input_roots,
     inspect_report,
     rosbag_fingerprint,
     topics_fingerprint,
@@ -31,6 +32,7 @@ def pipe_register_stages(register):
             version="1",
             doc="Read ROS 2 MCAP logs into one row per scan: episode, t, ranges, v, omega, x, y, theta.",
             fingerprint=files_fingerprint,
+            watch=input_roots,
         )
     )
     register(
@@ -46,6 +48,7 @@ def pipe_register_stages(register):
             doc="Read ROS 1 bags, ROS 2 bags (sqlite3 or MCAP) and MCAP files into one row per "
             "scan: episode, t, ranges, v, omega, x, y, theta.",
             fingerprint=rosbag_fingerprint,
+            watch=input_roots,
         )
     )
     register(
@@ -58,6 +61,7 @@ def pipe_register_stages(register):
             doc="Read any fields of any topics of bags into columns, on the messages of a clock "
             "topic or a fixed-rate grid (latest, nearest or linear; nulls counted).",
             fingerprint=topics_fingerprint,
+            watch=input_roots,
         )
     )
     register(
@@ -69,6 +73,7 @@ def pipe_register_stages(register):
             version="1",
             doc="Read CSV logs into a table; ranges as a list column or wide per-beam columns.",
             fingerprint=files_fingerprint,
+            watch=input_roots,
         )
     )
 

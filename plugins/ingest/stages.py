@@ -27,7 +27,7 @@ from pipeline import DataError, Params, StageContext, Table, data_errors
 from plugins.errors import InputError
 from plugins.ingest.csv_reader import CsvJob, CsvOptions, read_csv_file
 from plugins.ingest.fields import parse_field
-from plugins.ingest.files import fingerprint_paths, read_files, resolve_paths
+from plugins.ingest.files import fingerprint_paths, read_files, resolve_paths, watch_root
 from plugins.ingest.mcap_reader import FileReport, McapJob, McapOptions, read_mcap_file
 from plugins.ingest.rosbag_reader import (
     RosbagJob,
@@ -81,6 +81,11 @@ Typestore = Annotated[
 def files_fingerprint(params) -> str:
     """The outside data an ingest stage reads (paths, sizes, mtimes), for its cache key."""
     return fingerprint_paths(params.path, params.pattern)
+
+
+def input_roots(params) -> list[Path]:
+    """The file or folder every ingest stage's fingerprint reads under (its ``path``), for warm reruns."""
+    return [] if params.path is None else [watch_root(params.path)]
 
 
 class Topics(Params):
