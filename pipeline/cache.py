@@ -4,6 +4,9 @@ Layout under the cache folder::
 
     objects/ab/abcdef.../manifest.json    written last: an entry exists iff its manifest does
                           <output>.parquet
+                          <output>.parts/part-000000.parquet ...  a partitioned output: the
+                                          parts its workers wrote, renamed in, listed in order
+                                          in the manifest (format 3)
                           files/...       files listed by the tables' file columns
     tmp/<key>.<pid>.<token>/              staging folders, renamed into objects/ when complete
     locks/<key>.lock                      one writer per key at a time
@@ -65,11 +68,14 @@ TAG_SIGNATURE = "Signature: 8a477f597d28d172789f06886806bc55"  # https://bford.i
 TAG_TEXT = (f"{TAG_SIGNATURE}\n# This file is a cache directory tag created by narmax-pipe.\n"
             "# For information about cache directory tags, see https://bford.info/cachedir/\n")
 # the top-level names of a cache written before the tag existed (history.sqlite and its journals)
-LAYOUT = frozenset({"objects", "tmp", "locks", "quarantine"})
+LAYOUT = frozenset({"objects", "tmp", "locks", "quarantine", "warm"})  # warm/: pipeline/warm.py's records
 CODE_MEMO = "codehash.json"  # written only into a tagged cache, beside its entries
 # tmp/ folders the cache (and the Dask probe) create: a key or a fixed prefix, a pid, a token
 STAGED = re.compile(r"(?:(?:scratch\.)?[0-9a-f]{16,64}|(?:trash|replaced)\.[0-9a-f]{16,64}|dask-probe)"
                     r"\.(?P<pid>\d+)\.[0-9a-f]{8}")
+#: the layout new entries are written in, recorded in their manifests (3: partitioned outputs kept
+#: as their parts, ``<output>.parts/``); entries of format 2 (one file per output) are read as before
+CACHE_FORMAT = "3"
 ROW_GROUP_BYTES = 4 << 20  # about this many bytes per Parquet row group of a stored table
 
 
@@ -234,13 +240,18 @@ class Cache:
         an existing entry wins (another run finished the same key first).
         """
         rows: dict[str, int] = {}
+        parts: dict[str, dict[str, Any]] = {}
         for name, table in outputs.items():
-            rows[name] = self._write_table(staging, name, table)
+            moved = self._move_parts(staging, name, table) if table.parts and not table.files else None
+            if moved is None:
+                rows[name] = self._write_table(staging, name, table)
+            else:
+                rows[name], parts[name] = moved
         shutil.rmtree(staging.scratch_dir, ignore_errors=True)
         if not any(staging.files_dir.iterdir()):
             staging.files_dir.rmdir()
-        manifest = {**manifest, "key": staging.key, "rows": rows, "outputs": list(outputs),
-                    "created": time.time()}
+        manifest = {**manifest, "key": staging.key, "format": CACHE_FORMAT, "rows": rows, "outputs": list(outputs),
+                    **({"parts": parts} if parts else {}), "created": time.time()}
         manifest = integrity.seal(manifest, staging.dir)
         with open(staging.dir / "manifest.json", "w") as fh:
             json.dump(manifest, fh, indent=1, sort_keys=True, default=str)
@@ -278,6 +289,31 @@ class Cache:
         os.rename(staging.dir, final)
         shutil.rmtree(aside, ignore_errors=True)
 
+    @staticmethod
+    def _move_parts(staging: Staging, name: str, table: Table) -> tuple[int, dict[str, Any]] | None:
+        """Rename the Parquet parts ``table`` scans into ``<entry>/<name>.parts/``: its rows and manifest record.
+
+        No byte is copied: each part (written by a worker into the stage's scratch folder, inside
+        the cache) is renamed into the staging entry. None when a part is elsewhere (another
+        filesystem): the table is then written whole, as any other.
+        """
+        import pyarrow.parquet as pq
+
+        folder = staging.dir / f"{name}.parts"
+        folder.mkdir()
+        names, rows = [], 0
+        try:
+            for i, part in enumerate(table.parts):
+                target = folder / f"part-{i:06d}.parquet"
+                os.rename(part, target)
+                rows += pq.read_metadata(target).num_rows
+                names.append(target.name)
+        except OSError:
+            shutil.rmtree(folder, ignore_errors=True)
+            return None
+        meta = json.loads(json.dumps(dict(table.meta), default=str))
+        return rows, {"files": names, "meta": meta}
+
     def _write_table(self, staging: Staging, name: str, table: Table) -> int:
         import polars as pl
 
@@ -310,25 +346,16 @@ class Cache:
     def scan(self, key: str, output: str, *, verify: bool = True) -> Table:
         """A stored output as a lazy table (nothing read but the Parquet footer, after the hash check)."""
         import polars as pl
-        import pyarrow.parquet as pq
 
         from pipeline.table import Table
 
         d = self.entry_dir(key)
-        path = d / f"{output}.parquet"
-        if verify:
-            self._check(key, path.name)
-        try:
-            kv = pq.read_metadata(path).metadata or {}
-        except Exception as exc:
-            raise DataError(f"failed while loading cached output {output!r}: {exc}", source=str(path)) from exc
-        extra = json.loads(kv.get(META_KEY.encode(), b"{}"))
-        files = tuple(extra.get("files", ()))
-        lf = pl.scan_parquet(path)
+        paths, meta, files = self._stored(key, output, verify)
+        lf = pl.scan_parquet(paths)
         base = str((d / "files").resolve()) + os.sep
         if files:
             lf = lf.with_columns((pl.lit(base) + pl.col(col)).alias(col) for col in files)
-        return Table(lf, extra.get("meta", {}), files)
+        return Table(lf, meta, files)
 
     def load(self, key: str, output: str, *, verify: bool = True) -> Table:
         """One output of an entry; ``verify`` checks the file's content hash first.
@@ -341,30 +368,53 @@ class Cache:
         (``bench/bench_cache.py``); they protect copies taken out of the cache.
         """
         import polars as pl
-        import pyarrow.parquet as pq
 
         from pipeline.table import Table
 
         d = self.entry_dir(key)
+        paths, meta, files = self._stored(key, output, verify)
+        try:
+            df = pl.read_parquet(paths)
+        except Exception as exc:
+            raise DataError(f"failed while loading cached output {output!r}: {exc}", source=str(paths[0])) from exc
+        base = str((d / "files").resolve()) + os.sep
+        for col in files:
+            df = df.with_columns((pl.lit(base) + pl.col(col)).alias(col))
+        return Table(df, meta, files)
+
+    def _stored(self, key: str, output: str, verify: bool) -> tuple[list[Path], dict[str, Any], tuple[str, ...]]:
+        """The files holding ``output`` of entry ``key`` (one, or its parts in order), its meta and file columns.
+
+        Format 3 keeps a partitioned output as the parts its workers wrote, listed in the
+        manifest (``parts``) with its meta; format 2 entries, and every other output, hold one
+        ``<output>.parquet`` whose key-value metadata carries the meta. ``verify`` checks the
+        content hash of every file read first.
+        """
+        import pyarrow.parquet as pq
+
+        d = self.entry_dir(key)
+        folder = d / f"{output}.parts"
+        if os.path.isdir(folder):
+            if verify:
+                self._check(key, lambda rel: rel.startswith(f"{folder.name}/"))
+            record = self.entry(key).manifest.get("parts", {}).get(output)
+            if not isinstance(record, dict) or not record.get("files"):
+                raise DamagedEntry(self, key, [(integrity.MANIFEST, f"lists no parts of output {output!r}")])
+            return [folder / name for name in record["files"]], dict(record.get("meta") or {}), ()
         path = d / f"{output}.parquet"
         if verify:
-            self._check(key, path.name)
+            self._check(key, lambda rel: rel == path.name)
         try:
-            df = pl.read_parquet(path)
             kv = pq.read_metadata(path).metadata or {}
         except Exception as exc:
             raise DataError(f"failed while loading cached output {output!r}: {exc}", source=str(path)) from exc
         extra = json.loads(kv.get(META_KEY.encode(), b"{}"))
-        files = tuple(extra.get("files", ()))
-        base = str((d / "files").resolve()) + os.sep
-        for col in files:
-            df = df.with_columns((pl.lit(base) + pl.col(col)).alias(col))
-        return Table(df, extra.get("meta", {}), files)
+        return [path], extra.get("meta", {}), tuple(extra.get("files", ()))
 
     # -- integrity --------------------------------------------------------
-    def _check(self, key: str, name: str) -> None:
-        """Raise :class:`DamagedEntry` if file ``name`` of entry ``key`` does not match its hash."""
-        problems = self.verify(key, only=lambda rel: rel == name)
+    def _check(self, key: str, only: Callable[[str], bool]) -> None:
+        """Raise :class:`DamagedEntry` if a file of entry ``key`` that ``only`` accepts does not match its hash."""
+        problems = self.verify(key, only=only)
         if problems:
             raise DamagedEntry(self, key, problems)
 

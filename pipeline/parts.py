@@ -35,6 +35,8 @@ from typing import Any
 
 import polars as pl
 
+from pipeline.table import Table
+
 
 @dataclass(frozen=True)
 class Parts:
@@ -48,6 +50,11 @@ class Parts:
         if not self.paths:
             return pl.LazyFrame(schema=schema or {})
         return pl.scan_parquet(self.paths)
+
+    def table(self, meta: Mapping[str, Any] | None = None,
+              schema: Mapping[str, pl.DataType] | None = None) -> Table:
+        """``Table(self.scan(schema), meta)`` that the cache stores by moving the part files into the entry."""
+        return Table(self.scan(schema), dict(meta or {}), parts=tuple(str(p) for p in self.paths))
 
 
 def _write_part(fn: Callable[[Any, str], Any], job: tuple[Any, str]) -> tuple[Any, bool]:

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from pipeline import output_folder, warm
-from pipeline.cache import CODE_MEMO, TAG, Cache, damage_message
+from pipeline.cache import CACHE_FORMAT, CODE_MEMO, TAG, Cache, damage_message
 from pipeline.codehash import code_hash, remembered
 from pipeline.config import Pipeline, Ref, StageNode, _hint, project_root
 from pipeline.errors import ConfigError, PipeError, Problem, StageError
@@ -40,8 +40,11 @@ from pipeline.summary import stage_result
 from pipeline.table import Table
 from pipeline.workers import one_blas_thread
 
-CACHE_FORMAT = "2"  # bump when the cache layout or key recipe changes (2: content hashes, page checksums)
-__all__ = ["CACHE_FORMAT", "PlannedStage", "RunContext", "Runner", "canonical_params"]
+#: the key recipe's version: bump when what a key promises changes (2: content hashes, page checksums).
+#: Not the layout (``CACHE_FORMAT``, 3): a format-3 entry holds the table a format-2 entry of the same
+#: key holds, only kept as parts, so old entries stay hits and are read as they are
+KEY_FORMAT = "2"
+__all__ = ["CACHE_FORMAT", "KEY_FORMAT", "PlannedStage", "RunContext", "Runner", "canonical_params"]
 
 
 @dataclass
@@ -158,7 +161,7 @@ class Runner:
             except PipeError as exc:  # e.g. no files match: the stage runs and reports it
                 external = f"unavailable: {exc}"
         recipe = {
-            "format": CACHE_FORMAT,
+            "format": KEY_FORMAT,
             "external": external,
             "type": node.type,
             "version": node.spec.version,

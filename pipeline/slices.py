@@ -21,6 +21,7 @@ from typing import Any
 
 import polars as pl
 
+from pipeline import parquet
 from pipeline.cache import row_group_rows
 from pipeline.context import SimpleContext
 from pipeline.errors import PipeError
@@ -72,10 +73,9 @@ def run_slice(job: SliceJob) -> SliceResult:
     for name in job.outputs:
         table = as_table(returned[name])
         target = part_dir / f"{name}.parquet"
-        if isinstance(table.df, pl.LazyFrame):
-            table.df.sink_parquet(target, row_group_size=row_group_rows(table.df.collect_schema()))
-        else:
-            table.df.write_parquet(target, row_group_size=row_group_rows(table.df.schema))
+        schema = table.df.collect_schema() if isinstance(table.df, pl.LazyFrame) else table.df.schema
+        # what the cache stores, byte for byte: the part is moved into the entry, never rewritten
+        parquet.write(table.df, target, {}, row_group_size=row_group_rows(schema))
         meta[name], files[name] = dict(table.meta), tuple(table.files)
     return SliceResult(meta, files, ctx.metrics, ctx.warnings)
 
@@ -91,8 +91,9 @@ def merge_slices(spec_name: str, partition: Partitioned, part_dirs: list[Path], 
         if any(m != metas[0] for m in metas[1:]):
             raise PipeError(f"{spec_name} is declared partitioned but its output {name!r} has different "
                             "metadata in different slices; it is not row-local")
-        tables[name] = Table(pl.scan_parquet([d / f"{name}.parquet" for d in part_dirs]), metas[0],
-                             results[0].files[name])
+        paths = [d / f"{name}.parquet" for d in part_dirs]
+        tables[name] = Table(pl.scan_parquet(paths), metas[0], results[0].files[name],
+                             parts=tuple(map(str, paths)))
     per_slice = [r.metrics for r in results]
     merge = partition.merge_metrics or functools.partial(_merge_metrics, partition.sum_metrics)
     warnings = list(dict.fromkeys(w for r in results for w in r.warnings))

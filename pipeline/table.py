@@ -38,6 +38,11 @@ class Table:
         Names of string columns that hold paths of files the stage wrote into
         ``ctx.files_dir``. The engine stores those files beside the table in
         the cache and hands downstream stages absolute paths.
+    parts:
+        The Parquet files, in order, that a lazy ``df`` is exactly the scan of
+        (``Parts.table``; the engine sets it for partitioned stages). The cache
+        moves them into the entry with a rename each instead of copying their
+        rows (``pipeline/cache.py``).
     """
 
     df: pl.DataFrame | pl.LazyFrame
@@ -45,6 +50,7 @@ class Table:
     files: tuple[str, ...] = ()
     source: str = ""
     variant: Mapping[str, Any] = field(default_factory=dict)
+    parts: tuple[str, ...] = ()
 
     @property
     def height(self) -> int:

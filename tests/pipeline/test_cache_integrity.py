@@ -29,6 +29,8 @@ stages:
   - {id: scaled, uses: toy.scale, inputs: [nums]}
   - {id: files, uses: toy.files, with: {count: 4}}
   - {id: texts, uses: toy.read_files, inputs: [files]}
+  - {id: groups, uses: toy.groups, with: {n: 7}}
+  - {id: means, uses: toy.run_means, inputs: [groups]}
 """
 
 
@@ -112,11 +114,19 @@ def add_file(path: Path) -> None:
     (path.parent / "stray.parquet").write_bytes(b"PAR1")
 
 
+def add_part(path: Path) -> None:
+    """A part the manifest does not list, beside the listed ones (a copy of one of them)."""
+    (path.parent / "part-000099.parquet").write_bytes(path.read_bytes())
+
+
 BYTES = [flip(f) for f in (0.0, 0.3, 0.5, 0.8, 1.0)] + [truncate(f) for f in (0.0, 0.5, 0.99)] + [remove]
 CASES = (
     [("nums", "out.parquet", d) for d in BYTES]
     + [("files", "files/part2.txt", d) for d in (flip(0.0), flip(1.0), truncate(0.5), truncate(0.0), remove)]
     + [("nums", "manifest.json", d) for d in (edit_rows, drop_hashes, break_json, add_file)]
+    # a partitioned output kept as its parts (format 3): each part is hashed and checked
+    + [("means", "out.parts/part-000002.parquet", d) for d in (flip(0.5), truncate(0.5), remove)]
+    + [("means", "out.parts/part-000000.parquet", add_part)]
 )
 
 
@@ -139,7 +149,9 @@ def test_damage_is_detected_quarantined_and_recomputed(pm, invoke, clean, damage
     check = invoke("cache", "verify", *([str(cfg)] if damage is drop_hashes else ["--cache", str(cache)]))
     assert check.exit_code == 1, check.output
     assert keys[stage][:12] in check.output and "1 damaged" in check.output
-    if damage is not add_file and damage is not break_json:
+    if damage is add_part:
+        assert "file out.parts/part-000099.parquet is not listed" in check.output
+    elif damage is not add_file and damage is not break_json:
         assert f"stage {stage}" in check.output and f"file {file}" in check.output
 
     summary = run(pm, cfg)
@@ -163,7 +175,7 @@ def test_downstream_is_rebuilt_from_the_recomputed_entry(pm, clean, damaged_proj
     store.remove(keys["scaled"])  # so scaled must load nums, after nums is rebuilt
     summary = run(pm, cfg)
     assert {s["id"]: s["status"] for s in summary["stages"]} == {"nums": "run", "scaled": "run", "files": "hit",
-                                                                 "texts": "hit"}
+                                                                 "texts": "hit", "groups": "hit", "means": "hit"}
     assert output_digests(store.root) == output_digests(cache_of(clean / "integrity.yaml"))
 
 
@@ -178,11 +190,11 @@ def test_verify_repair_quarantines_and_config_restricts(pm, invoke, damaged_proj
     repaired = invoke("cache", "verify", str(cfg), "--repair", "--json")
     assert repaired.exit_code == 1
     report = json.loads(repaired.stdout)
-    assert report["checked"] == 4 and [d["key"] for d in report["damaged"]] == [keys["texts"]]
+    assert report["checked"] == 6 and [d["key"] for d in report["damaged"]] == [keys["texts"]]
     assert Path(report["damaged"][0]["quarantined"]).is_dir()
     assert invoke("cache", "verify", str(cfg)).exit_code == 0
-    assert {s["id"]: s["status"] for s in run(pm, cfg)["stages"]} == {"nums": "hit", "scaled": "hit",
-                                                                       "files": "hit", "texts": "run"}
+    assert {s["id"]: s["status"] for s in run(pm, cfg)["stages"]} == {
+        "nums": "hit", "scaled": "hit", "files": "hit", "texts": "run", "groups": "hit", "means": "hit"}
 
 
 def test_entries_without_hashes_are_unverifiable_not_damaged(invoke, damaged_project):
@@ -202,6 +214,41 @@ def test_load_verifies_and_names_entry_stage_and_file(damaged_project):
                                            r"file out.parquet content hash differs"):
         store.load(keys["scaled"], "out")
     assert store.load(keys["nums"], "out").df.height == 50
+
+
+def test_load_and_scan_of_a_damaged_part_name_the_part(damaged_project):
+    cfg, keys = damaged_project
+    store = Cache(cache_of(cfg))
+    whole = store.load(keys["means"], "out")
+    assert whole.df.height == 28 and whole.meta == {"kind": "means"}
+    assert store.scan(keys["means"], "out").df.collect().equals(whole.df)
+    flip(0.5)(store.entry_dir(keys["means"]) / "out.parts" / "part-000003.parquet")
+    for read in (store.load, store.scan):
+        with pytest.raises(DamagedEntry, match=r"\(stage means, toy.run_means\).*file out.parts/part-000003.parquet "
+                                               r"content hash differs"):
+            read(keys["means"], "out")
+
+
+def test_format_2_entries_of_partitioned_outputs_are_still_read_and_hit(pm, damaged_project):
+    """An entry written before parts (one ``out.parquet``, no ``format``) is read and reused as it is."""
+    cfg, keys = damaged_project
+    store = Cache(cache_of(cfg))
+    key = keys["means"]
+    table = store.load(key, "out")
+    manifest = {k: v for k, v in store.entry(key).manifest.items()
+                if k not in ("format", "parts", "content", "digest", "key", "rows", "outputs", "created")}
+    store.remove(key)
+    staging = store.begin(key)
+    whole = type(table)(table.df, table.meta)  # no part list: written as one file, as format 2 did
+    store.commit(staging, {"out": whole}, manifest)
+    old = json.loads((store.entry_dir(key) / "manifest.json").read_text())
+    del old["format"]  # what a format-2 manifest looked like, sealed again
+    from pipeline import integrity
+    (store.entry_dir(key) / "manifest.json").write_text(json.dumps(integrity.seal(old, store.entry_dir(key))))
+    assert (store.entry_dir(key) / "out.parquet").is_file() and not (store.entry_dir(key) / "out.parts").exists()
+    assert store.load(key, "out").df.equals(table.df) and store.load(key, "out").meta == {"kind": "means"}
+    assert {s["id"]: s["status"] for s in run(pm, cfg)["stages"]}["means"] == "hit"
+    assert not store.verify(key)
 
 
 def test_parquet_page_checksums_catch_a_flip_without_the_manifest(pm, write_config, tmp_path):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import polars as pl
 import pyarrow.parquet as pq
 import pytest
@@ -26,8 +28,7 @@ def stored(pm, path, stage, output="out", **kw):
     summary = Runner(load_pipeline(path, pm), pm, **kw).run()
     runner = Runner(load_pipeline(path, pm), pm)
     key = {p.stage_id: p.key for p in runner.plan()}[stage]
-    entry = runner.cache.entry_dir(key) / f"{output}.parquet"
-    return summary, runner.cache.load(key, output), entry
+    return summary, runner.cache.load(key, output), runner.cache.entry_dir(key)
 
 
 def test_slice_bounds_cover_the_table_and_never_split_a_run():
@@ -60,12 +61,20 @@ def test_a_partitioned_stage_stores_the_rows_of_a_whole_run(pm, write_config, jo
     means = next(s for s in summary["stages"] if s["id"] == "means")
     assert means["metrics"] == {"rows": 28, "kind": "means"}
     assert means["warnings"] == [f"slice of {n} rows" for n in (3, 4, 5, 6, 7)]  # distinct, in order
-    assert pq.read_metadata(entry).num_rows == 28
+    # format 3: the slices' parts renamed into the entry, in slice order, each listed and hashed
+    manifest = json.loads((entry / "manifest.json").read_text())
+    assert manifest["format"] == "3" and not (entry / "out.parquet").exists()
+    listed = manifest["parts"]["out"]["files"]
+    assert listed == [f"part-{i:06d}.parquet" for i in range(6)] == sorted(p.name for p in (entry / "out.parts").iterdir())
+    assert all(f"out.parts/{name}" in manifest["content"] for name in listed)
+    assert sum(pq.read_metadata(entry / "out.parts" / name).num_rows for name in listed) == 28
+    assert manifest["parts"]["out"]["meta"] == {"kind": "means"}
 
 
 def test_map_parts_streams_parts_into_the_entry(pm, write_config):
     path = write_config(GROUPED)
     summary, table, entry = stored(pm, path, "parts", jobs=2)
+    assert (entry / "out.parquet").is_file()  # a scan with no part list is streamed into one file
     assert table.df["i"].to_list() == list(range(15))  # parts in item order, the empty one absent
     assert table.meta == {"parts": 5}
     assert next(s for s in summary["stages"] if s["id"] == "parts")["metrics"] == {"rows": 15}
