@@ -14,7 +14,10 @@ which the run summary reports as ``peak_rss_mb``. Ratios printed, all from this 
 
 - driver peak, largest / smallest archive (target <= 1.3x);
 - chain time per episode, largest / smallest (linear: about 1x);
-- Dask / ``--jobs 2`` chain time at each size (target <= 1.2x).
+- Dask / ``--jobs 2`` chain time at each size (target <= 1.2x);
+- the bytes the driver process wrote (``write_chars`` of ``/proc/PID/io``, sampled): with
+  partitioned outputs moved into entries as their parts and large lazy outputs written as
+  parts by workers, only manifests, the history and the summary (target: no rows copied).
 
     python bench/bench_scale.py [--quick] [--sizes 200 800 3200] [--keep DIR]
 """
@@ -68,6 +71,7 @@ class Sampler(threading.Thread):
         super().__init__(daemon=True)
         self.root, self.period = psutil.Process(pid), period
         self.peaks: dict[int, int] = {}
+        self.written = 0  # bytes the driver itself wrote (write(2) calls: files, pipes), last sample
         self.halt = threading.Event()
 
     def run(self) -> None:
@@ -79,6 +83,8 @@ class Sampler(threading.Thread):
             for p in procs:
                 with contextlib.suppress(psutil.NoSuchProcess):
                     self.peaks[p.pid] = max(self.peaks.get(p.pid, 0), p.memory_info().rss)
+            with contextlib.suppress(psutil.NoSuchProcess):
+                self.written = self.root.io_counters().write_chars
             time.sleep(self.period)
 
 
@@ -105,6 +111,7 @@ def run_mode(cfg: Path, args: list[str]) -> dict:
         "driver_mb": summary.get("peak_rss_mb") or sampler.peaks.get(proc.pid, 0) / 2**20,
         "workers_mb": sorted((w / 2**20 for w in workers), reverse=True),
         "stage_s": {s: stages[s]["seconds"] for s in CHAIN},
+        "driver_written_mb": sampler.written / 2**20,
     }
 
 
@@ -163,8 +170,8 @@ def main() -> None:
                 r = results[(n, mode)] = run_mode(cfg, MODES[mode])
                 top = ", ".join(f"{w:.0f}" for w in r["workers_mb"][:4])
                 print(f"{n:6d} episodes {r['scans']:8d} scans  {mode:7s} wall {r['wall']:7.1f} s  "
-                      f"chain {r['chain']:7.2f} s  driver {r['driver_mb']:6.0f} MB  workers [{top}] MB",
-                      flush=True)
+                      f"chain {r['chain']:7.2f} s  driver {r['driver_mb']:6.0f} MB  workers [{top}] MB  "
+                      f"driver wrote {r['driver_written_mb']:7.1f} MB", flush=True)
                 print("        stages: " + ", ".join(f"{k} {v:.2f} s" for k, v in r["stage_s"].items()))
     finally:
         if args.keep is None:
@@ -175,7 +182,9 @@ def main() -> None:
         a, b = results[(small, mode)], results[(large, mode)]
         per_a, per_b = a["chain"] / small, b["chain"] / large
         print(f"  {mode:7s} driver peak {b['driver_mb'] / a['driver_mb']:5.2f}x (target <= 1.3)   "
-              f"chain time per episode {per_b / per_a:5.2f}x (linear: 1)")
+              f"chain time per episode {per_b / per_a:5.2f}x (linear: 1)   "
+              f"driver wrote {b['driver_written_mb']:.1f} MB at {large} episodes (target: 0 rows; "
+              "manifests, history and the summary remain)")
     if "dask2" in modes and "jobs2" in modes:
         for n in sizes:
             ratio = results[(n, "dask2")]["chain"] / results[(n, "jobs2")]["chain"]

@@ -128,6 +128,7 @@ def normalise_outputs(node: Any, returned: Any) -> dict[str, Any]:
 def execute(job: StageJob, cache: Any, load: Callable[[InputRef], Any], executor: Any,
             progress: Any) -> StageFailure | None:
     """Run ``job`` here and commit its entry; the stage's own failure is returned, not raised."""
+    from pipeline.lazy_parts import as_parts
     from pipeline.slices import run_partitioned
 
     inputs = {name: [load(r) for r in bound] if isinstance(bound, list) else load(bound)
@@ -142,7 +143,8 @@ def execute(job: StageJob, cache: Any, load: Callable[[InputRef], Any], executor
                 returned = run_partitioned(node, inputs, ctx)
             else:
                 returned = node.spec.func(inputs, node.params, ctx)
-            outputs = normalise_outputs(node, returned)
+            outputs = {name: as_parts(table, ctx.scratch_dir / "lazy-parts" / name, ctx, f"{node.id} {name} parts")
+                       for name, table in normalise_outputs(node, returned).items()}
         except Exception as exc:  # noqa: BLE001 - the stage's failure, reported by the driver
             cache.abort(staging)
             return StageFailure(exc, traceback.format_exc())

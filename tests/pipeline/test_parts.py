@@ -8,7 +8,7 @@ import polars as pl
 import pyarrow.parquet as pq
 import pytest
 
-from pipeline import Params, SimpleContext, StageSpec, Table
+from pipeline import Params, SimpleContext, StageSpec, Table, lazy_parts
 from pipeline.config import load_pipeline
 from pipeline.graph import StageNode
 from pipeline.parts import Partitioned, run_lengths, slice_bounds
@@ -117,3 +117,23 @@ def test_partitioned_by_decides_where_the_engine_cuts(tmp_path, by, slices):
     out = run_partitioned(node, {"data": Table(pl.scan_parquet(stored_input))}, ctx)
     assert ctx.warnings == slices
     assert out["out"].df.collect()["x"].to_list() == list(range(6))  # every row once, in order
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_large_lazy_output_is_written_as_parts_by_workers_and_moved_in(pm, write_config, jobs, monkeypatch):
+    """80,000 rows of one Int64 column in groups of 65,536: parts of one group, the same bytes at any --jobs."""
+    monkeypatch.setattr(lazy_parts, "PART_GROUPS", 1)  # the driver cuts the parts: workers need not know
+    path = write_config("name: lazy\nstages:\n  - {id: l, uses: toy.lazy, with: {n: 40000}}\n")
+    summary, table, entry = stored(pm, path, "l", jobs=jobs)
+    assert table.df["i"].to_list() == list(range(80_000))
+    listed = json.loads((entry / "manifest.json").read_text())["parts"]["out"]["files"]
+    assert [pq.read_metadata(entry / "out.parts" / f).num_rows for f in listed] == [65_536, 14_464]
+    assert summary["stages"][0]["outputs"]["out"]["rows"] == 80_000
+    digests = {f: (entry / "out.parts" / f).read_bytes() for f in listed}
+    forced = stored(pm, path, "l", jobs=3 - jobs, force=["*"])[2]
+    assert {f: (forced / "out.parts" / f).read_bytes() for f in listed} == digests
+
+
+def test_a_small_lazy_output_stays_one_file(pm, write_config):
+    path = write_config("name: lazy\nstages:\n  - {id: l, uses: toy.lazy, with: {n: 3}}\n")
+    assert (stored(pm, path, "l")[2] / "out.parquet").is_file()
