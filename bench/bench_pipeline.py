@@ -1,4 +1,9 @@
-"""The main job end to end and the CLI's start-up: cold run, warm rerun, `pipe --help`, `runs`, `dag`.
+"""The main job end to end and the CLI's start-up: cold runs, warm rerun, `pipe --help`, `runs`, `dag`.
+
+The cold run is timed twice on fresh caches, serial (``--jobs 1``) and with the stages side by
+side (``--jobs N``, default one per core), and printed as a ratio. The warm rerun is timed as
+users get it (replayed from the last run's record, ``pipeline/warm.py``) and on the full path
+(``PIPE_NO_REPLAY=1``: every plugin loaded, every key computed), alternated.
 
 Every command runs in a fresh process and is timed twice: wall time, and CPU time (user +
 system of the child, from ``getrusage``), which a machine shared with other work inflates
@@ -73,18 +78,20 @@ class Tree:
             "dag": [*self.pipe, "dag", config],
             "stages": [*self.pipe, "stages", "--json"],
             "warm": [*self.pipe, "run", config, "--cache", str(cache)],
+            "warm_full": [*self.pipe, "run", config, "--cache", str(cache)],
         }
+        self.envs = {"warm_full": {**self.env, "PIPE_NO_REPLAY": "1"}}
         self.times: dict[str, list[tuple[float, float]]] = {name: [] for name in self.commands}
 
     def run(self, name: str) -> tuple[float, float]:
-        result = timed(self.commands[name], self.tree, self.env)
+        result = timed(self.commands[name], self.tree, self.envs.get(name, self.env))
         self.times[name].append(result)
         return result
 
     def best(self, name: str) -> tuple[float, float]:
         """Start-up commands: the fastest run (wall and CPU each); the warm rerun: the median."""
         runs = self.times[name]
-        pick = (lambda xs: sorted(xs)[len(xs) // 2]) if name == "warm" else min
+        pick = (lambda xs: sorted(xs)[len(xs) // 2]) if name.startswith("warm") else min
         return pick([w for w, _ in runs]), pick([c for _, c in runs])
 
 
@@ -101,7 +108,7 @@ def verify_seconds(cache: Path) -> float:
     return time.perf_counter() - t0
 
 
-def report(trees: list[Tree], cold: tuple[float, float] | None) -> None:
+def report(trees: list[Tree], cold: dict[str, tuple[float, float]] | None) -> None:
     ours = trees[0]
     bare_wall, bare_cpu = ours.best("bare")
     header = f"{'':34s}{'wall s':>8s}{'cpu s':>8s}{'target':>8s}{'x bare':>8s}"
@@ -109,10 +116,12 @@ def report(trees: list[Tree], cold: tuple[float, float] | None) -> None:
         header += f"{trees[1].label + ' wall':>16s}{'cpu':>7s}{'x wall':>8s}{'x cpu':>7s}"
     print(header)
     if cold is not None:  # REF's first run rebuilds only what its keys miss: not a cold run, printed apart
-        print(f"{'cold run (empty cache)':34s}{cold[0]:8.2f}{cold[1]:8.2f}{TARGETS['cold']:8.1f}")
+        for label, (wall, cpu) in cold.items():
+            target = f"{TARGETS['cold']:8.1f}" if label != "serial" else " " * 8
+            print(f"{'cold run, ' + label:34s}{wall:8.2f}{cpu:8.2f}{target}")
     labels = {"bare": "python -c pass (baseline)", "help": "pipe --help", "runs": "pipe runs",
               "dag": "pipe dag CONFIG", "stages": "pipe stages --json (every plugin)",
-              "warm": "warm rerun (all hits, median)"}
+              "warm": "warm rerun (all hits, median)", "warm_full": "warm, full path (PIPE_NO_REPLAY)"}
     for name, label in labels.items():
         wall, cpu = ours.best(name)
         target = f"{TARGETS[name]:8.1f}" if name in TARGETS else " " * 8
@@ -126,7 +135,8 @@ def report(trees: list[Tree], cold: tuple[float, float] | None) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--config", default="configs/door_simplified.yaml")
-    ap.add_argument("--jobs", type=int, default=1, help="--jobs of the cold run")
+    ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                    help="--jobs of the parallel cold run (default: one per core)")
     ap.add_argument("--repeat", type=int, default=5, help="runs of each command (start-up: fastest; warm: median)")
     ap.add_argument("--quick", action="store_true", help="3 runs of each command")
     ap.add_argument("--against", metavar="REF", help="also time git REF's tree (e.g. main), alternated")
@@ -147,9 +157,11 @@ def main() -> None:
             t.run("stages")
             t.times["stages"].clear()
         cold = None
-        if args.warm_cache is None:
+        if args.warm_cache is None:  # serial on a cache of its own, then parallel on the one kept
             ours = trees[0]
-            cold = timed([*ours.commands["warm"], "--jobs", str(args.jobs)], ROOT, ours.env)
+            serial_cmd = [*ours.pipe, "run", config, "--cache", str(scratch / "cache-serial"), "--jobs", "1"]
+            cold = {"serial": timed(serial_cmd, ROOT, ours.env),
+                    f"--jobs {args.jobs}": timed([*ours.commands["warm"], "--jobs", str(args.jobs)], ROOT, ours.env)}
         if args.against:
             shutil.copytree(cache, ref_cache, symlinks=True, ignore=shutil.ignore_patterns("locks", "tmp"))
             ref_first = trees[1].run("warm")  # rebuilds what REF's keys miss, if anything
@@ -168,7 +180,12 @@ def main() -> None:
     report(trees, cold)
     warm_wall = trees[0].best("warm")[0]
     if cold is not None:
-        print(f"warm / cold: {warm_wall / cold[0]:.3f}")
+        (serial_wall, serial_cpu), (parallel_wall, parallel_cpu) = cold.values()
+        print(f"cold, parallel / serial: wall {parallel_wall / serial_wall:.2f}x, cpu {parallel_cpu / serial_cpu:.2f}x "
+              f"(cpu of the driver only: workers are not its waited-for children)")
+        print(f"warm / cold: {warm_wall / parallel_wall:.3f}")
+    full_wall = trees[0].best("warm_full")[0]
+    print(f"warm rerun, replay / full path: {warm_wall / full_wall:.2f}x")
     print(f"verifying every entry's content hashes in full (pipe cache verify): {verify:6.3f} s "
           f"({verify / warm_wall:.0%} of the warm rerun's wall time)")
     if ref_first is not None:

@@ -48,7 +48,7 @@ from pipeline.project import locations, project_root
 FORMAT = 1
 FOLDER = "warm"
 RACY_NS = 2_000_000_000  # a file changed this close to its recording may change again unseen (git's rule)
-ENVIRONMENT = ("PIPE_NO_BUILTINS", "PIPE_TRACE_HOOKS", "PYTHONPATH")
+ENVIRONMENT = ("PIPE_NO_BUILTINS", "PIPE_TRACE_HOOKS", "PYTHONPATH")  # PIPE_NO_REPLAY=1: always the full path
 #: hooks a run of cache hits calls: a plugin implementing one is called only by the full path
 LIFECYCLE_HOOKS = ("pipe_before_run", "pipe_after_run", "pipe_before_stage", "pipe_after_stage",
                    "pipe_on_stage_error")
@@ -239,6 +239,8 @@ def replay(config: Path, *, cache: Path | None = None, overrides: list[str] | No
     summary are those of the full path's run of hits.
     """
     started = time.perf_counter()
+    if os.environ.get("PIPE_NO_REPLAY"):
+        return None  # asked for the full path (bench/bench_pipeline.py times both)
     try:
         rec = find(config, cache=cache, overrides=overrides, until=until)
     except Exception:  # noqa: BLE001 - no record, an unreadable one, a config that is not YAML: full path
