@@ -121,6 +121,7 @@ def test_partitioned_by_decides_where_the_engine_cuts(tmp_path, by, slices):
     assert out["out"].df.collect()["x"].to_list() == list(range(6))  # every row once, in order
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("jobs", [1, 2])
 def test_a_large_lazy_output_is_written_as_parts_by_workers_and_moved_in(pm, write_config, jobs, monkeypatch):
     """80,000 rows of one Int64 column in groups of 65,536: parts of one group, the same bytes at any --jobs."""

@@ -30,6 +30,7 @@ def metrics(summary, sid):
     return next(s for s in summary["stages"] if s["id"] == sid)["metrics"]
 
 
+@pytest.mark.slow  # worker processes
 def test_independent_stages_run_side_by_side_in_worker_processes(pm, write_config):
     path = write_config(TWO)
     summary = run(pm, path, jobs=2)
@@ -49,6 +50,7 @@ def test_one_job_runs_everything_in_the_driver(pm, write_config):
     assert [s["id"] for s in summary["stages"]] == ["a", "b", "sum", "both"]
 
 
+@pytest.mark.slow  # worker processes
 def test_a_parallel_run_stores_what_a_serial_run_stores(pm, write_config, tmp_path):
     path = write_config(TWO)
     serial = run(pm, path, jobs=1)
@@ -60,6 +62,7 @@ def test_a_parallel_run_stores_what_a_serial_run_stores(pm, write_config, tmp_pa
         assert Path(b["outputs"]["out"]["path"]).read_bytes() == stored[b["id"]]
 
 
+@pytest.mark.slow  # worker processes
 def test_a_failure_beside_a_running_stage_lets_it_finish_and_leaves_no_partial_entry(pm, write_config):
     calls = []
 

@@ -144,6 +144,7 @@ def test_a_fingerprint_without_watch_is_never_replayed(project):
     assert warm.replay(project / "pipe.yaml") is None
 
 
+@pytest.mark.slow  # two pipe processes
 def test_the_replay_imports_no_plugin_and_no_polars(project):
     env = {**os.environ, "PYTHONPATH": os.getcwd()}
     cmd = [sys.executable, "-m", "pipeline", "run", "pipe.yaml"]
