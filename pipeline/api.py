@@ -52,7 +52,7 @@ def load(config: str | Path | Mapping[str, Any], *, set: Overrides = None, cache
 
 
 def run(config: str | Path | Mapping[str, Any], *, set: Overrides = None, until: str | None = None,
-        force: bool | str | Iterable[str] | None = None, jobs: int = 0, executor: str | None = None,
+        force: bool | str | Iterable[str] | None = None, jobs: int = 1, executor: str | None = None,
         cache: str | Path | None = None, pm: PluginManager | None = None, progress: bool = False) -> Run:
     """Run a pipeline, reusing cached stages, and return a :class:`Run` to read its outputs.
 
@@ -67,7 +67,10 @@ def run(config: str | Path | Mapping[str, Any], *, set: Overrides = None, until:
     until, force, jobs, executor:
         As ``pipe run``: run only ``until`` and what it needs; rerun the
         named stages (``True``: all) and what depends on them; ``jobs`` 0
-        (the default) runs one job per core, 1 runs serially; ``executor``
+        runs one job per core, as ``pipe run`` does by default; the default
+        here is 1 (serial), because worker processes import the calling
+        script's ``__main__`` again, and a script without an
+        ``if __name__ == "__main__":`` guard would fail; ``executor``
         None takes the config's ``executor:`` (default ``process``).
     pm:
         A plugin manager (default: built-ins and installed plugins).

@@ -239,7 +239,7 @@ class Runner:
                 computes = {p.stage_id for p in plan if p.action != "hit"}
                 upstream = {sid: self.pipeline.stages[sid].upstream for sid in by_id}
                 results, error = run_dag([p.stage_id for p in plan], upstream, computes, self.jobs,
-                                         lambda sid, beside: self._stage(by_id[sid], executor, beside),
+                                         lambda sid, in_worker: self._stage(by_id[sid], executor, in_worker),
                                          lambda sid, exc: self._failed(by_id[sid], exc))
         finally:
             executor.close()
@@ -279,7 +279,7 @@ class Runner:
                 self._tables[k] = dataclasses.replace(loaded, source=str(ref), variant=variant)
             return self._tables[k]
 
-    def _stage(self, p: PlannedStage, executor, beside: bool = False) -> dict[str, Any]:
+    def _stage(self, p: PlannedStage, executor, in_worker: bool = False) -> dict[str, Any]:
         node = self.pipeline.stages[p.stage_id]
         keys = self._keys
         t0 = time.perf_counter()
@@ -293,7 +293,7 @@ class Runner:
                 if self.cache.has(p.key) and not p.forced:
                     cached = True  # a concurrent run built it while we waited
                 else:
-                    self._execute(node, p, keys, executor, beside)
+                    self._execute(node, p, keys, executor, in_worker)
         self._trusted.add(p.key)
         entry = self.cache.entry(p.key)
         result = stage_result(p.stage_id, p.stage_type, node.variant, p.key, entry.dir, entry.manifest,
@@ -320,10 +320,10 @@ class Runner:
         what = f"entry {p.key[:12]} (stage {p.stage_id}, {p.stage_type})"
         return f"{damage_message(what, problems)}; {moved}; recomputed"
 
-    def _execute(self, node: StageNode, p: PlannedStage, keys: dict[str, str], executor, beside: bool) -> None:
-        """Run the stage and commit its entry: here, or in a worker when it runs beside others."""
+    def _execute(self, node: StageNode, p: PlannedStage, keys: dict[str, str], executor, in_worker: bool) -> None:
+        """Run the stage and commit its entry: here, or in a worker when another stage holds the driver."""
         job = self._job(node, p, keys)
-        remote = beside and hasattr(executor, "submit") and _pickles(job)
+        remote = in_worker and hasattr(executor, "submit") and _pickles(job)
         with self.progress_ui.stage(node.id, node.type):
             if remote:
                 failure = executor.submit(run_in_worker, job).result()

@@ -5,13 +5,18 @@ pipeline's order among those ready, and at most ``jobs`` stages run at once.
 Where a stage that missed the cache runs is chosen when it starts, so that
 the run never asks for more than ``jobs`` cores (nested parallelism):
 
-- **alone** (no other stage that must compute is running or ready): in the
-  driver, its ``ctx.map`` items spread over the run's process pool, so one
-  big stage still uses every core;
-- **beside others**: in a worker process of that same pool, its ``ctx.map``
-  serial there, so two stages of Python and numpy use two cores, not one
-  core and the GIL (the driver thread only waits). A stage whose job does not
-  pickle (a function defined inside a test) runs in a driver thread instead.
+- **one stage at a time in the driver**: the first to start while none runs
+  there. Its ``ctx.map`` items spread over the pool workers the other stages
+  leave free, so a big stage (23 simulated episodes) uses every core that
+  would otherwise idle, and alone it uses all of them;
+- **the others in worker processes** of that same pool (at most ``jobs - 1``
+  beside the driver's), each with its ``ctx.map`` serial there, so two stages
+  of Python and numpy use two cores, not one core and the GIL (their driver
+  threads only wait). A stage whose job does not pickle (a function defined
+  inside a test) runs in a driver thread instead.
+
+So the busy processes are the driver's stage (or its items, in free workers)
+plus at most ``jobs - 1`` workers running stages: never more than ``jobs``.
 
 BLAS stays at one thread in the driver and in every worker
 (``pipeline/workers.py``), so ``jobs`` processes never become ``jobs x cores``
@@ -43,8 +48,8 @@ def run_dag(order: Sequence[str], upstream: Mapping[str, Sequence[str]], compute
             ) -> tuple[dict[str, Result], BaseException | None]:
     """Run every stage of ``order`` once its ``upstream`` stages are done; results and the first failure.
 
-    ``stage(sid, beside)`` runs one stage; ``beside`` tells it that other stages of ``computes``
-    (the cache misses) run or wait at the same time, so it should run in a worker process.
+    ``stage(sid, in_worker)`` runs one stage; ``in_worker`` tells a stage of ``computes`` (the
+    cache misses) to run in a worker process, because another one holds the driver.
     ``failed(sid, exc)`` gives the result recorded for a stage that raised.
     """
     results: dict[str, Result] = {}
@@ -60,14 +65,16 @@ def run_dag(order: Sequence[str], upstream: Mapping[str, Sequence[str]], compute
                 return results, exc
         return results, None
     running: dict[Future, str] = {}
+    in_driver: str | None = None  # the computing stage that runs in the driver, its items on the pool
     with ThreadPoolExecutor(max_workers=jobs, thread_name_prefix="narmax-pipe-stage") as threads:
         while pending or running:
             if not errors:
                 ready = [s for s in pending if all(u in done for u in upstream[s])]
                 for sid in ready[: jobs - len(running)]:
-                    others = [s for s in (*ready, *running.values()) if s != sid and s in computes]
+                    here = in_driver is None and sid in computes
+                    in_driver = sid if here else in_driver
                     pending.remove(sid)
-                    running[threads.submit(stage, sid, bool(others))] = sid
+                    running[threads.submit(stage, sid, sid in computes and not here)] = sid
             elif not running:
                 break
             if not running:
@@ -75,6 +82,7 @@ def run_dag(order: Sequence[str], upstream: Mapping[str, Sequence[str]], compute
             finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
             for fut in sorted(finished, key=lambda f: order.index(running[f])):
                 sid = running.pop(fut)
+                in_driver = None if sid == in_driver else in_driver
                 exc = fut.exception()
                 if exc is None:
                     results[sid] = fut.result()

@@ -16,7 +16,7 @@ TWO = """
 name: two
 stages:
   - {id: a, uses: toy.where, with: {items: 3}}
-  - {id: b, uses: toy.where, with: {items: 3}}
+  - {id: b, uses: toy.where, with: {items: 4}}
   - {id: sum, uses: toy.total, inputs: {parts: [a, b]}}
   - {id: both, uses: toy.where, inputs: {data: sum}}
 """
@@ -35,10 +35,9 @@ def test_independent_stages_run_side_by_side_in_worker_processes(pm, write_confi
     path = write_config(TWO)
     summary = run(pm, path, jobs=2)
     driver = os.getpid()
-    for sid in ("a", "b"):  # ready together: each in a worker, its ctx.map serial there
-        m = metrics(summary, sid)
-        assert m["stage_pid"] != driver
-        assert m["item_pids"] == [m["stage_pid"]]
+    first, second = metrics(summary, "a"), metrics(summary, "b")  # ready together
+    assert first["stage_pid"] == driver and driver not in first["item_pids"]  # the driver's: items on the pool
+    assert second["stage_pid"] != driver and second["item_pids"] == [second["stage_pid"]]  # a worker's: serial
     alone = metrics(summary, "both")  # nothing beside it: in the driver, its items on the pool
     assert alone["stage_pid"] == driver
     assert driver not in alone["item_pids"]
@@ -77,7 +76,7 @@ name: failing
 stages:
   - {id: slow, uses: toy.where, with: {items: 1, sleep: 0.5}}
   - {id: broken, uses: toy.fail, with: {kind: bug}}
-  - {id: after, uses: toy.where, inputs: [slow]}
+  - {id: after, uses: toy.where, inputs: [broken]}
 """)
     with pytest.raises(StageError, match=r"stage 'broken' \(toy.fail\) failed: .*division by zero") as info:
         run(pm, path, jobs=2)
