@@ -55,8 +55,11 @@ def assert_visible_entries_complete(cache: Path, reference: dict[str, str]) -> N
         return
     for entry in objects.glob("*/*"):
         manifest = json.loads((entry / "manifest.json").read_text())  # an entry exists iff its manifest does
+        parts = manifest.get("parts", {})  # format 3: a partitioned output is its listed parts
         for name in manifest["outputs"]:
-            pq.read_metadata(entry / f"{name}.parquet")
+            for file in ([f"{name}.parts/{f}" for f in parts[name]["files"]] if name in parts
+                         else [f"{name}.parquet"]):
+                pq.read_metadata(entry / file)
     got = output_digests(cache)
     assert {k: reference[k] for k in got} == got, "a visible entry differs from the uninterrupted run"
 
