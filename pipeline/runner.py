@@ -32,6 +32,7 @@ from pipeline.codehash import code_hash, remembered
 from pipeline.config import Pipeline, Ref, StageNode, _hint, project_root
 from pipeline.errors import ConfigError, PipeError, Problem, StageError
 from pipeline.execute import InputRef, RunContext, StageJob, StageNodeView, execute, run_in_worker
+from pipeline.executors import cap_jobs
 from pipeline.history import History
 from pipeline.plugins import PluginManager
 from pipeline.progress import Progress
@@ -90,7 +91,8 @@ class Runner:
         self.pm = pipeline.plugin_manager or pm  # the manager holding the config's own plugins
         self.cache = Cache(pipeline.cache_dir)
         self.cache.check_root()  # a folder that is not a cache is refused before anything is read or written
-        self.jobs = max(1, jobs)
+        self.jobs, jobs_note = cap_jobs(jobs)
+        self.notes = [jobs_note] if jobs_note else []  # the run's own warnings, besides the history's
         # --executor / --scheduler win over the config's ``executor:`` mapping
         configured = dict(getattr(pipeline, "executor", None) or {})
         kind = configured.pop("kind", "process")
@@ -216,6 +218,7 @@ class Runner:
             "overrides": dict(self.pipeline.overrides),  # always there ({} without --set): summary["overrides"]
             "ok": False,
             "stages": [],
+            **({"warnings": list(self.notes)} if self.notes else {}),
         }
         results: dict[str, dict[str, Any]] = {}
         # refuse a foreign output folder before anything runs (stages that run are checked when linked)

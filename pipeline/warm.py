@@ -248,6 +248,10 @@ def replay(config: Path, *, cache: Path | None = None, overrides: list[str] | No
     if rec is None:
         return None
     from pipeline.cache import Cache
+    from pipeline.executors import cap_jobs
+
+    if cap_jobs(jobs)[1] is not None:
+        return None  # the full path notes the cut in the run's warnings
 
     store = Cache(Path(rec["cache"]))
     stages = []
@@ -263,7 +267,7 @@ def _finish(rec: dict[str, Any], config: Path, store: Any, stages: list, jobs: i
             started: float) -> dict[str, Any]:
     """What the full path does after a run of hits: history, output folder, summary."""
     from pipeline import output_folder
-    from pipeline.executors import default_jobs
+    from pipeline.executors import cap_jobs, default_jobs
     from pipeline.history import History
     from pipeline.summary import stage_result
 
@@ -274,7 +278,7 @@ def _finish(rec: dict[str, Any], config: Path, store: Any, stages: list, jobs: i
                            project=project_root(config.resolve().parent))
     summary: dict[str, Any] = {
         "run_id": run_id, "pipeline": rec["pipeline"], "config": str(config), "cache": rec["cache"],
-        "output": rec["output"], "jobs": jobs or default_jobs(), "overrides": rec["overrides"], "ok": False,
+        "output": rec["output"], "jobs": cap_jobs(jobs or default_jobs())[0], "overrides": rec["overrides"], "ok": False,
         "stages": [stage_result(sid, stype, variant, key, entry.dir, entry.manifest, cached=True, seconds=seconds)
                    for sid, stype, key, variant, entry, seconds in stages],
     }
