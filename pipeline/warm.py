@@ -196,12 +196,13 @@ def find(config: Path, *, cache: Path | None = None, overrides: list[str] | None
          until: str | None = None) -> dict[str, Any] | None:
     """The last run's record if everything it depends on is unchanged, else None."""
     from pipeline.overrides import parse_overrides
+    from pipeline.yamlpos import read_config
 
     parsed, problems = parse_overrides(overrides or [])
     if problems:
         return None  # the full path reports them
     chosen = {".".join(o.keys): o.value for o in parsed}
-    data = Path(config).read_bytes()
+    data = read_config(Path(config))  # bounded, regular files only (a FIFO or /dev/zero: ConfigError)
     if cache is not None:
         cache_dir = Path(cache)
     else:

@@ -156,3 +156,9 @@ def test_the_replay_imports_no_plugin_and_no_polars(project):
     assert "pipeline.warm" in imported
     assert not imported & {"polars", "numpy", "pyarrow", "pipeline.runner", "pipeline.config", "pipeline.plugins"}
     assert "cached" in second.stdout and "done in" in second.stdout
+
+
+def test_a_config_that_is_not_a_regular_file_is_left_to_the_full_path(tmp_path):
+    fifo = tmp_path / "p.fifo"
+    os.mkfifo(fifo)
+    assert warm.replay(fifo) is None and warm.replay(Path("/dev/zero")) is None  # never read without bound
