@@ -105,6 +105,11 @@ class StageSpec:
     #: with the last run's before any plugin is imported (``pipeline/warm.py``); a pipeline with
     #: a fingerprint and no ``watch`` always takes the full path.
     watch: Callable[[Any], Iterable[str | Path]] | None = None
+    #: The same stages: the files ``fingerprint`` describes, as paths. On request (``pipe run
+    #: --rehash``, a config's ``inputs: hash``) the engine hashes their content, records it in the
+    #: entry's manifest and reruns a cached stage whose files' content differs, for edits the
+    #: fingerprint cannot see (``pipeline/inputs.py``). Not part of the cache key.
+    input_files: Callable[[Any], Iterable[Any]] | None = None
     requires: tuple[str, ...] = ()
     #: For stages whose params name other stages' outputs (a report's tables): returns
     #: ``(reference, path inside the params)`` pairs, checked against the stage's inputs at config load.

@@ -15,7 +15,7 @@ from typing import Any
 
 def stage_result(stage_id: str, stage_type: str, variant: Mapping[str, Any], key: str, entry_dir: Path,
                  manifest: Mapping[str, Any], *, cached: bool, seconds: float,
-                 damage: str | None = None) -> dict[str, Any]:
+                 damage: str | None = None, notes: list[str] | tuple[str, ...] = ()) -> dict[str, Any]:
     """``{"id", "type", "status", "seconds", "key", "outputs", "metrics", "warnings", ...}`` of one stage."""
     result = {
         "id": stage_id,
@@ -28,7 +28,7 @@ def stage_result(stage_id: str, stage_type: str, variant: Mapping[str, Any], key
                            "rows": manifest["rows"].get(name)}
                     for name in manifest["outputs"]},
         "metrics": manifest.get("metrics", {}),
-        "warnings": [*([damage] if damage else []), *manifest.get("warnings", [])],
+        "warnings": [*([damage] if damage else []), *notes, *manifest.get("warnings", [])],
     }
     if cached:
         result["run_seconds"] = manifest.get("seconds")

@@ -26,8 +26,8 @@ summary (``pipeline.summary.stage_result`` builds both). Anything that does not
 match, a damaged or missing entry included, returns None and the caller takes
 the full path, which quarantines and rebuilds what it must. Not recorded, so
 always the full path: configs given as dicts, pipelines with a fingerprint and
-no ``watch``, and plugins that implement lifecycle hooks (a replay would not
-call them).
+no ``watch``, runs that hash their input files (``--rehash``, ``inputs: hash``),
+and plugins that implement lifecycle hooks (a replay would not call them).
 """
 
 from __future__ import annotations
@@ -126,7 +126,7 @@ def recordable(runner: Any) -> bool:
     """Whether a replay could stand in for this runner's next run (see the module docstring)."""
     pipeline = runner.pipeline
     path = Path(str(pipeline.path)) if pipeline.path else None
-    if path is None or not path.is_file() or os.environ.get("PIPE_TRACE_HOOKS"):
+    if path is None or not path.is_file() or os.environ.get("PIPE_TRACE_HOOKS") or getattr(runner, "rehash", False):
         return False
     if any(node.spec.fingerprint is not None and node.spec.watch is None for node in pipeline.stages.values()):
         return False
@@ -284,13 +284,16 @@ def _finish(rec: dict[str, Any], config: Path, store: Any, stages: list, jobs: i
                    for sid, stype, key, variant, entry, seconds in stages],
     }
     try:
+        def files_of(key: str) -> Path:
+            return store.entry_dir(key) / "files"
+
         with_files = [(sid, key) for sid, _, key, _, entry, _ in stages if os.path.isdir(entry.dir / "files")]
-        output_folder.check(output, [sid for sid, _ in with_files])
+        output_folder.check(output, {sid: files_of(key) for sid, key in with_files}, files_of)
         summary["seconds"] = round(time.perf_counter() - started, 3)
         summary["peak_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
         summary["ok"] = True
         for sid, key in with_files:
-            output_folder.link_stage(output, sid, key, store.entry_dir(key) / "files")
+            output_folder.link_stage(output, sid, key, files_of(key), files_of)
         output_folder.write_summary(output, summary)
     except BaseException as exc:
         summary["ok"] = False

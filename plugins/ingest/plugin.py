@@ -6,7 +6,9 @@ from plugins.ingest.stages import (
     IngestMcapParams,
     IngestRosbagParams,
     IngestTopicsParams,
+    bags_read,
     files_fingerprint,
+    files_read,
     ingest_csv,
     ingest_mcap,
     ingest_rosbag,
@@ -33,6 +35,7 @@ def pipe_register_stages(register):
             doc="Read ROS 2 MCAP logs into one row per scan: episode, t, ranges, v, omega, x, y, theta.",
             fingerprint=files_fingerprint,
             watch=input_roots,
+            input_files=files_read,
         )
     )
     register(
@@ -49,6 +52,7 @@ def pipe_register_stages(register):
             "scan: episode, t, ranges, v, omega, x, y, theta.",
             fingerprint=rosbag_fingerprint,
             watch=input_roots,
+            input_files=bags_read,
         )
     )
     register(
@@ -62,6 +66,7 @@ def pipe_register_stages(register):
             "topic or a fixed-rate grid (latest, nearest or linear; nulls counted).",
             fingerprint=topics_fingerprint,
             watch=input_roots,
+            input_files=bags_read,
         )
     )
     register(
@@ -74,6 +79,7 @@ def pipe_register_stages(register):
             doc="Read CSV logs into a table; ranges as a list column or wide per-beam columns.",
             fingerprint=files_fingerprint,
             watch=input_roots,
+            input_files=files_read,
         )
     )
 
