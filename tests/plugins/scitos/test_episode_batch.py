@@ -11,6 +11,7 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
+from plugins.excitation import ExcitationSpec
 from plugins.laser.coarse import CoarseCoding
 from plugins.narmax.model import Model
 from plugins.narmax.stages import models_to_table
@@ -24,7 +25,6 @@ from plugins.scitos.episode_set import (
     simulate_batch,
     simulate_episode,
 )
-from plugins.scitos.excitation import ExcitationSpec
 from plugins.scitos.laser import LaserSpec, cast_rays, cast_rays_batch, scan, scan_batch
 from plugins.scitos.robot import RobotSpec
 from plugins.scitos.world import load_world
