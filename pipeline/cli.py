@@ -131,7 +131,8 @@ def run(
     until: Annotated[str | None, typer.Option("--until", help="Run only STAGE and what it depends on.",
                                               autocompletion=complete_stage)] = None,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Print the plan: what runs, what hits the cache.")] = False,
-    jobs: Annotated[int, typer.Option("--jobs", "-j", help="Worker processes (0: one per core).")] = 1,
+    jobs: Annotated[int, typer.Option("--jobs", "-j", help="Stages side by side and worker processes "
+                                      "(default 0: one per core; 1: serial).")] = 0,
     executor: Annotated[str | None, typer.Option(help="Executor for per-item work: process (default), "
                                                  "serial, dask.")] = None,
     scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address (tcp://host:8786); "
@@ -144,6 +145,20 @@ def run(
                                          "mtime (config: `inputs: hash`).")] = False,
 ) -> None:
     """Run a pipeline, reusing every cached stage whose code, params and inputs are unchanged."""
+    if not (dry_run or force or executor or scheduler or rehash):
+        from pipeline.warm import replay
+
+        try:  # nothing changed since the last run: its record answers, no plugin is imported
+            summary = replay(config, cache=cache, overrides=set_, until=until, jobs=jobs)
+        except PipeError as exc:
+            _fail(exc)
+            return
+        if summary is not None:
+            from pipeline.run_index import remember
+
+            remember(Path.cwd(), Path(summary["cache"]))  # as the full path does
+            _report_run(summary, as_json, config, cache, Path(summary["cache"]))
+            return
     from pipeline.cache import damage_message
     from pipeline.executors import default_jobs
     from pipeline.runner import Runner
@@ -183,11 +198,16 @@ def run(
             print(json.dumps(exc.summary, indent=1, default=str))
         _fail(exc)
         return
+    _report_run(summary, as_json, config, cache, pipeline.cache_dir)
+
+
+def _report_run(summary: dict[str, Any], as_json: bool, config: Path, cache: Path | None, cache_dir: Path) -> None:
+    """What ``pipe run`` prints after a run (the full path's or a replayed one): JSON, or the table and where."""
     if as_json:
         print(json.dumps(summary, indent=1, default=str))
         return
     _print_summary(summary)
-    _print_where(config, cache, pipeline.cache_dir, summary.get("run_id"))
+    _print_where(config, cache, cache_dir, summary.get("run_id"))
 
 
 def _print_where(config: Path, cache: Path | None, cache_dir: Path, run_id: str | None) -> None:
