@@ -28,6 +28,7 @@ import polars as pl
 from pipeline.cache import Cache
 from pipeline.config import Pipeline, _hint, load_pipeline, pipeline_from_dict
 from pipeline.errors import ConfigError, PipeError, Problem
+from pipeline.executors import default_jobs
 from pipeline.matrix import split_ref
 from pipeline.plugins import PluginManager, get_plugin_manager
 from pipeline.runner import Runner
@@ -118,7 +119,11 @@ def run(config: str | Path | Mapping[str, Any], *, set: Overrides = None, until:
         or ``["terms.degree=3"]`` (values read as YAML), as ``pipe run --set``.
     until, force, jobs, executor:
         As ``pipe run``: run only ``until`` and what it needs; rerun the
-        named stages (``True``: all) and what depends on them; ``executor``
+        named stages (``True``: all) and what depends on them; ``jobs`` 0
+        runs one job per core, as ``pipe run`` does by default; the default
+        here is 1 (serial), because worker processes import the calling
+        script's ``__main__`` again, and a script without an
+        ``if __name__ == "__main__":`` guard would fail; ``executor``
         None takes the config's ``executor:`` (default ``process``).
     pm:
         A plugin manager (default: built-ins and installed plugins).
@@ -137,12 +142,8 @@ def run(config: str | Path | Mapping[str, Any], *, set: Overrides = None, until:
     _check_type("progress", progress, (bool,), "True or False")
     pm = pm or get_plugin_manager()
     pipe = load(config, set=overrides, cache=cache, pm=pm)
-    if jobs == 0:
-        from pipeline.executors import default_jobs
-
-        jobs = default_jobs()
     pm = pipe.plugin_manager or pm  # with the config's own plugins
-    runner = Runner(pipe, pm, jobs=jobs, executor=executor, force=forced, until=until,
+    runner = Runner(pipe, pm, jobs=jobs or default_jobs(), executor=executor, force=forced, until=until,
                     progress=progress)
     return Run(pipe, runner.run(), runner.cache, pm)
 
