@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import sympy as sp
@@ -67,7 +68,15 @@ class Separable:
     symbols: tuple[sp.Symbol, ...]  # parameters and aux, in the order ``scalars`` expects
     scalar_fn: Callable[..., Sequence[float]] | None
     coeff_fns: tuple[ArrayFn, ...]
-    direct_fn: Callable[..., np.ndarray]
+
+    @cached_property
+    def direct_fn(self) -> Callable[..., np.ndarray]:
+        """``expr`` as one numpy function of (states, symbols), compiled on first use.
+
+        Only expressions that do not split need it (and tests comparing both ways): the
+        lambdify with ``cse`` of a large V-dot was a tenth of the analysis's symbolic work.
+        """
+        return sp.lambdify((*STATES, *self.symbols), self.expr, "numpy", cse=True)
 
     @property
     def split(self) -> bool:
@@ -84,16 +93,19 @@ class Separable:
             out[i] = fn(d, alpha, beta)  # broadcasts constants
         return out
 
-    def coefficients_on(self, d: np.ndarray, alpha: np.ndarray, beta: np.ndarray) -> np.ndarray:
+    def coefficients_on(self, d: np.ndarray, alpha: np.ndarray, beta: np.ndarray,
+                        out: np.ndarray | None = None) -> np.ndarray:
         """:meth:`coefficients` on a tensor grid given as broadcastable axes: (n_terms, points), C order.
 
         ``d, alpha, beta`` of shapes (nd, 1, 1), (1, na, 1), (1, 1, nb): each function of the
         state is evaluated by numpy broadcasting, so sin(alpha) is computed na times rather than
         nd*na*nb times; every element is the same operation on the same numbers as in
-        :meth:`coefficients` on the flattened grid, so the values are identical.
+        :meth:`coefficients` on the flattened grid, so the values are identical. ``out``: an
+        (n_terms, points) array to fill (reused from block to block by the sweeps).
         """
         shape = np.broadcast_shapes(d.shape, alpha.shape, beta.shape)
-        out = np.empty((len(self.coeff_fns), int(np.prod(shape))))
+        if out is None:
+            out = np.empty((len(self.coeff_fns), int(np.prod(shape))))
         for i, fn in enumerate(self.coeff_fns):
             out[i] = np.broadcast_to(fn(d, alpha, beta), shape).reshape(-1)
         return out
@@ -110,7 +122,6 @@ class Separable:
 def compile_separable(expr: sp.Expr, params: Sequence[sp.Symbol], aux: Sequence[sp.Symbol]) -> Separable:
     """Split ``expr`` into parameter-by-state products and lambdify both sides to numpy."""
     symbols = (*params, *aux)
-    direct = sp.lambdify((*STATES, *symbols), expr, "numpy", cse=True)
     gens = [*params, *[1 / p for p in params], *aux]
     scalar_fn = None
     coeff_fns: tuple[ArrayFn, ...] = ()
@@ -126,4 +137,4 @@ def compile_separable(expr: sp.Expr, params: Sequence[sp.Symbol], aux: Sequence[
     else:
         scalar_fn = sp.lambdify((), [sp.Integer(1)], "numpy")
         coeff_fns = (sp.lambdify(STATES, expr, "numpy", cse=True),)
-    return Separable(expr, tuple(symbols), scalar_fn, coeff_fns, direct)
+    return Separable(expr, tuple(symbols), scalar_fn, coeff_fns)
