@@ -132,7 +132,7 @@ def run(
                                               autocompletion=complete_stage)] = None,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Print the plan: what runs, what hits the cache.")] = False,
     jobs: Annotated[int, typer.Option("--jobs", "-j", help="Stages side by side and worker processes "
-                                      "(default 0: one per core; 1: serial).")] = 0,
+                                      "(default 1: serial, measured faster today; 0: one per core).")] = 1,
     executor: Annotated[str | None, typer.Option(help="Executor for per-item work: process (default), "
                                                  "serial, dask.")] = None,
     scheduler: Annotated[str | None, typer.Option(help="Dask scheduler address (tcp://host:8786); "
