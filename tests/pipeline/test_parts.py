@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import json
+
 import polars as pl
 import pyarrow.parquet as pq
 import pytest
 
-from pipeline import Params, SimpleContext, StageSpec, Table
+from pipeline import Params, SimpleContext, StageSpec, Table, lazy_parts
 from pipeline.config import load_pipeline
 from pipeline.graph import StageNode
 from pipeline.parts import Partitioned, run_lengths, slice_bounds
@@ -26,8 +28,7 @@ def stored(pm, path, stage, output="out", **kw):
     summary = Runner(load_pipeline(path, pm), pm, **kw).run()
     runner = Runner(load_pipeline(path, pm), pm)
     key = {p.stage_id: p.key for p in runner.plan()}[stage]
-    entry = runner.cache.entry_dir(key) / f"{output}.parquet"
-    return summary, runner.cache.load(key, output), entry
+    return summary, runner.cache.load(key, output), runner.cache.entry_dir(key)
 
 
 def test_slice_bounds_cover_the_table_and_never_split_a_run():
@@ -61,13 +62,21 @@ def test_a_partitioned_stage_stores_the_rows_of_a_whole_run(pm, write_config, jo
     means = next(s for s in summary["stages"] if s["id"] == "means")
     assert means["metrics"] == {"rows": 28, "kind": "means"}
     assert means["warnings"] == [f"slice of {n} rows" for n in (3, 4, 5, 6, 7)]  # distinct, in order
-    assert pq.read_metadata(entry).num_rows == 28
+    # format 3: the slices' parts renamed into the entry, in slice order, each listed and hashed
+    manifest = json.loads((entry / "manifest.json").read_text())
+    assert manifest["format"] == "3" and not (entry / "out.parquet").exists()
+    listed = manifest["parts"]["out"]["files"]
+    assert listed == [f"part-{i:06d}.parquet" for i in range(6)] == sorted(p.name for p in (entry / "out.parts").iterdir())
+    assert all(f"out.parts/{name}" in manifest["content"] for name in listed)
+    assert sum(pq.read_metadata(entry / "out.parts" / name).num_rows for name in listed) == 28
+    assert manifest["parts"]["out"]["meta"] == {"kind": "means"}
 
 
 @pytest.mark.slow
 def test_map_parts_streams_parts_into_the_entry(pm, write_config):
     path = write_config(GROUPED)
     summary, table, entry = stored(pm, path, "parts", jobs=2)
+    assert (entry / "out.parquet").is_file()  # a scan with no part list is streamed into one file
     assert table.df["i"].to_list() == list(range(15))  # parts in item order, the empty one absent
     assert table.meta == {"parts": 5}
     assert next(s for s in summary["stages"] if s["id"] == "parts")["metrics"] == {"rows": 15}
@@ -110,3 +119,24 @@ def test_partitioned_by_decides_where_the_engine_cuts(tmp_path, by, slices):
     out = run_partitioned(node, {"data": Table(pl.scan_parquet(stored_input))}, ctx)
     assert ctx.warnings == slices
     assert out["out"].df.collect()["x"].to_list() == list(range(6))  # every row once, in order
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_a_large_lazy_output_is_written_as_parts_by_workers_and_moved_in(pm, write_config, jobs, monkeypatch):
+    """80,000 rows of one Int64 column in groups of 65,536: parts of one group, the same bytes at any --jobs."""
+    monkeypatch.setattr(lazy_parts, "PART_GROUPS", 1)  # the driver cuts the parts: workers need not know
+    path = write_config("name: lazy\nstages:\n  - {id: l, uses: toy.lazy, with: {n: 40000}}\n")
+    summary, table, entry = stored(pm, path, "l", jobs=jobs)
+    assert table.df["i"].to_list() == list(range(80_000))
+    listed = json.loads((entry / "manifest.json").read_text())["parts"]["out"]["files"]
+    assert [pq.read_metadata(entry / "out.parts" / f).num_rows for f in listed] == [65_536, 14_464]
+    assert summary["stages"][0]["outputs"]["out"]["rows"] == 80_000
+    digests = {f: (entry / "out.parts" / f).read_bytes() for f in listed}
+    forced = stored(pm, path, "l", jobs=3 - jobs, force=["*"])[2]
+    assert {f: (forced / "out.parts" / f).read_bytes() for f in listed} == digests
+
+
+def test_a_small_lazy_output_stays_one_file(pm, write_config):
+    path = write_config("name: lazy\nstages:\n  - {id: l, uses: toy.lazy, with: {n: 3}}\n")
+    assert (stored(pm, path, "l")[2] / "out.parquet").is_file()
