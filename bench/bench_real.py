@@ -58,7 +58,7 @@ from bench_defaults import closed_loop  # noqa: E402  (y = 0.7 y1 - 0.2 y2 + 0.5
 
 from pipeline import SimpleContext, Table  # noqa: E402
 from plugins.narmax.model import Model  # noqa: E402
-from plugins.narmax.simulation.free_run import Segments, free_run  # noqa: E402
+from plugins.narmax.simulation.prediction import Segments, free_run  # noqa: E402
 from plugins.narmax.stages import OpeParams, RegressorsParams, narmax_ope, narmax_regressors  # noqa: E402
 from plugins.narmax.terms import canonical, format_term, is_noise, parse_term  # noqa: E402
 
@@ -257,12 +257,12 @@ OURS = {
     DEFAULT: ours({}),
     ONE_STEP: ours({"selection": "one_step"}),
     "ours free_run": ours({"selection": "free_run"}),
-    "ours noise_lags 2": ours({"selection": "one_step", "noise_lags": 2}),
+    "ours noise_lags 2": ours({"selection": "one_step", "noise": {"lags": 2}}),
     "ours held_out": ours({"selection": "held_out"}),
 }
 #: the structure mode (literature systems only: it aims at the true terms, not at simulation)
 OURS_STRUCTURE = {"ours structure (iOFR, EBIC)": ours({"selection": "structure"})}
-OURS_REAL = {"ours held_out, 3 refined": ours({"selection": "held_out", "refine_structures": 3})}
+OURS_REAL = {"ours held_out, 3 refined": ours({"selection": {"method": "held_out", "refine_structures": 3}})}
 
 
 # --------------------------------------------------------------------------- methods: SysIdentPy

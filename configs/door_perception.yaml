@@ -39,7 +39,7 @@ stages:
   - id: perception
     uses: narmax.ope
     inputs: [perception_terms]
-    with: {criterion: bic, selection: one_step}
+    with: {criterion: bic, selection: {method: one_step}}
 
   # --- improved perception models (issue 13): a generic candidate library, free-run selection --
   # The rule, not the answer: every angle enters also through its sine and cosine, every
@@ -60,7 +60,7 @@ stages:
   - id: perception_plus
     uses: narmax.ope
     inputs: [perception_plus_terms]
-    with: {criterion: bic, selection: free_run, search_start: first_term, min_improvement: 0.01, folds: 2, refine: true}
+    with: {criterion: bic, selection: {method: free_run, start: first_term, min_improvement: 0.01, folds: 2, refine: true}}
 
   # --- perception models from a designed experiment (issue 25) -------------------------------
   # The exploration runs above carry command noise of 0.15 rad/s, too little for omega's effect
@@ -100,7 +100,7 @@ stages:
   - id: perception_grid
     uses: narmax.ope
     inputs: [perception_grid_terms]
-    with: &perception_exc_ope {criterion: bic, selection: free_run, search_start: first_term, min_improvement: 0.01, folds: 2, refine: true}
+    with: &perception_exc_ope {criterion: bic, selection: {method: free_run, start: first_term, min_improvement: 0.01, folds: 2, refine: true}}
   - id: select_blind
     uses: scitos.simulate
     inputs: {models: [controller, perception_grid]}
@@ -220,7 +220,7 @@ stages:
   - id: controller
     uses: narmax.ope
     inputs: [controller_terms]
-    with: {criterion: bic, selection: one_step}
+    with: {criterion: bic, selection: {method: one_step}}
 
   # --- free-run validation on 20 fresh runs (Table 6, Figure 16) -----------------------------
   - id: check_runs

@@ -10,25 +10,25 @@ lives in the library modules (``basis/``, ``selection/``, ``estimation/``,
 
 from __future__ import annotations
 
-import dataclasses
+import warnings
 from collections.abc import Mapping, Sequence
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import polars as pl
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, PrivateAttr, field_validator, model_validator
 
 from pipeline import DataError, Params, StageContext, Table, data_errors, slice_bounds
 from plugins.errors import InputError
 from plugins.narmax.analysis.analyze import analyze
 from plugins.narmax.analysis.plot import plot_step
-from plugins.narmax.basis.exclusion import candidate_groups, check_exclude, violations
+from plugins.narmax.basis.exclusion import check_exclude
 from plugins.narmax.basis.functions import CandidateFunctions
 from plugins.narmax.basis.regressors import MAX_CANDIDATES, CandidateSpec, build_regressors
-from plugins.narmax.estimation.extended_least_squares import NoiseSettings, identify_with_noise
 from plugins.narmax.estimation.fused import fused_r_factor
-from plugins.narmax.estimation.instrumental import instrument_columns, refit_with_instruments
-from plugins.narmax.estimation.noise_guard import guard_noise_models
+from plugins.narmax.estimation.instrumental import instrument_columns
 from plugins.narmax.export import FORMATS, export
+from plugins.narmax.identification import identify
+from plugins.narmax.identification.results import Results, results
 from plugins.narmax.model import (
     MODEL_KIND,
     Model,
@@ -38,25 +38,33 @@ from plugins.narmax.model import (
 )
 from plugins.narmax.sample_time import KEY as SAMPLE_TIME_KEY
 from plugins.narmax.sample_time import table_sample_time
-from plugins.narmax.selection.bootstrap import confidence
-from plugins.narmax.selection.choice import GENERATORS, held_out_selection
 from plugins.narmax.selection.criteria import CRITERIA
-from plugins.narmax.selection.frols import ALIAS_TOL
-from plugins.narmax.selection.iterative_ofr import iofr_select, structure_selection
-from plugins.narmax.selection.ope import ALIAS_SCHEMA, PATH_SCHEMA, select_from_r, select_from_table
-from plugins.narmax.selection.repeated_held_out import PairedHeldOut, paired_selection
-from plugins.narmax.selection.simulation_error import simulation_selection
-from plugins.narmax.terms import is_noise, parse_term
-from plugins.narmax.validation.closed_loop import closed_loop_message
+from plugins.narmax.selection.outputs import select_from_r
+from plugins.narmax.types import (
+    ALIAS_TOL,
+    GENERATORS,
+    CandidateTable,
+    Chosen,
+    FreeRunSearch,
+    HeldOut,
+    HeldOutPaired,
+    Identified,
+    IdentSpec,
+    InstrumentalFit,
+    LeastSquaresFit,
+    NoiseModel,
+    NoiseSettings,
+    OneStep,
+    Rules,
+    Strategy,
+    Structure,
+)
 from plugins.narmax.validation.compare import Candidate, Scores, compare
-from plugins.narmax.validation.feedback import granger_check
-from plugins.narmax.validation.meaning import output_ranges, with_meaning
-from plugins.narmax.validation.overlap import overlap_note, trained_ranges, with_time
+from plugins.narmax.validation.meaning import with_meaning
+from plugins.narmax.validation.overlap import overlap_note, with_time
 from plugins.narmax.validation.plot import plot_context, plot_validation
 from plugins.narmax.validation.training_record import (
-    DOMAIN_KEY,
     domain_warnings,
-    model_domains,
     outside_by_episode,
 )
 from plugins.narmax.validation.validate import MODES, select_validation, validate
@@ -191,6 +199,127 @@ def _carry_instruments(data: pl.DataFrame, out: pl.DataFrame, params: Regressors
     return out.join(lagged, on=[params.episode, "k"], how="left", maintain_order="left"), names
 
 
+class NoiseParams(Params):
+    """A NARMAX noise model: ``noise: {lags: 2, degree: 1}``."""
+
+    lags: int = Field(ge=1, description="Residual lags e(k-1)..e(k-lags) as candidates, by extended least squares.")
+    degree: int = Field(
+        1, ge=1, description="Largest degree of a noise term: 1 the linear moving average e(k-j); 2 adds e(k-i)*e(k-j) "
+        "and products with every lagged input and output, such as u(k-1)*e(k-2)."
+    )
+    tol: float = Field(
+        1e-4, gt=0, description="Noise model converged when the coefficients change by less than this (relative)."
+    )
+    max_iter: int = Field(20, ge=1, description="Cap on the noise model's selections plus re-estimations.")
+
+    def settings(self) -> NoiseSettings:
+        return NoiseSettings(self.lags, self.degree, self.tol, self.max_iter)
+
+
+class OneStepSelection(Params):
+    """``selection: {method: one_step}``: the stopping rule's choice on the one-step forward path."""
+
+    method: Literal["one_step"] = "one_step"
+
+
+class FreeRunSelection(Params):
+    """``selection: {method: free_run, ...}``: refined by the joint free-run (simulation) error (docs/identification.md)."""
+
+    method: Literal["free_run"] = "free_run"
+    min_improvement: float = Field(
+        0.01, gt=0, lt=1, description="Add a term only while it lowers the joint simulation error by more than this "
+        "fraction.",
+    )
+    folds: int = Field(
+        1, ge=1, description="Score each structure on every fold of episodes with coefficients fitted on the others "
+        "(cross-validation; 1: fit and score on all training episodes).",
+    )
+    refine: bool = Field(False, description="Refine the coefficients on the simulation error (scipy least_squares).")
+    start: Literal["one_step", "first_term"] = Field(
+        "one_step", description="Start the search from the one-step choice (adding and pruning terms; cannot collapse "
+        "below it) or, as before issue 21, from each output's first path term.",
+    )
+
+
+class HeldOutSelection(Params):
+    """``selection: {method: held_out, ...}``: the candidate model that simulates best on held-out data."""
+
+    method: Literal["held_out"] = "held_out"
+    folds: int = Field(3, ge=2, description="The number of folds.")
+    holdout: Literal["auto", "episodes", "blocks"] = Field(
+        "auto", description="Hold out whole episodes, or contiguous time blocks of each episode (auto: episodes when "
+        "there are at least `folds` of them, else blocks).",
+    )
+    generators: list[Literal[GENERATORS]] = Field(  # type: ignore[valid-type]
+        default_factory=lambda: list(GENERATORS),
+        description="Where candidate models come from: one_step (every size along the ERR path), pruned (backward "
+        "elimination), noise (the NARMAX selection's process terms), simulation (add/prune search from the best of "
+        "those), refined (coefficients refined on the simulation error, kept when the held-out error falls).",
+    )
+    refine_structures: int = Field(
+        1, ge=1, description="With generator refined: how many structures get refined coefficients (the chosen one, "
+        "then the best of larger sizes; each costs a refinement per fold).",
+    )
+    min_improvement: float = Field(
+        0.01, gt=0, lt=1, description="The margin of the add/prune search (a fraction of the current error).",
+    )
+    generator_noise: NoiseParams = Field(
+        default_factory=lambda: NoiseParams(lags=2), description="The noise generator's noise model when the stage "
+        "has no `noise` (with one, that model's selections are the noise generator's)."
+    )
+
+
+class HeldOutPairedSelection(Params):
+    """``selection: {method: held_out_paired, ...}`` (the default): the one-step choice unless a candidate beats it.
+
+    A candidate replaces the one-step choice only when it simulates clearly better on repeated
+    held-out time blocks, by a paired comparison (issue 33, docs/identification.md).
+    """
+
+    method: Literal["held_out_paired"] = "held_out_paired"
+    folds: int | None = Field(
+        None, ge=2, description="Time blocks per split (null: 5, or as many as the shortest episode allows).",
+    )
+    repeats: int | None = Field(
+        None, ge=1, description="Splits with shifted block boundaries (null: 2 below 5,000 training rows, else 1).",
+    )
+    threshold: float = Field(
+        1.0, gt=0, description="Standard errors of the paired held-out difference a candidate must beat the one-step "
+        "choice by.",
+    )
+    refine: int | None = Field(
+        None, ge=0, description="Structures whose coefficients are refined on the simulation error (null: 3 for a "
+        "linear candidate set, else 1; 0: none).",
+    )
+    generators: list[Literal[GENERATORS]] = Field(  # type: ignore[valid-type]
+        default_factory=lambda: list(GENERATORS),
+        description="Where candidate models come from, as in held_out (by default all; without noise when "
+        "narmax.regressors excludes variables per output, which the noise model ignores).",
+    )
+    min_improvement: float = Field(
+        0.01, gt=0, lt=1, description="The margin of the add/prune search (a fraction of the current error).",
+    )
+    generator_noise: NoiseParams = Field(
+        default_factory=lambda: NoiseParams(lags=2), description="The noise generator's noise model when the stage "
+        "has no `noise` (with one, that model's selections are the noise generator's)."
+    )
+
+
+class StructureSelection(Params):
+    """``selection: {method: structure}``: iterative OFR restarted from each selected term, sizes by the extended BIC.
+
+    The structure mode (issue 33, docs/identification.md); with a noise model, inside extended least squares.
+    """
+
+    method: Literal["structure"] = "structure"
+
+
+SelectionParams = Annotated[
+    HeldOutPairedSelection | OneStepSelection | FreeRunSelection | HeldOutSelection | StructureSelection,
+    Field(discriminator="method"),
+]
+
+
 class OpeParams(Params):
     criterion: Literal["err_tol", "n_terms", "aic", "bic", "fpe", "lilc"] = Field(
         "bic", description="Stopping rule: err_tol, n_terms, or an information criterion (global minimum). Default bic: "
@@ -206,18 +335,9 @@ class OpeParams(Params):
     prune: Literal["none", "backward"] = Field(
         "none", description="After the forward pass: none, or backward elimination (keeps the better subset per size)."
     )
-    noise_lags: int = Field(
-        0, ge=0, description="NARMAX noise model: residual lags e(k-1)..e(k-n) as candidates, by extended least "
-        "squares (0: a NARX model, no noise terms)."
+    noise: NoiseParams | None = Field(
+        None, description="A NARMAX noise model, e.g. {lags: 2, degree: 1} (null: a NARX model, no noise terms)."
     )
-    noise_degree: int = Field(
-        1, ge=1, description="Largest degree of a noise term: 1 the linear moving average e(k-j); 2 adds e(k-i)*e(k-j) "
-        "and products with every lagged input and output, such as u(k-1)*e(k-2)."
-    )
-    noise_tol: float = Field(
-        1e-4, gt=0, description="Noise model converged when the coefficients change by less than this (relative)."
-    )
-    noise_max_iter: int = Field(20, ge=1, description="Cap on the noise model's selections plus re-estimations.")
     chunk_rows: int = Field(50_000, ge=1, description="Rows per TSQR chunk (memory O(chunk_rows * M)).")
     algorithm: Literal["auto", "tsqr", "direct"] = Field(
         "auto",
@@ -228,28 +348,18 @@ class OpeParams(Params):
         ALIAS_TOL, gt=0, lt=1e-3, description="Relative remainder below which a candidate is a dependent alias."
     )
     outputs: list[str] | None = Field(None, description="Outputs to identify (default: all of the regressor table's).")
-    selection: Literal["held_out_paired", "one_step", "free_run", "held_out", "structure"] = Field(
-        "held_out_paired",
-        description="structure: the structure mode, iterative OFR restarted from each selected term, sizes by the "
-        "extended BIC (inside extended least squares with noise_lags); "
-        "held_out_paired (the default, issue 33): the stopping rule's choice unless a candidate (one_step "
+    selection: SelectionParams = Field(
+        default_factory=HeldOutPairedSelection,
+        description="The strategy, by method: {method: held_out_paired, folds, repeats, threshold, refine, generators, "
+        "min_improvement, generator_noise} (the default, issue 33) the one-step choice unless a candidate (one_step "
         "sizes, pruned, noise, simulation search, refined coefficients) simulates clearly better on repeated held-out "
-        "time blocks, by a paired comparison; one_step: the stopping rule's choice (the paper's configs state it); "
-        "held_out: the candidate model "
-        "that simulates best on data held out from its fit, one-standard-error rule (issue 21; docs/identification.md); "
-        "free_run: refined by the joint free-run (simulation) error "
-        "over the training episodes (prefixes of the forward path, then pruning; docs/identification.md).",
-    )
-    min_improvement: float = Field(
-        0.01, gt=0, lt=1, description="With selection free_run: add a term only while it lowers the joint simulation "
-        "error by more than this fraction.",
-    )
-    folds: int = Field(
-        1, ge=1, description="With selection free_run: score each structure on every fold of episodes with "
-        "coefficients fitted on the others (cross-validation; 1: fit and score on all training episodes).",
-    )
-    refine: bool = Field(
-        False, description="With selection free_run: refine the coefficients on the simulation error (scipy least_squares)."
+        "time blocks, by a paired comparison; {method: one_step} the stopping rule's choice (the paper's configs "
+        "state it); {method: structure} iterative OFR restarted from each selected term, sizes by the extended BIC "
+        "(inside extended least squares with a noise model); {method: free_run, "
+        "min_improvement, folds, refine, start} refined by the joint free-run error over the training episodes; "
+        "{method: held_out, folds, holdout, generators, refine_structures, min_improvement, generator_noise} the "
+        "candidate model that simulates best on data held out from its fit (docs/identification.md). A bare "
+        "method name is {method: name}.",
     )
     domain: bool = Field(
         True, description="Record each model's training domain (ranges of its regressors and nearest-neighbour "
@@ -272,69 +382,130 @@ class OpeParams(Params):
         "inclusion, ci_low, ci_high; 0: none). Each resample costs one selection on a small R factor "
         "(docs/identification.md).",
     )
-    search_start: Literal["one_step", "first_term"] = Field(
-        "one_step", description="With selection free_run: start the search from the one-step choice (adding and "
-        "pruning terms; cannot collapse below it) or, as before issue 21, from each output's first path term.",
-    )
-    holdout: Literal["auto", "episodes", "blocks"] = Field(
-        "auto", description="With selection held_out: hold out whole episodes, or contiguous time blocks of each "
-        "episode (auto: episodes when there are at least holdout_folds of them, else blocks).",
-    )
-    holdout_folds: int = Field(3, ge=2, description="With selection held_out: the number of folds.")
-    refine_structures: int = Field(
-        1, ge=1, description="With selection held_out and generator refined: how many structures get refined "
-        "coefficients (the chosen one, then the best of larger sizes; each costs a refinement per fold).",
-    )
-    paired_folds: int | None = Field(
-        None, ge=2, description="With selection held_out_paired: time blocks per split (null: 5, or as many as the "
-        "shortest episode allows).",
-    )
-    repeats: int | None = Field(
-        None, ge=1, description="With selection held_out_paired: splits with shifted block boundaries (null: 2 below "
-        "5,000 training rows, else 1).",
-    )
-    paired_threshold: float = Field(
-        1.0, gt=0, description="With selection held_out_paired: standard errors of the paired held-out difference a "
-        "candidate must beat the one-step choice by.",
-    )
-    paired_refine: int | None = Field(
-        None, ge=0, description="With selection held_out_paired: structures whose coefficients are refined on the "
-        "simulation error (null: 3 for a linear candidate set, else 1; 0: none).",
-    )
-    generators: list[Literal[GENERATORS]] = Field(  # type: ignore[valid-type]
-        default_factory=lambda: list(GENERATORS),
-        description="With selection held_out: where candidate models come from: one_step (every size along the ERR "
-        "path), pruned (backward elimination), noise (the NARMAX selection's process terms), simulation (add/prune "
-        "search from the best of those), refined (coefficients refined on the simulation error, kept when the "
-        "held-out error falls).",
-    )
+    _deprecated: list[str] = PrivateAttr(default_factory=list)
+
+    @model_validator(mode="wrap")
+    @classmethod
+    def _flat_keys(cls, data: Any, handler) -> OpeParams:
+        """The flat spelling of the release before (``selection: held_out``, ``holdout_folds: 5``, ``noise_lags: 2``)."""
+        notes: list[str] = []
+        if isinstance(data, Mapping):
+            data, notes = nest_flat_ope_keys(data)
+        out = handler(data)
+        out._deprecated = notes
+        for note in notes:
+            warnings.warn(note, DeprecationWarning, stacklevel=2)
+        return out
 
     @model_validator(mode="after")
     def _check(self) -> OpeParams:
         if self.criterion == "n_terms" and self.n_terms is None:
             raise ValueError("criterion 'n_terms' needs n_terms (an int >= 1)")
-        if self.estimator == "iv" and (self.noise_lags or self.selection != "one_step"):
+        if self.estimator == "iv" and (self.noise or self.selection.method != "one_step"):
             raise ValueError("estimator 'iv' re-estimates a one-step selection without a noise model: set "
-                             "selection: one_step and noise_lags: 0, or estimator: ls")
-        paired_only = {"paired_folds", "repeats", "paired_threshold", "paired_refine"} & self.model_fields_set
-        if paired_only and self.selection != "held_out_paired":
-            raise ValueError(f"{', '.join(sorted(paired_only))} only apply to selection held_out_paired; got selection "
-                             f"{self.selection!r}: remove them, or set selection: held_out_paired")
-        if self.noise_lags and self.selection == "free_run":
-            raise ValueError("noise_lags > 0 with selection 'free_run' is not supported: a free run has no residuals "
+                             "selection: one_step and no noise, or estimator: ls")
+        if self.noise and self.selection.method == "free_run":
+            raise ValueError("a noise model with selection 'free_run' is not supported: a free run has no residuals "
                              "to feed the noise terms; choose one (docs/identification.md)")
         return self
 
-    def rules(self) -> dict[str, Any]:
-        """The stopping and pruning rules, as :func:`~plugins.narmax.selection.ope.select_model` takes them."""
-        return dict(criterion=self.criterion, err_tol=self.err_tol, n_terms=self.n_terms, max_terms=self.max_terms,
-                    prune=self.prune, alias_tol=self.alias_tol)
+    def rules(self) -> Rules:
+        """The stopping and pruning rules."""
+        return Rules(self.criterion, self.err_tol, self.n_terms, self.max_terms, self.prune, self.alias_tol)
 
-    def noise(self) -> NoiseSettings | None:
-        """The noise model asked for, or None for a NARX model."""
-        if not self.noise_lags:
-            return None
-        return NoiseSettings(self.noise_lags, self.noise_degree, self.noise_tol, self.noise_max_iter)
+    def strategy(self) -> Strategy:
+        """The strategy value these parameters name."""
+        sel, noise = self.selection, self.noise.settings() if self.noise else None
+        if isinstance(sel, HeldOutSelection):
+            return HeldOut(sel.folds, sel.holdout, tuple(sel.generators), sel.refine_structures, sel.min_improvement,
+                           noise, sel.generator_noise.settings())
+        if isinstance(sel, HeldOutPairedSelection):
+            generators = tuple(sel.generators) if "generators" in sel.model_fields_set else None
+            return HeldOutPaired(sel.folds, sel.repeats, sel.threshold, sel.refine, generators, sel.min_improvement,
+                                 noise, sel.generator_noise.settings())
+        if isinstance(sel, StructureSelection):
+            return Structure(noise)
+        if isinstance(sel, FreeRunSelection):
+            return FreeRunSearch(sel.min_improvement, sel.folds, sel.refine, sel.start)
+        return NoiseModel(noise) if noise else OneStep()
+
+    def spec(self, outputs: Sequence[str] | None = None) -> IdentSpec:
+        """The identification spec: rules, strategy, estimator and the run's settings."""
+        return IdentSpec(self.rules(), self.strategy(), InstrumentalFit() if self.estimator == "iv" else LeastSquaresFit(),
+                         tuple(outputs) if outputs is not None else None, self.algorithm, self.chunk_rows,
+                         self.bootstrap, self.domain_points if self.domain else None, self.closed_loop_threshold)
+
+
+#: Flat keys of the release before issue 30 -> (method that reads it, its name there).
+FLAT_SELECTION_KEYS = {
+    "free_run": {"min_improvement": "min_improvement", "folds": "folds", "refine": "refine", "search_start": "start"},
+    "held_out": {"holdout": "holdout", "holdout_folds": "folds", "refine_structures": "refine_structures",
+                 "generators": "generators", "min_improvement": "min_improvement"},
+    "held_out_paired": {"paired_folds": "folds", "repeats": "repeats", "paired_threshold": "threshold",
+                        "paired_refine": "refine", "generators": "generators", "min_improvement": "min_improvement"},
+    "one_step": {},
+    "structure": {},
+}
+#: Flat keys issue 33 added (never ignored by another method: an error there, as they were).
+PAIRED_ONLY_KEYS = ("paired_folds", "repeats", "paired_threshold", "paired_refine")
+#: narmax.ope's selection when none is given.
+DEFAULT_METHOD = "held_out_paired"
+FLAT_NOISE_KEYS = {"noise_lags": "lags", "noise_degree": "degree", "noise_tol": "tol", "noise_max_iter": "max_iter"}
+
+
+def _flow(value: Any) -> str:
+    """A value in YAML flow style, for the deprecation notes (``{method: held_out, folds: 5}``)."""
+    if isinstance(value, Mapping):
+        return "{" + ", ".join(f"{k}: {_flow(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_flow(v) for v in value) + "]"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return "null" if value is None else str(value)
+
+
+def nest_flat_ope_keys(data: Mapping[str, Any]) -> tuple[dict[str, Any], list[str]]:
+    """``narmax.ope``'s flat parameters in the nested spelling, with a deprecation note naming the new one.
+
+    A method-specific key goes into ``selection`` of the method given (a key only another
+    method reads was ignored, and is dropped with the note saying so); ``noise_*`` keys become ``noise`` (with
+    ``noise_lags`` > 0), else the held-out noise generator's tolerance and cap, else nothing
+    (they were ignored). Data already nested is returned as it is.
+    """
+    data = dict(data)
+    method = data.get("selection", DEFAULT_METHOD)
+    flat_sel = [k for k in data if any(k in keys for keys in FLAT_SELECTION_KEYS.values())]
+    flat_noise = [k for k in data if k in FLAT_NOISE_KEYS]
+    if not flat_sel and not flat_noise:
+        if isinstance(method, str):
+            data["selection"] = {"method": method}
+        return data, []
+    if not isinstance(method, str):
+        raise ValueError(f"flat parameter(s) {', '.join(flat_sel + flat_noise)} beside a nested selection: write them "
+                         "inside selection: {method: ..., ...}")
+    paired_only = sorted(k for k in flat_sel if k in PAIRED_ONLY_KEYS)
+    if paired_only and method != "held_out_paired":
+        raise ValueError(f"{', '.join(paired_only)} only apply to selection held_out_paired; got selection "
+                         f"{method!r}: remove them, or set selection: held_out_paired")
+    keys = FLAT_SELECTION_KEYS.get(method, {})
+    selection = {"method": method}
+    ignored = [k for k in flat_sel if k not in keys]  # read by another method only: ignored, as before
+    for k in flat_sel:
+        value = data.pop(k)
+        if k in keys:
+            selection[keys[k]] = value
+    noise = {FLAT_NOISE_KEYS[k]: data.pop(k) for k in flat_noise}
+    new: dict[str, Any] = {"selection": selection}
+    if noise.get("lags"):
+        new["noise"] = data["noise"] = noise
+    elif method in ("held_out", "held_out_paired") and ({"tol", "max_iter"} & set(noise)):
+        selection["generator_noise"] = {"lags": 2, **{k: noise[k] for k in ("tol", "max_iter") if k in noise}}
+    data["selection"] = selection
+    spelled = ", ".join(f"{k}: {_flow(v)}" for k, v in new.items())
+    note = (f"narmax.ope: flat parameter(s) {', '.join(flat_sel + flat_noise)} are deprecated and will be removed "
+            f"in the next release; write {spelled}"
+            + (f" ({', '.join(ignored)} not read by selection {method!r}: remove)" if ignored else ""))
+    return data, [note]
 
 
 @data_errors(InputError)
@@ -349,222 +520,26 @@ def narmax_ope(inputs: dict, params: OpeParams, ctx) -> dict[str, Table]:
     unknown = [o for o in outputs if o not in meta["outputs"]]
     if unknown:
         raise DataError(f"unknown output(s) {unknown}; the table has {meta['outputs']}", source=source)
-    common = dict(
-        chunk_rows=params.chunk_rows,
-        algorithm=params.algorithm,
-        map_fn=lambda fn, items: ctx.map(fn, items, desc="TSQR chunks"),
-        **params.rules(),
-    )
-    noise = params.noise()
-    df = reg.df  # lazy: TSQR reads it chunk by chunk in the workers
-    trained = {"trained_on": trained_ranges(df, meta.get("episode", "episode"), meta.get("time"))}
-    meta[SAMPLE_TIME_KEY] = table_sample_time(df, meta.get("episode", "episode"), meta.get("time"))
-    if isinstance(df, pl.LazyFrame) and (noise is not None or params.selection != "one_step"):
-        df = df.collect()  # the noise model and free-run selection read the whole table
-    selections, fits = _first_selection(df, meta, outputs, noise, common, params)
-    extra: dict[str, Any] = {"selection": "structure"} if params.selection == "structure" else {}
-    if params.selection == "held_out":
-        selections, extra = _held_out(df, meta, selections, noise, common, params, ctx)
-        fits, noise = {}, None
-    if params.selection == "held_out_paired":
-        chosen, extra = _held_out_paired(df, meta, selections, noise, common, params, ctx)
-        if extra["held_out_generator"] != "one_step" or noise is None:  # else the NARMAX model itself
-            selections, fits, noise = chosen, {}, None
-    if params.selection == "free_run":
-        selections, summary = simulation_selection(
-            df, meta, selections, chunk_rows=params.chunk_rows, refine=params.refine,
-            episode=meta.get("episode", "episode"), max_terms=params.max_terms, min_improvement=params.min_improvement,
-            folds=params.folds, loop=_model_set(inputs["loop"]) if inputs.get("loop") else None,
-            start=params.search_start,
-        )
-        ctx.metric("simulation.one_step_error", summary["one_step_error"])
-        ctx.metric("simulation.free_run_error", summary["free_run_error"])
-        ctx.metric("simulation.free_runs", summary["free_runs"])
-    conf = None
-    if params.bootstrap:
-        frame = df.collect() if isinstance(df, pl.LazyFrame) else df
-        conf = confidence(frame, meta["candidates"], {s.output: list(s.terms) for s in selections}, params.rules(),
-                          params.bootstrap, episode=meta.get("episode", "episode"), chunk_rows=params.chunk_rows)
-    if params.estimator == "iv":
-        selections = _instrumental(df, meta, selections, ctx)
-    bad = violations({s.output: s.terms for s in selections}, meta.get("exclude") or {})
-    if bad:
-        raise DataError(f"selected terms read variables excluded for their output ({'; '.join(bad[:5])}): this "
-                        "path (noise_lags, or the held-out noise generator) ignores narmax.regressors' exclude; leave "
-                        "it out, or drop the noise model", source=source)
-    _check_feedback(df, meta, params, ctx)
-    return ope_tables(selections, fits, meta, params, noise, ctx, {**extra, **trained}, conf,
-                      ranges=output_ranges(df, outputs), domain_frame=df if params.domain else None)
+    meta[SAMPLE_TIME_KEY] = table_sample_time(reg.df, meta.get("episode", "episode"), meta.get("time"))
+    loop = _model_set(inputs["loop"]) if inputs.get("loop") else None
+    data = CandidateTable(reg.df, meta, tuple(outputs), loop)  # lazy: TSQR reads it chunk by chunk in the workers
+    spec = params.spec(outputs)
+    for note in params._deprecated:
+        ctx.warn(note)
+    found = identify(data, spec, map_fn=lambda fn, items: ctx.map(fn, items, desc="TSQR chunks"))
+    return _tables(results(found, meta, spec), ctx)
 
 
-def _first_selection(df, meta, outputs, noise, common: dict, params: OpeParams) -> tuple[list, dict]:
-    """The one-step selection (or the structure mode's iOFR), NARX or NARMAX, and the noise fits that were kept."""
-    structure = {"selector": iofr_select} if params.selection == "structure" else {}
-    if noise is None:
-        groups = candidate_groups(meta["candidates"], outputs, meta.get("exclude") or {})
-        found = {s.output: s for outs, names in groups for s in (
-            structure_selection(df, names, outs, max_terms=params.max_terms, chunk_rows=params.chunk_rows)
-            if structure else select_from_table(df, names, outs, **common))}
-        return [found[o] for o in outputs], {}
-    common.pop("map_fn")  # the noise model runs in memory (see identify_with_noise)
-    found = identify_with_noise(df, meta["candidates"], outputs, noise,
-                                episode=meta.get("episode", "episode"), **structure, **common)
-    selections = guard_noise_models(df, meta, [s for s, _ in found], episode=meta.get("episode", "episode"), **common)
-    fits = {s.output: f for s, f in found}  # noise meta only where the noise model was kept
-    return selections, {s.output: fits[s.output] for s in selections if any(is_noise(parse_term(t)) for t in s.terms)}
-
-
-def _held_out(df, meta, selections, noise, common, params: OpeParams, ctx) -> tuple[list, dict]:
-    """selection held_out: the held-out choice among the generators' candidates (with a noise generator's selections)."""
-    episode = meta.get("episode", "episode")
-    rules = {k: v for k, v in common.items() if k != "map_fn"}
-    outputs = [s.output for s in selections]
-    noise_sel = None
-    if "noise" in params.generators:  # noise_lags given: that noise model; else a linear moving average of 2 lags
-        noise_sel = selections if noise is not None else [
-            s for s, _ in identify_with_noise(df, meta["candidates"], outputs,
-                                              NoiseSettings(2, 1, params.noise_tol, params.noise_max_iter),
-                                              episode=episode, **rules)]
-    if noise is not None:  # the candidates are NARX models: the one-step path without noise terms
-        selections = select_from_table(df, meta["candidates"], outputs, **rules)
-    chosen, summary = held_out_selection(
-        df, meta, selections, folds=params.holdout_folds, holdout=params.holdout, generators=params.generators,
-        noise_selections=noise_sel, episode=episode, chunk_rows=params.chunk_rows,
-        min_improvement=params.min_improvement, max_terms=params.max_terms, refine_count=params.refine_structures)
-    ctx.metric("held_out.generator", summary["generator"])
-    ctx.metric("held_out.n_terms", summary["n_terms"])
-    ctx.metric("held_out.error", summary["held_out_error"])
-    ctx.metric("held_out.free_runs", summary["free_runs"])
-    for s in chosen:
-        s.path.extend({"output": s.output, "pass": f"held_out:{c['generator']}", "step": i + 1,
-                       "n_terms": c["n_terms"], "term": c["terms"], "err": None, "cumulative_err": None,
-                       "rss": None, "selected": c["selected"], "held_out_error": c["held_out_error"]}
-                      for i, c in enumerate(summary["candidates"]))
-    meta_keys = ("generator", "n_terms", "held_out_error", "holdout", "folds", "fold_ranges")
-    return chosen, {"selection": "held_out", **{f"held_out_{k}": summary[k] for k in meta_keys}}
-
-
-def _held_out_paired(df, meta, selections, noise, common, params: OpeParams, ctx) -> tuple[list, dict]:
-    """selection held_out_paired: the one-step choice unless a candidate beats it clearly on repeated held-out blocks."""
-    episode = meta.get("episode", "episode")
-    rules = {k: v for k, v in common.items() if k != "map_fn"}
-    outputs = [s.output for s in selections]
-    noise_sel = None
-    generators = list(params.generators)
-    if meta.get("exclude") and "generators" not in params.model_fields_set:
-        generators.remove("noise")  # the noise model ignores per-output exclusions; the default leaves it out
-    if "noise" in generators:  # as selection held_out: the given noise model, else a 2-lag moving average
-        noise_sel = selections if noise is not None else [
-            s for s, _ in identify_with_noise(df, meta["candidates"], outputs,
-                                              NoiseSettings(2, 1, params.noise_tol, params.noise_max_iter),
-                                              episode=episode, **rules)]
-    anchor = None
-    if noise is not None:  # the candidates are NARX models; the anchor is the NARMAX model's process part
-        anchor = {s.output: [t for t in s.terms if not is_noise(parse_term(t))] for s in selections}
-        selections = select_from_table(df, meta["candidates"], outputs, **rules)
-    spec = PairedHeldOut(folds=params.paired_folds, repeats=params.repeats, threshold=params.paired_threshold,
-                         refine=params.paired_refine, generators=tuple(generators),
-                         min_improvement=params.min_improvement, max_terms=params.max_terms)
-    chosen, summary = paired_selection(df, meta, selections, spec, noise_selections=noise_sel, episode=episode,
-                                       chunk_rows=params.chunk_rows, anchor=anchor)
-    if summary.get("skipped"):  # a record too short for the default split: the one-step model, with a warning
-        ctx.metric("held_out.generator", "one_step")
-        return chosen, {"selection": "held_out_paired", "held_out_generator": "one_step",
-                        "held_out_reason": summary["reason"]}
-    for name in ("generator", "n_terms", "held_out_error", "anchor_error", "gain", "gain_se", "free_runs"):
-        ctx.metric(f"held_out.{name}", summary[name])
-    for s in chosen:
-        s.path.extend({"output": s.output, "pass": f"held_out:{c['generator']}", "step": i + 1,
-                       "n_terms": c["n_terms"], "term": c["terms"], "err": None, "cumulative_err": None,
-                       "rss": None, "selected": c["selected"], "held_out_error": c["held_out_error"]}
-                      for i, c in enumerate(summary["candidates"]))
-    meta_keys = ("generator", "n_terms", "held_out_error", "anchor_error", "gain", "gain_se", "reason", "holdout",
-                 "folds", "repeats", "units", "fold_ranges")
-    return chosen, {"selection": "held_out_paired", **{f"held_out_{k}": summary[k] for k in meta_keys}}
-
-
-def _instrumental(df, meta: Mapping[str, Any], selections: list, ctx) -> list:
-    """Each selection's coefficients re-estimated with the carried instruments."""
-    instruments = meta.get("instruments") or []
-    if not instruments:
-        raise DataError("estimator 'iv' needs instrument columns: add `instruments: [...]` (e.g. the excitation "
-                        "column) to the narmax.regressors stage that feeds this one", source="regressors")
-    out = []
-    for s in selections:
-        fit, n = refit_with_instruments(df, s.terms, s.output, instruments, degree=int(meta.get("degree", 1)))
-        ctx.metric(f"{s.output}.iv_strength", fit.strength)
-        if fit.strength < 0.1:
-            ctx.warn(f"output {s.output!r}: weak instruments (smallest canonical correlation {fit.strength:.3f}): "
-                     "the IV coefficients have a large variance; use a stronger excitation or more instrument lags")
-        rss = float(fit.residuals @ fit.residuals)
-        out.append(dataclasses.replace(s, coefficients=fit.coefficients, std_errors=fit.std_errors, rss=rss,
-                                       sigma2=rss / max(n - len(s.terms), 1), n_samples=n))
-    return out
-
-
-def _check_feedback(df, meta: Mapping[str, Any], params: OpeParams, ctx) -> None:
-    """Warn, per input, when the data look closed-loop (docs/identification.md, "Closed-loop data")."""
-    if params.closed_loop_threshold >= 1:
-        return
-    for share in granger_check(df, meta, params.closed_loop_threshold):
-        ctx.metric(f"closed_loop.{share.regressor}", share.explained)
-        ctx.warn(closed_loop_message(share, params.closed_loop_threshold))
-
-
-def ope_tables(selections: list, fits: Mapping[str, Any], meta: Mapping[str, Any], params: OpeParams,
-               noise: NoiseSettings | None, ctx, extra: Mapping[str, Any] | None = None,
-               conf: Mapping[str, Mapping[str, Any]] | None = None, *,
-               ranges: Mapping[str, Any] | None = None, domain_frame=None) -> dict[str, Table]:
-    """The model, path and alias tables of a set of selections, with their metrics and warnings.
-
-    ``extra`` goes into the shared metadata, ``conf`` holds per-term bootstrap confidence, ``ranges``
-    each output's training range; with ``domain_frame`` (the candidate table the models were
-    fitted on) each model records its training domain under ``meta["domain"]``.
-    """
-    models = []
-    for w in dict.fromkeys(w for s in selections for w in s.warnings):  # a search's warning rides on every output
-        ctx.warn(w)
-    for s in selections:
-        fit = fits.get(s.output)
-        if fit is not None:
-            for name, value in fit.meta().items():
-                ctx.metric(f"{s.output}.{name}", value)
-        for a in s.aliases:
-            what = "is a zero column" if a["alias_of"] is None else f"= {a['combination']}"
-            ctx.warn(f"output {s.output!r}: candidate {a['term']} skipped, numerically dependent: {what}")
-        ctx.metric(f"{s.output}.n_terms", len(s.terms))
-        ctx.metric(f"{s.output}.unexplained", s.unexplained)
-        c = (conf or {}).get(s.output, {})
-        models.append(
-            Model(s.output, tuple(s.terms), s.coefficients, s.std_errors, s.err,
-                  meta={**s.meta(), **(fit.meta() if fit else {}), **(ranges or {}).get(s.output, {})},
-                  inclusion=c.get("inclusion"), ci_low=c.get("ci_low"), ci_high=c.get("ci_high"))
-        )
-    if domain_frame is not None:
-        domains = model_domains(domain_frame, models, max_points=params.domain_points,
-                                episode=meta.get("episode", "episode"))
-        models = [m.replace(meta={**m.meta, DOMAIN_KEY: domains[m.output].to_meta()}) if m.output in domains else m
-                  for m in models]
-    shared = {k: meta[k] for k in ("inputs", "input_lags", "output_lags", "degree", "constant", "functions",
-                                   "function_lags", SAMPLE_TIME_KEY) if k in meta}
-    shared.update(criterion=params.criterion, prune=params.prune,
-                  **({"selection": "free_run", "refine": params.refine} if params.selection == "free_run" else {}),
-                  **(extra or {}),
-                  **({"err_tol": params.err_tol} if params.criterion == "err_tol" else {}),
-                  **({"n_terms_param": params.n_terms} if params.criterion == "n_terms" else {}),
-                  max_terms=params.max_terms, n_candidates=len(meta["candidates"]),
-                  **({"noise_lags": noise.lags, "noise_degree": noise.degree, "noise_tol": noise.tol,
-                      "noise_max_iter": noise.max_iter} if noise else {}))
-    model = models_to_table(models, shared)
-    scored = bool(extra and "held_out_generator" in extra)  # held_out: the candidates' scores
-    schema = {**PATH_SCHEMA, "held_out_error": pl.Float64} if scored else PATH_SCHEMA
-    path = pl.DataFrame([{"held_out_error": None, **r} if scored else r for s in selections for r in s.path],
-                        schema=schema)
-    aliases = pl.DataFrame([a for s in selections for a in s.aliases], schema=ALIAS_SCHEMA)
+def _tables(res: Results, ctx) -> dict[str, Table]:
+    """The stage's tables of an identification's results; its metrics and warnings reported."""
+    for name, value in res.metrics.items():
+        ctx.metric(name, value)
+    for note in res.notes:
+        ctx.warn(note)
     return {
-        "model": model,
-        "path": Table(path, {"kind": "narmax.path", "criteria": list(CRITERIA)}),
-        "aliases": Table(aliases, {"kind": "narmax.aliases"}),
+        "model": models_to_table(res.models, res.shared),
+        "path": Table(res.path, {"kind": "narmax.path", "criteria": list(CRITERIA)}),
+        "aliases": Table(res.aliases, {"kind": "narmax.aliases"}),
     }
 
 
@@ -572,8 +547,9 @@ class IdentifyParams(Params):
     """Parameters of ``narmax.identify``: the candidates as in narmax.regressors, the rules as in narmax.ope."""
 
     regressors: RegressorsParams = Field(description="The candidate set, as narmax.regressors takes it.")
-    ope: OpeParams = Field(default_factory=lambda: OpeParams(selection="one_step"), description="Stopping and pruning rules, as narmax.ope "
-                           "takes them (the tsqr path: no noise model, one-step selection).")
+    ope: OpeParams = Field(default_factory=lambda: OpeParams(selection="one_step"), description="Stopping and "
+                           "pruning rules, as narmax.ope takes them (the tsqr path: no noise model, one-step "
+                           "selection).")
     slice_rows: int = Field(20_000, ge=1, description="Rows of the data per work item (whole episodes: an "
                             "episode longer than this is a slice of its own).")
 
@@ -589,8 +565,8 @@ class IdentifyParams(Params):
         if self.regressors.exclude:
             raise ValueError("narmax.identify selects every output from one R factor: it takes no `exclude`; use "
                              "narmax.regressors + narmax.ope for per-output candidates")
-        if o.noise_lags or o.selection != "one_step" or o.algorithm == "direct":
-            raise ValueError("narmax.identify builds a TSQR factor slice by slice: it takes neither noise_lags, "
+        if o.noise or o.selection.method != "one_step" or o.algorithm == "direct":
+            raise ValueError("narmax.identify builds a TSQR factor slice by slice: it takes neither a noise model, "
                              "a selection other than one_step nor algorithm direct; use narmax.regressors + "
                              "narmax.ope for those")
         return self
@@ -619,11 +595,12 @@ def narmax_identify(inputs: dict, params: IdentifyParams, ctx) -> dict[str, Tabl
     ctx.metric("rows", fused.rows)
     ctx.metric("candidates", len(fused.candidates))
     ctx.metric("slices", len(bounds))
-    selections = select_from_r(fused.r, fused.candidates, outputs, fused.rows, only=params.ope.outputs,
-                               **params.ope.rules())
+    selections = select_from_r(fused.r, fused.candidates, outputs, fused.rows, params.ope.rules(),
+                               only=params.ope.outputs)
     meta = {**spec.meta(), "candidates": fused.candidates, "episode": reg.episode,
             SAMPLE_TIME_KEY: table_sample_time(lf, reg.episode, reg.time)}
-    return ope_tables(selections, {}, meta, params.ope, None, ctx)
+    found = Identified(Chosen(selections), {})
+    return _tables(results(found, meta, params.ope.spec()), ctx)
 
 
 _POSITION = "__narmax_validate_k__"

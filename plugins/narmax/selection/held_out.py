@@ -33,8 +33,8 @@ import polars as pl
 
 from plugins.errors import InputError
 from plugins.narmax.estimation.r_factor import r_factor
-from plugins.narmax.selection.simulation_error import (
-    SimulationSearch,
+from plugins.narmax.selection.free_run_scorer import (
+    FreeRunScorer,
     functions_meta,
     training_segments,
 )
@@ -144,8 +144,8 @@ def _fold_range(labels: list, codes: np.ndarray, k: np.ndarray, mask: np.ndarray
 def held_out_search(
     df: pl.DataFrame, meta: Mapping, outputs: Sequence[str], folds: int, mode: str = "auto",
     episode: str = "episode", chunk_rows: int = 50_000, shift: float = 0.0,
-) -> tuple[SimulationSearch, Folds]:
-    """A :class:`SimulationSearch` whose segments are the held-out pieces, with one R factor per fold."""
+) -> tuple[FreeRunScorer, Folds]:
+    """A :class:`FreeRunScorer` whose segments are the held-out pieces, with one R factor per fold."""
     candidates = list(meta["candidates"])
     lag = candidate_lag(candidates)
     f, piece = make_folds(df, folds, mode, lag, episode, shift)
@@ -163,7 +163,7 @@ def held_out_search(
     fold_of_piece = _piece_folds(pdf, f)
     seg_fold = np.array([fold_of_piece[p] for p in seg.episode], dtype=np.int64)
     f.seg_fold = seg_fold
-    search = SimulationSearch(R, candidates, list(outputs), df.height, seg, functions_meta(meta),
+    search = FreeRunScorer(R, candidates, list(outputs), df.height, seg, functions_meta(meta),
                               fold_R=fold_R, fold_of=seg_fold)
     return search, f
 
@@ -222,7 +222,7 @@ def _batch_ids(mask: np.ndarray) -> tuple[np.ndarray, int]:
 
 
 def fold_errors(
-    search: SimulationSearch, trials: Sequence[Mapping[str, Sequence[str]]], lag: int,
+    search: FreeRunScorer, trials: Sequence[Mapping[str, Sequence[str]]], lag: int,
     coefficients: Sequence[Mapping[str, np.ndarray] | None] | None = None,
 ) -> Scores:
     """Saturated free-run errors of many structures on their held-out folds (:class:`Scores`).

@@ -34,7 +34,9 @@ from math import lgamma
 import numpy as np
 
 from plugins.narmax.estimation.least_squares import least_squares
-from plugins.narmax.selection.ope import Selection, select_model
+from plugins.narmax.estimation.r_factor import r_factor
+from plugins.narmax.selection.select import select_model
+from plugins.narmax.types import Selection
 
 MAX_ROUNDS = 5
 #: Information criteria iOFR compares structures by (of a least-squares fit with k terms on n rows).
@@ -102,8 +104,6 @@ def structure_selection(df, candidates: Sequence[str], outputs: Sequence[str], *
                         chunk_rows: int = 50_000, score: str = "ebic") -> list[Selection]:
     """``narmax.ope``'s ``selection: structure`` without a noise model: one iOFR selection per output on the
     R factor of ``[X Y]`` (module docstring)."""
-    from plugins.narmax.estimation.r_factor import r_factor
-
     candidates, outputs = list(candidates), list(outputs)
     R = r_factor(df, [*candidates, *outputs], chunk_rows)
     m = len(candidates)

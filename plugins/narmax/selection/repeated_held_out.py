@@ -43,6 +43,7 @@ import polars as pl
 
 from plugins.errors import InputError
 from plugins.narmax.model import Model
+from plugins.narmax.selection.add_prune_search import search_from
 from plugins.narmax.selection.choice import (
     Candidate,
     forward_paths,
@@ -50,6 +51,7 @@ from plugins.narmax.selection.choice import (
     refine_targets,
     refined_candidate,
 )
+from plugins.narmax.selection.free_run_scorer import FreeRunScorer, training_segments
 from plugins.narmax.selection.held_out import (
     Folds,
     candidate_lag,
@@ -57,14 +59,9 @@ from plugins.narmax.selection.held_out import (
     held_out_search,
     make_folds,
 )
-from plugins.narmax.selection.ope import Selection
-from plugins.narmax.selection.simulation_error import (
-    SimulationSearch,
-    training_segments,
-)
-from plugins.narmax.selection.simulation_search import search_from
-from plugins.narmax.simulation.free_run import free_run, set_max_lag
-from plugins.narmax.terms import parse_term
+from plugins.narmax.simulation.prediction import free_run, set_max_lag
+from plugins.narmax.terms import is_noise, parse_term
+from plugins.narmax.types import Selection
 
 #: Time blocks of the default split (fewer when a record is too short for them).
 AUTO_FOLDS = 5
@@ -134,7 +131,7 @@ def resolve(spec: PairedHeldOut, df: pl.DataFrame, lag: int, episode: str, candi
 class Units:
     """The repeated splits: per repeat a search (segments = that split's held-out pieces) and its folds."""
 
-    searches: list[SimulationSearch]
+    searches: list[FreeRunScorer]
     folds: list[Folds]
     lag: int  # the candidates' largest lag: samples before it in each piece are not scored
 
@@ -266,7 +263,7 @@ def _refined(units: Units, scored: Sequence[Scored], chosen: Scored, count: int)
     return out
 
 
-def final_models(search: SimulationSearch, chosen: Candidate, full_segments) -> tuple[dict[str, Model], list[str]]:
+def final_models(search: FreeRunScorer, chosen: Candidate, full_segments) -> tuple[dict[str, Model], list[str]]:
     """The chosen structure fitted on all training rows; a refined fit that diverges falls back to least squares."""
     from plugins.narmax.selection.choice import final_models as fit_final
 
@@ -294,8 +291,6 @@ def paired_selection(
     why (module docstring).
     """
     from dataclasses import replace
-
-    from plugins.narmax.terms import is_noise
 
     outputs = [s.output for s in selections]
     candidates = list(meta["candidates"])

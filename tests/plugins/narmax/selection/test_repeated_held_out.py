@@ -85,8 +85,8 @@ def test_default_keeps_the_one_step_model_on_the_short_dc_motor_record():
     regs = regressors(df, {**spec, "input_lags": list(range(1, 6))})
     gens = ["one_step", "pruned"]
     one, _, _ = ope(regs, selection="one_step")
-    old, _, _ = ope(regs, selection="held_out", generators=gens)
-    new, out, ctx = ope(regs, generators=gens)
+    old, _, _ = ope(regs, selection={"method": "held_out", "generators": gens})
+    new, out, ctx = ope(regs, selection={"method": "held_out_paired", "generators": gens})
     assert len(old.terms) < len(one.terms)  # what the issue measured
     assert new.terms == one.terms
     np.testing.assert_allclose(new.coefficients, one.coefficients, rtol=1e-9)
@@ -105,7 +105,7 @@ def test_default_takes_a_clearly_better_candidate_and_records_the_gain():
         x[k] = 0.9 * x[k - 1] + 0.5 * u[k - 1]
     df = pl.DataFrame({"u": u, "y": x + rng.normal(0, 0.3, n)})
     regs = regressors(df, {"inputs": ["u"], "output": "y", "degree": 1, "input_lags": [1], "output_lags": 1})
-    m, _, _ = ope(regs, generators=["one_step", "refined"])
+    m, _, _ = ope(regs, selection={"method": "held_out_paired", "generators": ["one_step", "refined"]})
     assert m.meta["held_out_generator"] == "refined"
     assert m.meta["held_out_gain"] > m.meta["held_out_gain_se"] > 0
     np.testing.assert_allclose(m.coefficient("y(k-1)"), 0.9, atol=0.05)
@@ -120,7 +120,7 @@ def test_a_refinement_that_diverges_falls_back_to_least_squares_with_a_warning(m
 
     monkeypatch.setattr(choice, "refine_by_shooting", diverging)
     monkeypatch.setattr(repeated_held_out, "paired_pick", lambda scored, *a: scored[-1])  # the refined candidate
-    m, _, ctx = ope(regs, generators=["one_step", "refined"])
+    m, _, ctx = ope(regs, selection={"method": "held_out_paired", "generators": ["one_step", "refined"]})
     assert any("refined coefficients diverge" in w for w in ctx.warnings)
     assert m.meta["held_out_generator"] == "refined"
     assert np.all(np.abs(m.coefficients) < 2)  # least squares, not the diverging set
@@ -130,14 +130,16 @@ def test_a_refinement_that_diverges_falls_back_to_least_squares_with_a_warning(m
 def test_bad_settings_are_config_errors_that_say_what_to_change():
     regs = regressors(narx(120, 2))
     with pytest.raises(DataError, match=r"lower folds \(at most"):
-        ope(regs, paired_folds=30)
+        ope(regs, selection={"method": "held_out_paired", "folds": 30})
     with pytest.raises(ValidationError, match="only apply to selection held_out_paired"):
-        OpeParams(selection="one_step", repeats=2)
+        OpeParams(selection="one_step", repeats=2)  # the flat spelling of issue 33
+    with pytest.raises(ValidationError, match="one_step"):
+        OpeParams(selection={"method": "one_step", "repeats": 2})
     with pytest.raises(InputError, match="folds must be >= 2"):
         PairedHeldOut(folds=1)
     short = regressors(narx(14, 2))
     with pytest.raises(DataError, match="lower folds"):
-        ope(short, paired_folds=3)  # asked for: an error
+        ope(short, selection={"method": "held_out_paired", "folds": 3})  # asked for: an error
 
 
 def test_the_default_on_a_record_too_short_for_its_split_is_the_one_step_model_with_a_warning():
