@@ -135,29 +135,15 @@ def segments_from_frame(
         The segments, and the number of rows dropped as gaps.
     """
     n_rows = df.height
-    if episode is None:
-        codes = np.zeros(n_rows, dtype=np.int64)
-        labels: list = [0]
-    else:
-        ep = df.get_column(episode)
-        labels = ep.unique(maintain_order=True).to_list()
-        codes = ep.replace_strict(labels, list(range(len(labels))), return_dtype=pl.Int64).to_numpy()
+    codes, labels = _episode_codes(df, episode)
     order = np.argsort(codes, kind="stable")
     codes = codes[order]
     values = {c: df.get_column(c).cast(pl.Float64).fill_null(np.nan).to_numpy()[order] for c in columns}
     ok = np.ones(n_rows, dtype=bool)
     for a in values.values():
         ok &= ~np.isnan(a)
-    # position of each row within its episode
     first_of_episode = np.r_[True, codes[1:] != codes[:-1]] if n_rows else np.zeros(0, bool)
-    starts = np.flatnonzero(first_of_episode)
-    counts = np.diff(np.r_[starts, n_rows])
-    if position is None:
-        k = np.arange(n_rows) - np.repeat(starts, counts)
-        jump = np.zeros(n_rows, dtype=bool)
-    else:
-        k = df.get_column(position).cast(pl.Int64).to_numpy()[order]
-        jump = np.r_[False, np.diff(k) != 1] if n_rows else np.zeros(0, bool)
+    k, jump = _steps_in_episode(df, position, order, first_of_episode)
     # a segment starts at a valid row whose predecessor is invalid, not the step before,
     # or in another episode
     prev_ok = np.r_[False, ok[:-1]] if n_rows else ok
@@ -177,6 +163,28 @@ def segments_from_frame(
         data[c] = padded
     eps = [labels[c] for c in codes[seg_first]]
     return Segments(data, lengths, eps, k[seg_first].astype(np.int64)), int(n_rows - ok.sum())
+
+
+def _episode_codes(df: pl.DataFrame, episode: str | None) -> tuple[np.ndarray, list]:
+    """Each row's episode as an integer code (order of first appearance), and the episode labels."""
+    if episode is None:
+        return np.zeros(df.height, dtype=np.int64), [0]
+    ep = df.get_column(episode)
+    labels = ep.unique(maintain_order=True).to_list()
+    return ep.replace_strict(labels, list(range(len(labels))), return_dtype=pl.Int64).to_numpy(), labels
+
+
+def _steps_in_episode(
+    df: pl.DataFrame, position: str | None, order: np.ndarray, first_of_episode: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each sorted row's step k in its episode, and where k jumps (a row selected out of a longer table)."""
+    n_rows = df.height
+    if position is None:
+        starts = np.flatnonzero(first_of_episode)
+        counts = np.diff(np.r_[starts, n_rows])
+        return np.arange(n_rows) - np.repeat(starts, counts), np.zeros(n_rows, dtype=bool)
+    k = df.get_column(position).cast(pl.Int64).to_numpy()[order]
+    return k, (np.r_[False, np.diff(k) != 1] if n_rows else np.zeros(0, bool))
 
 
 # --------------------------------------------------------------------------- model sets
@@ -346,14 +354,50 @@ def compile_free_run(models: Mapping[str, Model], symbolic: bool = False) -> Any
         src, needs = fns.source(f, lambda a: f"b{index[a]}[k]")
         scope.update(needs)
         body.append(f"b{index[f]}[k] = {src}")
+    return _define_run(body, len(names), [index[out] for out in order] if symbolic else None, order, scope)
+
+
+def _define_run(body: list[str], n_buffers: int, coef_index: list[int] | None, order: list[str], scope: dict[str, Any]) -> Any:
+    """``run(buffers, start, stop, coefs=None)`` executing ``body`` for every step k (coefficients read from
+    ``coefs`` when ``coef_index`` gives each output's buffer index)."""
     lines = ["def run(buffers, start, stop, coefs=None):"]
-    lines += [f"    b{i} = buffers[{i}]" for i in range(len(names))]
-    if symbolic:
-        lines += [f"    c{index[out]} = coefs[{out!r}]" for out in order]
+    lines += [f"    b{i} = buffers[{i}]" for i in range(n_buffers)]
+    if coef_index is not None:
+        lines += [f"    c{i} = coefs[{out!r}]" for i, out in zip(coef_index, order, strict=True)]
     lines.append("    for k in range(start, stop):")
     lines += [f"        {line}" for line in body]
     exec("\n".join(lines), scope)  # generated from parsed factors and float reprs only
     return scope["run"]
+
+
+def _initial_buffers(seg: Segments, names: list[str], simulated: set[str], lag: int) -> list[np.ndarray]:
+    """One buffer per variable: the data, with the simulated variables' values after the reset blanked (copies)."""
+    buffers: list[np.ndarray] = []
+    for v in names:
+        a = seg.data[v]
+        if v in simulated:
+            a = a.copy()
+            a[lag:] = np.nan  # an output is never read from the data after the reset
+        buffers.append(a)
+    return buffers
+
+
+def _free_run_compiled(
+    models: Mapping[str, Model], seg: Segments, buffers: list[np.ndarray], simulated: list[bool], lag: int, vectorise: bool
+) -> None:
+    """Run :func:`compile_free_run`'s loop into ``buffers``: on numpy rows (``vectorise``) or segment by segment
+    on Python floats, copying the simulated variables back."""
+    run = compile_free_run(models)
+    if vectorise:
+        run(buffers, lag, seg.horizon)
+    else:
+        for s in range(seg.n):
+            length = int(seg.lengths[s])
+            cols = [b[:length, s].tolist() for b in buffers]
+            run(cols, lag, length)
+            for i, sim in enumerate(simulated):
+                if sim:
+                    buffers[i][:length, s] = cols[i]
 
 
 def free_run(
@@ -397,28 +441,12 @@ def free_run(
     valid = seg.valid()
     if vectorise is None:
         vectorise = n > VECTORISE_ABOVE
-    buffers: list[np.ndarray] = []
-    for v in names:
-        a = seg.data[v]
-        if v in models or v in derived:
-            a = a.copy()
-            a[lag:] = np.nan  # an output is never read from the data after the reset
-        buffers.append(a)
+    buffers = _initial_buffers(seg, names, set(models) | derived, lag)
     with np.errstate(all="ignore"):
         if method == "evaluate":
             _free_run_evaluate(models, order, names, buffers, lag, t)
         elif method == "compiled":
-            run = compile_free_run(models)
-            if vectorise:
-                run(buffers, lag, t)
-            else:
-                for s in range(n):
-                    length = int(seg.lengths[s])
-                    cols = [b[:length, s].tolist() for b in buffers]
-                    run(cols, lag, length)
-                    for i, v in enumerate(names):
-                        if v in models or v in derived:
-                            buffers[i][:length, s] = cols[i]
+            _free_run_compiled(models, seg, buffers, [v in models or v in derived for v in names], lag, vectorise)
         else:
             raise ValueError(f"method must be 'compiled' or 'evaluate'. Got {method!r}")
     out: dict[str, np.ndarray] = {}
