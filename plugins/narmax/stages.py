@@ -67,7 +67,7 @@ from plugins.narmax.validation.training_record import (
     domain_warnings,
     outside_by_episode,
 )
-from plugins.narmax.validation.validate import MODES, select_validation, validate
+from plugins.narmax.validation.validate import MODES, ValidationResult, select_validation, validate
 
 
 def models_to_table(models: Sequence[Model] | Model, meta: Mapping[str, Any] | None = None) -> Table:
@@ -674,21 +674,7 @@ class ValidateParams(Params):
 def narmax_validate(inputs: dict[str, Any], params: ValidateParams, ctx: StageContext) -> dict[str, Table | pl.DataFrame]:
     """Validate the model set on the data's validation episodes."""
     models = _model_set(inputs["models"])
-    data: Table = inputs["data"]
-    if params.episode is not None and params.episode not in data.df.columns:
-        raise DataError(
-            f"no episode column {params.episode!r}; columns: {', '.join(data.df.columns)} "
-            "(set episode: null for a table that is one recording)",
-            source="data",
-        )
-    # remember each row's step in its episode before the split keeps only part of it
-    group = pl.lit(0) if params.episode is None else pl.col(params.episode)
-    full = data.df.with_columns(pl.int_range(pl.len()).over(group).alias(_POSITION))
-    split = params.episodes
-    if isinstance(split, EpisodeSplit):
-        df = select_validation(full, params.episode, fraction=split.fraction, part=split.part, by=split.by)
-    else:
-        df = select_validation(full, params.episode, episodes=split)
+    df = _validation_rows(inputs["data"], params)
     modes = MODES if params.mode == "both" else (params.mode,)
     for name, m in models.items():
         note = overlap_note(m.meta.get("trained_on"), df, params.episode, _POSITION, model=f"the model of {name!r}")
@@ -713,23 +699,8 @@ def narmax_validate(inputs: dict[str, Any], params: ValidateParams, ctx: StageCo
     for note in result.notes:
         ctx.warn(note)
     ctx.metric("validation_rows", df.height)
-    ctx.metric("segments", result.segments)
-    for row in result.metrics.iter_rows(named=True):
-        if row["against"] == row["output"]:
-            for name in ("mae", "rrse", "fit", "r2", "spearman"):
-                ctx.metric(f"{row['output']}.{row['mode']}.{name}", row[name])
-        else:
-            ctx.metric(f"{row['output']}.{row['mode']}.spearman_vs_{row['against']}", row["spearman"])
-    if result.residual_tests.height:
-        failed = result.residual_tests.filter(~pl.col("passed"))
-        ctx.metric("residual_tests_failed", failed.height)
-    plot = pl.DataFrame(schema={"path": pl.String})
-    if params.plot and result.predictions.height:
-        inputs = [n for m in models.values() for n, _ in m.process().regressors if n not in models]
-        context = plot_context(df, params.episode, _POSITION, params.time, list(dict.fromkeys(inputs)))
-        path = plot_validation(result.predictions, ctx.files_dir / "validation.png",
-                               title=f"{ctx.stage_id}: real vs predicted", context=context)
-        plot = pl.DataFrame({"path": [str(path.resolve())]})
+    _validation_metrics(result, ctx)
+    plot = _validation_plot(result, models, df, params, ctx)
     meta = {"kind": "narmax.validation", "outputs": list(models), "modes": list(modes)}
     domain = outside_by_episode(df, models, params.episode)
     for (output,), group in domain.group_by(["output"], maintain_order=True):
@@ -744,6 +715,50 @@ def narmax_validate(inputs: dict[str, Any], params: ValidateParams, ctx: StageCo
         "plot": Table(plot, meta, files=("path",)),
         "domain": Table(domain, meta),
     }
+
+
+def _validation_rows(data: Table, params: ValidateParams) -> pl.DataFrame:
+    """The data's validation rows, each with its step in its episode (``_POSITION``) from before the split."""
+    if params.episode is not None and params.episode not in data.df.columns:
+        raise DataError(
+            f"no episode column {params.episode!r}; columns: {', '.join(data.df.columns)} "
+            "(set episode: null for a table that is one recording)",
+            source="data",
+        )
+    # remember each row's step in its episode before the split keeps only part of it
+    group = pl.lit(0) if params.episode is None else pl.col(params.episode)
+    full = data.df.with_columns(pl.int_range(pl.len()).over(group).alias(_POSITION))
+    split = params.episodes
+    if isinstance(split, EpisodeSplit):
+        return select_validation(full, params.episode, fraction=split.fraction, part=split.part, by=split.by)
+    return select_validation(full, params.episode, episodes=split)
+
+
+def _validation_metrics(result: ValidationResult, ctx: StageContext) -> None:
+    """The stage's metrics: segments, each output's and mode's scores, failed residual tests."""
+    ctx.metric("segments", result.segments)
+    for row in result.metrics.iter_rows(named=True):
+        if row["against"] == row["output"]:
+            for name in ("mae", "rrse", "fit", "r2", "spearman"):
+                ctx.metric(f"{row['output']}.{row['mode']}.{name}", row[name])
+        else:
+            ctx.metric(f"{row['output']}.{row['mode']}.spearman_vs_{row['against']}", row["spearman"])
+    if result.residual_tests.height:
+        failed = result.residual_tests.filter(~pl.col("passed"))
+        ctx.metric("residual_tests_failed", failed.height)
+
+
+def _validation_plot(
+    result: ValidationResult, models: dict[str, Model], df: pl.DataFrame, params: ValidateParams, ctx: StageContext
+) -> pl.DataFrame:
+    """The plot output: the path of the real-vs-predicted figure, or no row (no plot asked, nothing predicted)."""
+    if not (params.plot and result.predictions.height):
+        return pl.DataFrame(schema={"path": pl.String})
+    inputs = [n for m in models.values() for n, _ in m.process().regressors if n not in models]
+    context = plot_context(df, params.episode, _POSITION, params.time, list(dict.fromkeys(inputs)))
+    path = plot_validation(result.predictions, ctx.files_dir / "validation.png",
+                           title=f"{ctx.stage_id}: real vs predicted", context=context)
+    return pl.DataFrame({"path": [str(path.resolve())]})
 
 
 def _model_set(tables: list[Table] | Table) -> dict[str, Model]:

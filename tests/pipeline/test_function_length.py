@@ -42,8 +42,7 @@ NARMAX_KNOWN = {
     "basis/regressors.py build_regressors", "basis/regressors.py build", "selection/frols.py forward_select",
     "estimation/extended_least_squares.py els_iterations", "selection/criteria.py choose_size", "selection/select.py select_model",
     "selection/select.py unscaled_selection",
-    "stages.py narmax_validate",
-    "validation/validate.py select_validation", "validation/validate.py validate",
+    "validation/validate.py validate",
 }
 
 

@@ -110,20 +110,32 @@ def select_validation(
             source=source,
         )
     if episodes is not None:
-        if episode is None:
-            raise ValueError("an explicit list of episodes needs an episode column")
-        present = df.get_column(episode).unique(maintain_order=True).to_list()
-        wanted = list(episodes)
-        missing = [e for e in wanted if e not in set(present)]
-        if missing:
-            shown = ", ".join(map(str, present[:20])) + (" ..." if len(present) > 20 else "")
-            raise InputError(
-                f"validation episode(s) {', '.join(map(str, missing))} not in column {episode!r}; it has {shown}",
-                source=source,
-            )
-        return df.filter(pl.col(episode).is_in(wanted))
+        return _listed_episodes(df, episode, episodes, source)
     if fraction is None:
         return df
+    return _fraction_of(df, episode, fraction, part, by)
+
+
+def _listed_episodes(df: pl.DataFrame, episode: str | None, episodes: Sequence[Any], source: str) -> pl.DataFrame:
+    """The rows of the listed episodes; every one must exist."""
+    if episode is None:
+        raise ValueError("an explicit list of episodes needs an episode column")
+    present = df.get_column(episode).unique(maintain_order=True).to_list()
+    wanted = list(episodes)
+    missing = [e for e in wanted if e not in set(present)]
+    if missing:
+        shown = ", ".join(map(str, present[:20])) + (" ..." if len(present) > 20 else "")
+        raise InputError(
+            f"validation episode(s) {', '.join(map(str, missing))} not in column {episode!r}; it has {shown}",
+            source=source,
+        )
+    return df.filter(pl.col(episode).is_in(wanted))
+
+
+def _fraction_of(
+    df: pl.DataFrame, episode: str | None, fraction: float, part: Literal["first", "last"], by: Literal["episodes", "rows"]
+) -> pl.DataFrame:
+    """The first or last ``fraction`` of the episodes (``by="episodes"``) or of every episode's rows (``by="rows"``)."""
     if not 0.0 < fraction <= 1.0:
         raise ValueError(f"fraction must be in (0, 1]. Got {fraction}")
     if by == "episodes":
