@@ -39,8 +39,8 @@ NARMAX_LINES, NARMAX_PARAMS = 60, 8
 #: plugins/narmax/ functions over the stricter limits when issue 30 set them, each to be split when next
 #: touched; the list may only shrink (a function that now fits must leave it).
 NARMAX_KNOWN = {
-    "basis/regressors.py build_regressors", "basis/regressors.py build", "selection/frols.py forward_select",
-    "estimation/extended_least_squares.py els_iterations", "selection/criteria.py choose_size", "selection/select.py select_model",
+    "basis/regressors.py build",
+    "selection/criteria.py choose_size", "selection/select.py select_model",
     "selection/select.py unscaled_selection",
     "validation/validate.py validate",
 }

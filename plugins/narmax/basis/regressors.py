@@ -302,11 +302,7 @@ def build_regressors(
     used = list(dict.fromkeys([*spec.outputs, *spec.inputs, *fns.arguments]))
     _check_columns(data, used, fns.names, source)
     ep_col, runs, order = _episode_runs(data, episode)
-    n = data.height
-    # k: the row's index within its episode; a row is a sample when all its lags lie inside the episode
-    starts = np.flatnonzero(np.diff(runs, prepend=-1)) if n else np.zeros(0, dtype=np.int64)
-    k_all = np.arange(n, dtype=np.int64) - starts[runs] if n else np.zeros(0, dtype=np.int64)
-    rows = np.flatnonzero(k_all >= spec.max_lag)
+    k_all, rows = _steps_and_samples(runs, data.height, spec.max_lag)
     values = {c: data.get_column(c).cast(pl.Float64).to_numpy() for c in used}
     if order is not None:
         values = {c: v[order] for c, v in values.items()}
@@ -328,6 +324,13 @@ def build_regressors(
     out.insert_column(0, pl.Series("k", k_all[rows], dtype=pl.Int64))
     out.insert_column(0, ep_out.alias(episode))
     return RegressorMatrix(out, spec.names, int(ok.size - ok.sum()), dropped)
+
+
+def _steps_and_samples(runs: np.ndarray, n: int, max_lag: int) -> tuple[np.ndarray, np.ndarray]:
+    """k, each row's index within its episode, and the rows that are samples (all their lags inside the episode)."""
+    starts = np.flatnonzero(np.diff(runs, prepend=-1)) if n else np.zeros(0, dtype=np.int64)
+    k_all = np.arange(n, dtype=np.int64) - starts[runs] if n else np.zeros(0, dtype=np.int64)
+    return k_all, np.flatnonzero(k_all >= max_lag)
 
 
 def _check_columns(data: pl.DataFrame, used: Sequence[str], function_names: Sequence[str], source: str) -> None:

@@ -328,8 +328,16 @@ def els_iterations(start: Selection, y: np.ndarray, X: np.ndarray, candidates: S
             e, current = residual(theta, e), theta
             if step <= goal or not np.all(np.isfinite(e)):
                 break
+    warnings = _loop_warnings(last, bool(np.all(np.isfinite(e))), cycle, converged, change, noise)
+    fit = NoiseFit(iterations, selections, float(change), converged, len(columns.names))
+    return replace(last, warnings=warnings), fit
+
+
+def _loop_warnings(last: Selection, finite: bool, cycle: list[Selection] | None, converged: bool, change: float,
+                   noise: NoiseSettings) -> list[str]:
+    """The returned selection's warnings, with how the ELS loop failed (diverged, cycled, did not converge)."""
     warnings = list(last.warnings)
-    if not np.all(np.isfinite(e)):
+    if not finite:
         warnings.append(
             f"output {last.output!r}: the noise model's residuals diverge (a non-invertible noise part); "
             "the last selection is returned unconverged: lower noise_lags or noise_degree"
@@ -346,8 +354,7 @@ def els_iterations(start: Selection, y: np.ndarray, X: np.ndarray, candidates: S
             f"output {last.output!r}: the noise model did not converge in {noise.max_iter} iterations "
             f"(last relative change {change:.3g} > tol {noise.tol}); raise noise_max_iter or check the data"
         )
-    fit = NoiseFit(iterations, selections, float(change), converged, len(columns.names))
-    return replace(last, warnings=warnings), fit
+    return warnings
 
 
 def _score(sel: Selection) -> float:

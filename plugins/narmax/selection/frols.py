@@ -143,6 +143,12 @@ def forward_select(
     yy = float(b @ b)
     _check_finite(A, b, ref2, yy)
     st = _Pass.start(A, b, ref2, yy, allowed, alias_tol, max_terms)
+    stop = _run_pass(st, yy, max_terms, err_tol)
+    return _forward_path(st, yy, stop)
+
+
+def _run_pass(st: _Pass, yy: float, max_terms: int, err_tol: float | None) -> str:
+    """Add terms to ``st`` until a rule stops the pass; the reason it stopped."""
     stop = "max_terms"
     if yy == 0.0:
         stop, st.kmax = "zero_output", 0
@@ -159,6 +165,11 @@ def forward_select(
     else:
         if st.kmax < max_terms and stop != "zero_output":
             stop = "exhausted"
+    return stop
+
+
+def _forward_path(st: _Pass, yy: float, stop: str) -> ForwardPath:
+    """The finished pass as a :class:`ForwardPath` (``r``: the chosen columns' triangle)."""
     sel = np.asarray(st.selected, dtype=np.intp)
     return ForwardPath(
         selected=sel,
