@@ -40,8 +40,7 @@ NARMAX_LINES, NARMAX_PARAMS = 60, 8
 #: touched; the list may only shrink (a function that now fits must leave it).
 NARMAX_KNOWN = {
     "basis/regressors.py build",
-    "selection/criteria.py choose_size", "selection/select.py select_model",
-    "selection/select.py unscaled_selection",
+    "selection/select.py select_model",
     "validation/validate.py validate",
 }
 

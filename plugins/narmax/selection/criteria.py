@@ -37,6 +37,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from plugins.narmax.types import Rules
+
 CRITERIA = ("aic", "bic", "fpe", "lilc")
 STOPPING_RULES = ("err_tol", "n_terms", *CRITERIA)
 
@@ -86,31 +88,30 @@ class SizeChoice:
 
 
 def choose_size(
-    criterion: str,
+    rules: Rules,
     rss: np.ndarray,
     n_samples: int,
     yy: float,
     n_candidates: int,
     *,
     depth: int,
-    max_terms: int,
-    n_terms: int | None = None,
-    err_tol: float = 1e-3,
     output: str = "y",
 ) -> SizeChoice:
-    """The number of terms the rule ``criterion`` keeps, given the best residual per size.
+    """The number of terms the rule ``rules.criterion`` keeps, given the best residual per size.
 
     Parameters
     ----------
-    criterion : one of :data:`STOPPING_RULES`
+    rules : Rules
+        ``criterion`` (one of :data:`STOPPING_RULES`), and ``max_terms``, ``n_terms``, ``err_tol``
+        (see the module docstring); the pruning and alias rules are not read here
     rss : ndarray, shape (k_max,), the residual sum of squares of the best model of each size ``1..k_max``
     n_samples : int, rows of the data
     yy : float, the output's energy ``y'y``
     n_candidates : int, the number of candidates (sets the round-off floor of the criteria)
     depth : int, the size the forward pass was asked to reach
-    max_terms, n_terms, err_tol : the rule's parameters (see the module docstring)
     output : the output's name, for the warnings
     """
+    criterion, max_terms, n_terms, err_tol = rules.criterion, rules.max_terms, rules.n_terms, rules.err_tol
     k_max = int(np.asarray(rss).size)
     if k_max == 0:
         return SizeChoice(0)

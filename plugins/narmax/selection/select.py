@@ -39,7 +39,7 @@ from plugins.narmax.selection.criteria import (
 from plugins.narmax.selection.frols import ALIAS_TOL, ForwardPath, forward_select
 from plugins.narmax.selection.pruning import BackwardStep, backward_eliminate
 from plugins.narmax.selection.scaling import Scaled, scale_problem
-from plugins.narmax.types import Selection
+from plugins.narmax.types import Rules, Selection
 
 PRUNING = ("none", "backward")
 
@@ -87,13 +87,11 @@ def select_model(
     problem = scale_problem(A, b, norms2)
     depth = forward_depth(criterion, n_terms, max_terms, prune, len(names))
     fwd = forward_pass(problem, depth, criterion=criterion, err_tol=err_tol, prune=prune, alias_tol=alias_tol)
-    warnings = [f"output {output!r} is identically zero: the model has no terms"] if fwd.stop == "zero_output" else []
     subsets = best_subsets(problem, fwd, prune)
-    size = choose_size(criterion, subsets.rss, n_samples, fwd.yy, len(names), depth=depth, max_terms=max_terms,
-                       n_terms=n_terms, err_tol=err_tol, output=output)
+    size = choose_size(Rules(criterion, err_tol, n_terms, max_terms, prune, alias_tol), subsets.rss, n_samples, fwd.yy,
+                       len(names), depth=depth, output=output)
     fit = refit(problem, fwd, subsets, size.k, n_samples, alias_tol=alias_tol)
-    return unscaled_selection(problem, names, n_samples, fwd, subsets, size, fit, output=output,
-                              warnings=[*warnings, *size.warnings])
+    return unscaled_selection(problem, names, n_samples, fwd, subsets, size, fit, output=output)
 
 
 def check_rules(criterion: str, prune: str, n_terms: int | None) -> None:
@@ -179,8 +177,10 @@ def refit(problem: Scaled, fwd: ForwardPath, subsets: Subsets, k: int, n_samples
 
 
 def unscaled_selection(problem: Scaled, names: Sequence[str], n_samples: int, fwd: ForwardPath, subsets: Subsets,
-                       size: SizeChoice, fit: Refit, *, output: str, warnings: list[str]) -> Selection:
-    """Step 7: the :class:`Selection` in the data's units: coefficients, residuals, criterion path, aliases."""
+                       size: SizeChoice, fit: Refit, *, output: str) -> Selection:
+    """Step 7: the :class:`Selection` in the data's units: coefficients, residuals, criterion path, aliases, and
+    the warnings (an identically zero output, then the stopping rule's)."""
+    zero = [f"output {output!r} is identically zero: the model has no terms"] if fwd.stop == "zero_output" else []
     y2, shift = problem.rss_factor, problem.criterion_shift(n_samples)
     path = _path_rows(output, names, n_samples, fwd, subsets.backward, fwd.yy, size.k, fit.backward)
     for row in path:
@@ -215,7 +215,7 @@ def unscaled_selection(problem: Scaled, names: Sequence[str], n_samples: int, fw
         yy=fwd.yy * y2,
         path=path,
         aliases=aliases,
-        warnings=warnings,
+        warnings=[*zero, *size.warnings],
     )
 
 

@@ -15,6 +15,7 @@ from plugins.narmax.selection.select import (
     select_model,
     unscaled_selection,
 )
+from plugins.narmax.types import Rules
 
 
 def proxy_problem(n: int = 400, seed: int = 3) -> tuple[np.ndarray, np.ndarray]:
@@ -92,21 +93,21 @@ def test_best_subsets_takes_the_pruned_subset_only_where_it_fits_better():
 
 def test_choose_size_applies_each_stopping_rule():
     rss = np.array([50.0, 20.0, 9.0, 8.9, 8.85])
-    kw = dict(n_samples=100, yy=100.0, n_candidates=20, depth=5, max_terms=5)
-    assert choose_size("n_terms", rss, n_terms=3, **kw).k == 3
-    few = choose_size("n_terms", rss, n_terms=8, **kw)
+    kw = dict(n_samples=100, yy=100.0, n_candidates=20, depth=5)
+    assert choose_size(Rules("n_terms", n_terms=3, max_terms=5), rss, **kw).k == 3
+    few = choose_size(Rules("n_terms", n_terms=8, max_terms=5), rss, **kw)
     assert few.k == 5 and "only 5 independent candidates, fewer than n_terms=8" in few.warnings[0]
-    assert choose_size("err_tol", rss, err_tol=0.1, **kw).k == 3  # 9/100 <= 0.1
-    short = choose_size("err_tol", rss, err_tol=0.01, output="v", **kw)
+    assert choose_size(Rules("err_tol", err_tol=0.1, max_terms=5), rss, **kw).k == 3  # 9/100 <= 0.1
+    short = choose_size(Rules("err_tol", err_tol=0.01, max_terms=5), rss, output="v", **kw)
     assert short.k == 5 and "output 'v': err_tol=0.01 not reached with 5 terms" in short.warnings[0]
-    bic = choose_size("bic", rss, **kw)
+    bic = choose_size(Rules("bic", max_terms=5), rss, **kw)
     values = criterion_values("bic", rss, 100, 100.0, 20)
     assert bic.k == int(np.argmin(values)) + 1 == 3 and bic.value == values[2] and bic.warnings == []
     halving = np.array([50.0, 20.0, 9.0, 4.0, 1.5])  # aic keeps falling to the last size
-    falling = choose_size("aic", halving, **kw)
+    falling = choose_size(Rules("aic", max_terms=5), halving, **kw)
     assert falling.k == 5 and "still falling at max_terms=5" in falling.warnings[0]
-    assert choose_size("aic", halving, **{**kw, "n_candidates": 5}).warnings == []  # every candidate used
-    assert choose_size("aic", np.zeros(0), **kw).k == 0
+    assert choose_size(Rules("aic", max_terms=5), halving, **{**kw, "n_candidates": 5}).warnings == []  # every candidate used
+    assert choose_size(Rules("aic", max_terms=5), np.zeros(0), **kw).k == 0
 
 
 def test_refit_reuses_the_forward_qr_or_orders_the_pruned_subset_by_err():
@@ -130,9 +131,9 @@ def test_unscaled_selection_returns_the_data_units():
     problem = Scaled(X / col_scale, y / y_scale, None, col_scale, y_scale)
     fwd = forward_pass(problem, 3, criterion="bic", err_tol=0.0, prune="none")
     subsets = best_subsets(problem, fwd, "none")
-    size = choose_size("bic", subsets.rss, len(y), fwd.yy, 3, depth=3, max_terms=3)
+    size = choose_size(Rules("bic", max_terms=3), subsets.rss, len(y), fwd.yy, 3, depth=3)
     fit = refit(problem, fwd, subsets, size.k, len(y))
-    sel = unscaled_selection(problem, names, len(y), fwd, subsets, size, fit, output="y", warnings=[])
+    sel = unscaled_selection(problem, names, len(y), fwd, subsets, size, fit, output="y")
     direct = select_model(X, y, names, len(y), criterion="bic", max_terms=3)
     assert sel.terms == direct.terms
     np.testing.assert_allclose(sel.coefficients, direct.coefficients, rtol=1e-12)
