@@ -47,11 +47,21 @@ CONFIGS = ("configs/door_raw.yaml", "configs/door_simplified.yaml", "configs/doo
 
 
 def _select_model():
+    """``select_model`` called with the rules as keywords, whether it takes them so or as one ``Rules`` value."""
     try:
         from plugins.narmax.selection.select import select_model
     except ImportError:  # before issue 30
         from plugins.narmax.selection.ope import select_model
-    return select_model
+    import inspect
+
+    if "rules" not in inspect.signature(select_model).parameters:
+        return select_model
+    from plugins.narmax.types import Rules
+
+    def with_rules(A, b, names, n, *, output="y", **rules):
+        return select_model(A, b, names, n, output=output, rules=Rules(**rules))
+
+    return with_rules
 
 
 def _digest(*parts) -> str:

@@ -67,7 +67,13 @@ from plugins.narmax.validation.training_record import (
     domain_warnings,
     outside_by_episode,
 )
-from plugins.narmax.validation.validate import MODES, ValidationResult, select_validation, validate
+from plugins.narmax.validation.validate import (
+    MODES,
+    ValidationResult,
+    ValidationSettings,
+    select_validation,
+    validate,
+)
 
 
 def models_to_table(models: Sequence[Model] | Model, meta: Mapping[str, Any] | None = None) -> Table:
@@ -682,17 +688,9 @@ def narmax_validate(inputs: dict[str, Any], params: ValidateParams, ctx: StageCo
             ctx.warn(note)
             break  # one warning: the models of a set share their training data
     try:
-        result = validate(
-            models,
-            df,
-            modes=modes,
-            episode=params.episode,
-            reference=params.reference,
-            correlation_tests=params.correlation_tests,
-            max_lag=params.max_lag,
-            position=_POSITION,
-            k=params.k,
-        )
+        settings = ValidationSettings(modes=modes, reference=params.reference, correlation_tests=params.correlation_tests,
+                                      max_lag=params.max_lag, k=params.k)
+        result = validate(models, df, settings, episode=params.episode, position=_POSITION)
     except ValueError as exc:  # a model set that cannot be simulated, a bad reference
         raise DataError(str(exc), source="models") from None
     result = with_meaning(result, models)  # worse than the mean? a free run that ran away?

@@ -40,10 +40,8 @@ class Rules:
     prune: str = "none"
     alias_tol: float = ALIAS_TOL
 
-    def kwargs(self) -> dict[str, Any]:
-        """The rules as :func:`~plugins.narmax.selection.select.select_model`'s keyword arguments."""
-        return {"criterion": self.criterion, "err_tol": self.err_tol, "n_terms": self.n_terms,
-                "max_terms": self.max_terms, "prune": self.prune, "alias_tol": self.alias_tol}
+
+DEFAULT_RULES = Rules()  #: the rules a selection follows when none are given
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ from rosbags.rosbag1 import Reader
 import pipeline
 from pipeline.plugins import PluginManager
 from plugins.narmax.model import Model
-from plugins.narmax.validation.validate import validate
+from plugins.narmax.validation.validate import ValidationSettings, validate
 from tests.data.own_robot.make_response_bag import (
     SCALE_V,
     SCALE_W,
@@ -131,7 +131,7 @@ def test_the_held_out_free_run_is_within_10_percent_of_the_true_plants(run):
     leaves the disturbance as its error; the identified model may leave at most 10% more (or less)."""
     _, result = run
     truth = {o: Model(o, tuple(terms), np.array(list(terms.values()))) for o, terms in true_arx().items()}
-    true_metrics = validate(truth, result.table("split.valid"), modes=("free_run",), correlation_tests=False).metrics
+    true_metrics = validate(truth, result.table("split.valid"), ValidationSettings(modes=("free_run",), correlation_tests=False)).metrics
     ours = result.table("validate.metrics").filter(pl.col("mode") == "free_run")
     for output in truth:
         mine = ours.filter(pl.col("output") == output)["rrse"][0]

@@ -40,8 +40,6 @@ NARMAX_LINES, NARMAX_PARAMS = 60, 8
 #: touched; the list may only shrink (a function that now fits must leave it).
 NARMAX_KNOWN = {
     "basis/regressors.py build",
-    "selection/select.py select_model",
-    "validation/validate.py validate",
 }
 
 

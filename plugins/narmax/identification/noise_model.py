@@ -93,11 +93,11 @@ def identify_with_noise(
         if used == "direct":
             A = X if Z is None else np.hstack([X, Z])
             n2 = norms2 if Z is None else np.concatenate([norms2, np.einsum("ij,ij->j", Z, Z)])
-            sel = selector(A, Y[:, j], names, n, output=outputs[j], norms2=n2, **rules.kwargs())
+            sel = selector(A, Y[:, j], names, n, output=outputs[j], rules=rules, norms2=n2)
         else:
             F = R if Z is None else extend_r(Q, R, Z)
             cols = [*range(m), *range(m + len(outputs), F.shape[1])]
-            sel = selector(F[:, cols], F[:, m + j], names, n, output=outputs[j], **rules.kwargs())
+            sel = selector(F[:, cols], F[:, m + j], names, n, output=outputs[j], rules=rules)
         return replace(sel, algorithm=used)
 
     results = []

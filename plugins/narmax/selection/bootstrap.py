@@ -73,14 +73,13 @@ def confidence(
     rng = np.random.default_rng(SEED)
     hits = {o: np.zeros(len(final[o])) for o in outputs}
     coefs: dict[str, list[np.ndarray]] = {o: [] for o in outputs}
-    select_rules = rules.kwargs()
     known = {o: np.array([t in index for t in final[o]], dtype=bool) for o in outputs}  # noise terms are not
     for _ in range(resamples):
         draw = rng.integers(0, ids.size, ids.size)
         R = combine_r([factors[i] for i in draw])
         n = int(rows[draw].sum())
         for j, o in enumerate(outputs):
-            sel = select_model(R[:, :m], R[:, m + j], list(candidates), n, output=o, **select_rules)
+            sel = select_model(R[:, :m], R[:, m + j], list(candidates), n, output=o, rules=rules)
             chosen = set(sel.terms)
             hits[o] += np.array([t in chosen for t in final[o]], dtype=float)
             cols = [index[t] for t, ok in zip(final[o], known[o], strict=True) if ok]

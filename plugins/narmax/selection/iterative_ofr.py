@@ -36,7 +36,7 @@ import numpy as np
 from plugins.narmax.estimation.least_squares import least_squares
 from plugins.narmax.estimation.r_factor import r_factor
 from plugins.narmax.selection.select import select_model
-from plugins.narmax.types import Selection
+from plugins.narmax.types import DEFAULT_RULES, Rules, Selection
 
 MAX_ROUNDS = 5
 #: Information criteria iOFR compares structures by (of a least-squares fit with k terms on n rows).
@@ -54,13 +54,13 @@ def _path(A: np.ndarray, b: np.ndarray, names: Sequence[str], n: int, forced: in
     candidates and ``b`` orthogonalised against it on the R factor."""
     index = {c: i for i, c in enumerate(names)}
     if forced is None:
-        sel = select_model(A, b, names, n, criterion="n_terms", n_terms=min(depth, len(names)))
+        sel = select_model(A, b, names, n, rules=Rules("n_terms", n_terms=min(depth, len(names))))
         return [index[t] for t in sel.terms]
     q = A[:, forced] / (np.linalg.norm(A[:, forced]) or 1.0)
     A2 = A - np.outer(q, q @ A)
     A2[:, forced] = 0.0
     b2 = b - q * (q @ b)
-    sel = select_model(A2, b2, names, n, criterion="n_terms", n_terms=min(depth - 1, len(names) - 1) or 1)
+    sel = select_model(A2, b2, names, n, rules=Rules("n_terms", n_terms=min(depth - 1, len(names) - 1) or 1))
     return [forced, *(index[t] for t in sel.terms if index[t] != forced)]
 
 
@@ -88,16 +88,16 @@ def iterative_ofr(A: np.ndarray, b: np.ndarray, names: Sequence[str], n: int, *,
         if not v < best - 1e-9:
             break
         best, current = v, cols
-    sel = select_model(A[:, current], b, [names[i] for i in current], n, output=output, criterion="n_terms",
-                       n_terms=len(current))
+    sel = select_model(A[:, current], b, [names[i] for i in current], n, output=output,
+                       rules=Rules("n_terms", n_terms=len(current)))
     return replace(sel, chosen_from="iofr"), log
 
 
 def iofr_select(A: np.ndarray, b: np.ndarray, names: Sequence[str], n: int, *, output: str = "y",
-                max_terms: int = 30, score: str = "ebic", **_rules) -> Selection:
-    """:func:`iterative_ofr` with :func:`select_model`'s signature (the stopping rule is ``score``'s, so the
-    other rules are not read): the selector of the structure mode, NARX or inside extended least squares."""
-    return iterative_ofr(A, b, names, n, output=output, max_terms=max_terms, score=score)[0]
+                rules: Rules = DEFAULT_RULES, score: str = "ebic", **_unused) -> Selection:
+    """:func:`iterative_ofr` with :func:`select_model`'s signature (the stopping rule is ``score``'s, so of the
+    rules only ``max_terms`` is read): the selector of the structure mode, NARX or inside extended least squares."""
+    return iterative_ofr(A, b, names, n, output=output, max_terms=rules.max_terms, score=score)[0]
 
 
 def structure_selection(df, candidates: Sequence[str], outputs: Sequence[str], *, max_terms: int = 30,
@@ -107,5 +107,6 @@ def structure_selection(df, candidates: Sequence[str], outputs: Sequence[str], *
     candidates, outputs = list(candidates), list(outputs)
     R = r_factor(df, [*candidates, *outputs], chunk_rows)
     m = len(candidates)
-    return [iofr_select(R[:, :m], R[:, m + j], candidates, df.height, output=o, max_terms=max_terms, score=score)
+    return [iofr_select(R[:, :m], R[:, m + j], candidates, df.height, output=o, rules=Rules(max_terms=max_terms),
+                        score=score)
             for j, o in enumerate(outputs)]

@@ -76,7 +76,7 @@ def select_from_r(
     m = len(candidates)
     index = {out: j for j, out in enumerate(outputs)}
     return [replace(select_model(R[:, :m], R[:, m + index[out]], list(candidates), n_rows, output=out,
-                                 norms2=None, **rules.kwargs()), algorithm="tsqr")
+                                 rules=rules, norms2=None), algorithm="tsqr")
             for out in (only or outputs)]
 
 
@@ -115,6 +115,6 @@ def select_from_table(
         norms2 = None
         pairs = [(R[:, :m], R[:, m + j]) for j in range(len(outputs))]
     return [
-        replace(select_model(A, b, candidates, df.height, output=out, norms2=norms2, **rules.kwargs()), algorithm=used)
+        replace(select_model(A, b, candidates, df.height, output=out, rules=rules, norms2=norms2), algorithm=used)
         for (A, b), out in zip(pairs, outputs, strict=True)
     ]

@@ -39,7 +39,7 @@ from plugins.narmax.selection.criteria import (
 from plugins.narmax.selection.frols import ALIAS_TOL, ForwardPath, forward_select
 from plugins.narmax.selection.pruning import BackwardStep, backward_eliminate
 from plugins.narmax.selection.scaling import Scaled, scale_problem
-from plugins.narmax.types import Rules, Selection
+from plugins.narmax.types import DEFAULT_RULES, Rules, Selection
 
 PRUNING = ("none", "backward")
 
@@ -51,12 +51,7 @@ def select_model(
     n_samples: int,
     *,
     output: str = "y",
-    criterion: str = "aic",
-    err_tol: float = 1e-3,
-    n_terms: int | None = None,
-    max_terms: int = 30,
-    prune: str = "none",
-    alias_tol: float = ALIAS_TOL,
+    rules: Rules = DEFAULT_RULES,
     norms2: np.ndarray | None = None,
 ) -> Selection:
     """Select terms and estimate coefficients for one output.
@@ -75,7 +70,8 @@ def select_model(
         The output, or its column of the R factor.
     names : the M candidate term names
     n_samples : int, rows of the data behind ``A`` (for criteria and standard errors)
-    criterion, err_tol, n_terms, max_terms, prune : see the module docstring
+    rules : Rules
+        The stopping rule and its parameters, pruning, the alias tolerance (see the module docstring)
     norms2 : ndarray, shape (M,), optional
         ``A``'s squared column norms when the caller has them (saves a pass over ``A``)
 
@@ -83,14 +79,14 @@ def select_model(
     -------
     Selection
     """
-    check_rules(criterion, prune, n_terms)
+    check_rules(rules.criterion, rules.prune, rules.n_terms)
     problem = scale_problem(A, b, norms2)
-    depth = forward_depth(criterion, n_terms, max_terms, prune, len(names))
-    fwd = forward_pass(problem, depth, criterion=criterion, err_tol=err_tol, prune=prune, alias_tol=alias_tol)
-    subsets = best_subsets(problem, fwd, prune)
-    size = choose_size(Rules(criterion, err_tol, n_terms, max_terms, prune, alias_tol), subsets.rss, n_samples, fwd.yy,
-                       len(names), depth=depth, output=output)
-    fit = refit(problem, fwd, subsets, size.k, n_samples, alias_tol=alias_tol)
+    depth = forward_depth(rules.criterion, rules.n_terms, rules.max_terms, rules.prune, len(names))
+    fwd = forward_pass(problem, depth, criterion=rules.criterion, err_tol=rules.err_tol, prune=rules.prune,
+                       alias_tol=rules.alias_tol)
+    subsets = best_subsets(problem, fwd, rules.prune)
+    size = choose_size(rules, subsets.rss, n_samples, fwd.yy, len(names), depth=depth, output=output)
+    fit = refit(problem, fwd, subsets, size.k, n_samples, alias_tol=rules.alias_tol)
     return unscaled_selection(problem, names, n_samples, fwd, subsets, size, fit, output=output)
 
 

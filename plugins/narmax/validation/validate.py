@@ -49,6 +49,28 @@ ALL_MODES: tuple[Mode, ...] = ("one_step", "free_run", "k_step")
 
 
 @dataclass(frozen=True)
+class ValidationSettings:
+    """What :func:`validate` predicts and measures (the table's layout aside).
+
+    ``modes``: any of ``one_step``, ``free_run``, ``k_step`` (each sample predicted by a free run
+    started ``k`` steps before it, :func:`plugins.narmax.simulation.prediction.k_step`).
+    ``reference``: output -> another column to compare its predictions with as well, e.g. the
+    hard-wired controller's command (the paper's "imitation" Spearman, section 3.4.1).
+    ``correlation_tests``: run Billings' correlation tests, up to lag ``max_lag``, on the one-step
+    residuals (which are computed for them even when ``modes`` has no ``one_step``).
+    """
+
+    modes: Sequence[Mode] = MODES
+    reference: Mapping[str, str] | None = None
+    correlation_tests: bool = True
+    max_lag: int = 20
+    k: int = 5
+
+
+DEFAULT_SETTINGS = ValidationSettings()
+
+
+@dataclass(frozen=True)
 class ValidationResult:
     """What :func:`validate` returns.
 
@@ -158,15 +180,11 @@ def _fraction_of(
 def validate(
     models: Mapping[str, Model],
     df: pl.DataFrame,
+    settings: ValidationSettings = DEFAULT_SETTINGS,
     *,
-    modes: Sequence[Mode] = MODES,
     episode: str | None = "episode",
-    reference: Mapping[str, str] | None = None,
-    correlation_tests: bool = True,
-    max_lag: int = 20,
     position: str | None = None,
     source: str = "data",
-    k: int = 5,
 ) -> ValidationResult:
     """Predict with a model set on a table and measure how well it does.
 
@@ -177,19 +195,10 @@ def validate(
     df : polars.DataFrame
         Validation rows (see :func:`select_validation`), in time order per episode, with
         a column for every variable the models use.
-    modes : sequence of {"one_step", "free_run", "k_step"}
-        ``k_step``: each sample predicted by a free run started ``k`` steps before it
-        (:func:`plugins.narmax.simulation.prediction.k_step`).
+    settings : ValidationSettings
+        The modes, references, residual tests and ``k`` of k-step prediction.
     episode : str or None
         The episode column; None treats the table as one episode.
-    reference : mapping of str to str, optional
-        Output -> another column to compare its predictions with as well, e.g. the
-        hard-wired controller's command (the paper's "imitation" Spearman, section 3.4.1).
-    correlation_tests : bool
-        Run Billings' correlation tests on the one-step residuals (which are computed for
-        them even when ``modes`` has no ``one_step``).
-    max_lag : int
-        Largest lag of the correlation tests.
     position : str, optional
         A column with each row's step in its episode, when ``df`` is a selection of a
         longer table (see :func:`plugins.narmax.simulation.prediction.segments_from_frame`); the
@@ -201,7 +210,8 @@ def validate(
     -------
     ValidationResult
     """
-    reference = dict(reference or {})
+    modes, k, max_lag, correlation_tests = settings.modes, settings.k, settings.max_lag, settings.correlation_tests
+    reference = dict(settings.reference or {})
     narmax = {o: m for o, m in models.items() if m.has_noise}  # noise parts: one-step prediction only
     models = {o: m.process() for o, m in models.items()}
     _check_request(models, reference, modes)
@@ -213,15 +223,7 @@ def validate(
     predicted = _predict(models, narmax, seg, lag, modes, one_step_too=correlation_tests, k=k, notes=notes)
 
     ep_dtype = df.schema[episode] if episode is not None else pl.Int64()
-    frames = [
-        _predictions_frame(seg, lag, out, mode, predicted[mode][out], reference.get(out), ep_dtype)
-        for mode in modes
-        for out in models
-    ]
-    predictions = pl.concat(frames) if frames else pl.DataFrame()
-    if not reference:
-        predictions = predictions.drop("reference")
-
+    predictions = _all_predictions(seg, lag, models, modes, predicted, reference, ep_dtype)
     metrics = _metrics(predictions, reference, ["output", "mode", "against"])
     per_episode = _metrics(predictions, reference, ["output", "mode", "against", "episode"])
     tests = (
@@ -233,6 +235,21 @@ def validate(
 
 
 # --------------------------------------------------------------------------- steps of validate
+
+
+def _all_predictions(seg: Segments, lag: int, models: Mapping[str, Model], modes: Sequence[Mode],
+                     predicted: dict[str, dict[str, np.ndarray]], reference: Mapping[str, str],
+                     ep_dtype: pl.DataType) -> pl.DataFrame:
+    """Every mode's and output's predictions in one frame (a ``reference`` column only when one is asked for)."""
+    frames = [
+        _predictions_frame(seg, lag, out, mode, predicted[mode][out], reference.get(out), ep_dtype)
+        for mode in modes
+        for out in models
+    ]
+    predictions = pl.concat(frames) if frames else pl.DataFrame()
+    if not reference:
+        predictions = predictions.drop("reference")
+    return predictions
 
 
 def _check_request(models: Mapping[str, Model], reference: Mapping[str, str], modes: Sequence[str]) -> None:

@@ -12,7 +12,7 @@ from plugins.narmax.selection.outputs import select_from_table
 from plugins.narmax.simulation.prediction import free_run, k_step, one_step, segments_from_frame
 from plugins.narmax.stages import RegressorsParams
 from plugins.narmax.types import Rules
-from plugins.narmax.validation.validate import validate
+from plugins.narmax.validation.validate import ValidationSettings, validate
 
 
 def rational_series(n: int = 400, episodes: int = 3, seed: int = 0) -> pl.DataFrame:
@@ -76,7 +76,7 @@ def test_rational_model_identified_and_simulated_with_functions():
     np.testing.assert_allclose(sim["y"][valid], ref["y"][valid], atol=1e-12)
     scalar = free_run(models, seg, vectorise=False)
     np.testing.assert_allclose(scalar["y"][valid], sim["y"][valid], atol=1e-12)
-    result = validate(models, df, modes=("free_run",), correlation_tests=False)
+    result = validate(models, df, ValidationSettings(modes=("free_run",), correlation_tests=False))
     assert result.metrics["r2"][0] > 0.999999
 
 

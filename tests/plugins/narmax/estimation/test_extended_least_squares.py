@@ -15,7 +15,7 @@ from plugins.narmax.model import Model, models_from_table, models_to_frame
 from plugins.narmax.simulation.prediction import Segments, free_run
 from plugins.narmax.stages import OpeParams, RegressorsParams, narmax_ope, narmax_regressors
 from plugins.narmax.terms import canonical, format_term, parse_term
-from plugins.narmax.validation.validate import validate
+from plugins.narmax.validation.validate import ValidationSettings, validate
 
 REG = {"inputs": ["u"], "output": "y", "degree": 2, "input_lags": [1, 2], "output_lags": 2}
 
@@ -106,7 +106,7 @@ def test_residual_tests_pass_with_the_noise_model_and_fail_without():
     tests = {}
     for lags in (0, 2):
         model, _ = identify(train, noise_lags=lags)
-        result = validate({"y": model}, test, modes=("one_step",), episode=None, max_lag=20)
+        result = validate({"y": model}, test, ValidationSettings(modes=("one_step",), max_lag=20), episode=None)
         tests[lags] = {r["test"]: r for r in result.residual_tests.iter_rows(named=True)}
     for name in ("ee", "ue"):
         assert not tests[0][name]["passed"] and tests[0][name]["p_max"] < 1e-6

@@ -134,7 +134,7 @@ def test_unscaled_selection_returns_the_data_units():
     size = choose_size(Rules("bic", max_terms=3), subsets.rss, len(y), fwd.yy, 3, depth=3)
     fit = refit(problem, fwd, subsets, size.k, len(y))
     sel = unscaled_selection(problem, names, len(y), fwd, subsets, size, fit, output="y")
-    direct = select_model(X, y, names, len(y), criterion="bic", max_terms=3)
+    direct = select_model(X, y, names, len(y), rules=Rules("bic", max_terms=3))
     assert sel.terms == direct.terms
     np.testing.assert_allclose(sel.coefficients, direct.coefficients, rtol=1e-12)
     np.testing.assert_allclose(sel.std_errors, direct.std_errors, rtol=1e-9)
