@@ -23,7 +23,12 @@ from plugins.narmax.analysis.analyze import analyze
 from plugins.narmax.analysis.plot import plot_step
 from plugins.narmax.basis.exclusion import check_exclude
 from plugins.narmax.basis.functions import CandidateFunctions
-from plugins.narmax.basis.regressors import MAX_CANDIDATES, CandidateSpec, build_regressors
+from plugins.narmax.basis.regressors import (
+    MAX_CANDIDATES,
+    CandidateSpec,
+    FunctionBasis,
+    build_regressors,
+)
 from plugins.narmax.estimation.fused import fused_r_factor
 from plugins.narmax.estimation.instrumental import instrument_columns
 from plugins.narmax.export import FORMATS, export
@@ -151,7 +156,7 @@ class RegressorsParams(Params):
     def spec(self) -> CandidateSpec:
         return CandidateSpec.build(
             self.inputs, self.output, self.degree, self.input_lags, self.output_lags, self.constant,
-            max_candidates=self.max_candidates, functions=self.functions, function_lags=self.function_lags,
+            max_candidates=self.max_candidates, functions=FunctionBasis(self.functions, self.function_lags),
         )
 
 

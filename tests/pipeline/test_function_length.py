@@ -37,10 +37,8 @@ def test_no_plugin_function_is_over_80_lines():
 NARMAX_LINES, NARMAX_PARAMS = 60, 8
 
 #: plugins/narmax/ functions over the stricter limits when issue 30 set them, each to be split when next
-#: touched; the list may only shrink (a function that now fits must leave it).
-NARMAX_KNOWN = {
-    "basis/regressors.py build",
-}
+#: touched; the list may only shrink (a function that now fits must leave it). Issue 30 split the last 14.
+NARMAX_KNOWN: set[str] = set()
 
 
 def oversized(root: Path, lines: int = NARMAX_LINES, params: int = NARMAX_PARAMS) -> set[str]:

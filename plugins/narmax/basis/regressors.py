@@ -82,14 +82,13 @@ class CandidateSpec:
         output_lags: int | Sequence[int] = 0,
         constant: bool = True,
         max_candidates: int | None = MAX_CANDIDATES,
-        functions: Mapping[str, str] | None = None,
-        function_lags: int | Sequence[int] | None = None,
+        functions: Mapping[str, str] | FunctionBasis | None = None,
     ) -> CandidateSpec:
         """Normalise user-facing lag and output arguments (see :func:`normalise_lags`).
 
-        ``functions`` (name -> formula) are further base variables, lagged at
-        ``function_lags``; by default a function that reads an output takes the
-        output lags (it cannot be known at lag 0), any other the input lags.
+        ``functions`` (name -> formula) are further base variables, lagged at a
+        :class:`FunctionBasis`'s ``lags``; by default (a mapping, or no ``lags``) a function that reads
+        an output takes the output lags (it cannot be known at lag 0), any other the input lags.
 
         Settings that expand to more than ``max_candidates`` candidates are
         refused before anything is expanded (a lag of 10**9 or a degree of 50
@@ -97,25 +96,17 @@ class CandidateSpec:
         """
         outs = (outputs,) if isinstance(outputs, str) else tuple(outputs)
         check_variable_names([*outs, *inputs])
-        if NOISE in outs or NOISE in tuple(inputs) or NOISE in (functions or {}):
+        basis = functions if isinstance(functions, FunctionBasis) else FunctionBasis(functions)
+        if NOISE in outs or NOISE in tuple(inputs) or NOISE in (basis.formulas or {}):
             raise ValueError(
                 f"{NOISE!r} cannot be an input or output, nor a function's name: {NOISE!r} is the one-step residual "
                 "of NARMAX noise terms (e(k-1) in narmax.ope's noise_lags); rename the column"
             )
         if degree < 1:
             raise ValueError(f"degree must be >= 1. Got {degree}")
-        fns = CandidateFunctions.parse(functions)
-        f_lags = _function_lags(fns, outs, tuple(inputs), input_lags, output_lags, function_lags)
-        n_base = len(outs) * _lag_count(output_lags, first=1) + len(tuple(inputs)) * _lag_count(input_lags, first=0)
-        n_base += sum(len(lags) for lags in f_lags)
-        count = comb(n_base + int(degree), int(degree)) - (0 if constant else 1)
-        if max_candidates is not None and count > max_candidates:
-            raise ValueError(
-                f"{len(tuple(inputs))} input(s) at input_lags={input_lags!r} and {len(outs)} output(s) at "
-                f"output_lags={output_lags!r} give {n_base} base regressors, and degree {degree} gives "
-                f"C({n_base} + {degree}, {degree}) = {count:,} candidate terms, more than "
-                f"max_candidates={max_candidates:,}: lower the degree or the lags, or raise max_candidates"
-            )
+        fns = CandidateFunctions.parse(basis.formulas)
+        f_lags = _function_lags(fns, outs, tuple(inputs), input_lags, output_lags, basis.lags)
+        _check_count(len(tuple(inputs)), input_lags, outs, output_lags, f_lags, degree, constant, max_candidates)
         spec = cls(
             inputs=tuple(inputs),
             outputs=outs,
@@ -212,6 +203,30 @@ class CandidateSpec:
             "max_lag": self.max_lag,
             **extra,
         }
+
+
+@dataclass(frozen=True)
+class FunctionBasis:
+    """Candidate functions (name -> formula, see plugins/narmax/basis/functions.py) and the lags they are taken at
+    (None: an output-reading function the output lags, any other the input lags)."""
+
+    formulas: Mapping[str, str] | None = None
+    lags: int | Sequence[int] | None = None
+
+
+def _check_count(n_inputs: int, input_lags: int | Sequence[int], outs: tuple[str, ...], output_lags: int | Sequence[int],
+                 f_lags: tuple[tuple[int, ...], ...], degree: int, constant: bool, max_candidates: int | None) -> None:
+    """Refuse settings that expand to more than ``max_candidates`` candidates, before anything is expanded."""
+    n_base = len(outs) * _lag_count(output_lags, first=1) + n_inputs * _lag_count(input_lags, first=0)
+    n_base += sum(len(lags) for lags in f_lags)
+    count = comb(n_base + int(degree), int(degree)) - (0 if constant else 1)
+    if max_candidates is not None and count > max_candidates:
+        raise ValueError(
+            f"{n_inputs} input(s) at input_lags={input_lags!r} and {len(outs)} output(s) at "
+            f"output_lags={output_lags!r} give {n_base} base regressors, and degree {degree} gives "
+            f"C({n_base} + {degree}, {degree}) = {count:,} candidate terms, more than "
+            f"max_candidates={max_candidates:,}: lower the degree or the lags, or raise max_candidates"
+        )
 
 
 def _function_lags(
