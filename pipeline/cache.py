@@ -178,6 +178,8 @@ class Cache:
             return False
         except OSError as exc:
             raise CacheAccessError(self.root, "read", exc) from exc
+        # a tag being written by another run that is claiming the same new folder right now
+        names = {n for n in names if not n.startswith(f".{TAG}.")}
         if not names:
             return True
         if TAG in names:

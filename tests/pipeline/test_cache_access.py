@@ -120,6 +120,23 @@ def test_a_folder_with_only_a_users_history_sqlite_is_not_adopted(pm, invoke, tm
     con.close()
 
 
+def test_a_new_folder_another_run_is_tagging_right_now_is_a_cache(tmp_path):
+    """Two runs claiming one new cache: the first has written its tag's temporary file, not yet
+    renamed it; the second must not take the folder for a user's (a race seen in CI)."""
+    root = tmp_path / "cache"
+    root.mkdir()
+    (root / ".CACHEDIR.TAG.4242.0badf00d").write_text("Signature: 8a477f597d28d172789f06886806bc55\n")
+    cache = Cache(root)
+    assert cache.is_cache()
+    cache.claim()
+    assert (root / "CACHEDIR.TAG").is_file()
+    other = tmp_path / "mine"  # beside a user's file, a stray tag file does not make a cache
+    other.mkdir()
+    (other / ".CACHEDIR.TAG.4242.0badf00d").write_text("x")
+    (other / "notes.txt").write_text("a user's")
+    assert not Cache(other).is_cache()
+
+
 def test_readers_leave_an_empty_history_file_as_it_is(tmp_path):
     """Readers open the history read-only: an empty file (a run stopped as it created it) is no runs."""
     from pipeline.history import History
