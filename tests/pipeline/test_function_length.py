@@ -37,14 +37,8 @@ def test_no_plugin_function_is_over_80_lines():
 NARMAX_LINES, NARMAX_PARAMS = 60, 8
 
 #: plugins/narmax/ functions over the stricter limits when issue 30 set them, each to be split when next
-#: touched; the list may only shrink (a function that now fits must leave it).
-NARMAX_KNOWN = {
-    "basis/regressors.py build_regressors", "basis/regressors.py build", "selection/frols.py forward_select",
-    "estimation/extended_least_squares.py els_iterations", "plugin.py pipe_register_stages", "selection/criteria.py choose_size", "selection/select.py select_model",
-    "selection/select.py unscaled_selection", "simulation/prediction.py segments_from_frame",
-    "simulation/prediction.py compile_free_run", "simulation/prediction.py free_run", "stages.py narmax_validate",
-    "validation/validate.py select_validation", "validation/validate.py validate",
-}
+#: touched; the list may only shrink (a function that now fits must leave it). Issue 30 split the last 14.
+NARMAX_KNOWN: set[str] = set()
 
 
 def oversized(root: Path, lines: int = NARMAX_LINES, params: int = NARMAX_PARAMS) -> set[str]:

@@ -39,7 +39,7 @@ from plugins.narmax.selection.criteria import (
 from plugins.narmax.selection.frols import ALIAS_TOL, ForwardPath, forward_select
 from plugins.narmax.selection.pruning import BackwardStep, backward_eliminate
 from plugins.narmax.selection.scaling import Scaled, scale_problem
-from plugins.narmax.types import Selection
+from plugins.narmax.types import DEFAULT_RULES, Rules, Selection
 
 PRUNING = ("none", "backward")
 
@@ -51,12 +51,7 @@ def select_model(
     n_samples: int,
     *,
     output: str = "y",
-    criterion: str = "aic",
-    err_tol: float = 1e-3,
-    n_terms: int | None = None,
-    max_terms: int = 30,
-    prune: str = "none",
-    alias_tol: float = ALIAS_TOL,
+    rules: Rules = DEFAULT_RULES,
     norms2: np.ndarray | None = None,
 ) -> Selection:
     """Select terms and estimate coefficients for one output.
@@ -75,7 +70,8 @@ def select_model(
         The output, or its column of the R factor.
     names : the M candidate term names
     n_samples : int, rows of the data behind ``A`` (for criteria and standard errors)
-    criterion, err_tol, n_terms, max_terms, prune : see the module docstring
+    rules : Rules
+        The stopping rule and its parameters, pruning, the alias tolerance (see the module docstring)
     norms2 : ndarray, shape (M,), optional
         ``A``'s squared column norms when the caller has them (saves a pass over ``A``)
 
@@ -83,17 +79,15 @@ def select_model(
     -------
     Selection
     """
-    check_rules(criterion, prune, n_terms)
+    check_rules(rules.criterion, rules.prune, rules.n_terms)
     problem = scale_problem(A, b, norms2)
-    depth = forward_depth(criterion, n_terms, max_terms, prune, len(names))
-    fwd = forward_pass(problem, depth, criterion=criterion, err_tol=err_tol, prune=prune, alias_tol=alias_tol)
-    warnings = [f"output {output!r} is identically zero: the model has no terms"] if fwd.stop == "zero_output" else []
-    subsets = best_subsets(problem, fwd, prune)
-    size = choose_size(criterion, subsets.rss, n_samples, fwd.yy, len(names), depth=depth, max_terms=max_terms,
-                       n_terms=n_terms, err_tol=err_tol, output=output)
-    fit = refit(problem, fwd, subsets, size.k, n_samples, alias_tol=alias_tol)
-    return unscaled_selection(problem, names, n_samples, fwd, subsets, size, fit, output=output,
-                              warnings=[*warnings, *size.warnings])
+    depth = forward_depth(rules.criterion, rules.n_terms, rules.max_terms, rules.prune, len(names))
+    fwd = forward_pass(problem, depth, criterion=rules.criterion, err_tol=rules.err_tol, prune=rules.prune,
+                       alias_tol=rules.alias_tol)
+    subsets = best_subsets(problem, fwd, rules.prune)
+    size = choose_size(rules, subsets.rss, n_samples, fwd.yy, len(names), depth=depth, output=output)
+    fit = refit(problem, fwd, subsets, size.k, n_samples, alias_tol=rules.alias_tol)
+    return unscaled_selection(problem, names, n_samples, fwd, subsets, size, fit, output=output)
 
 
 def check_rules(criterion: str, prune: str, n_terms: int | None) -> None:
@@ -179,8 +173,10 @@ def refit(problem: Scaled, fwd: ForwardPath, subsets: Subsets, k: int, n_samples
 
 
 def unscaled_selection(problem: Scaled, names: Sequence[str], n_samples: int, fwd: ForwardPath, subsets: Subsets,
-                       size: SizeChoice, fit: Refit, *, output: str, warnings: list[str]) -> Selection:
-    """Step 7: the :class:`Selection` in the data's units: coefficients, residuals, criterion path, aliases."""
+                       size: SizeChoice, fit: Refit, *, output: str) -> Selection:
+    """Step 7: the :class:`Selection` in the data's units: coefficients, residuals, criterion path, aliases, and
+    the warnings (an identically zero output, then the stopping rule's)."""
+    zero = [f"output {output!r} is identically zero: the model has no terms"] if fwd.stop == "zero_output" else []
     y2, shift = problem.rss_factor, problem.criterion_shift(n_samples)
     path = _path_rows(output, names, n_samples, fwd, subsets.backward, fwd.yy, size.k, fit.backward)
     for row in path:
@@ -215,7 +211,7 @@ def unscaled_selection(problem: Scaled, names: Sequence[str], n_samples: int, fw
         yy=fwd.yy * y2,
         path=path,
         aliases=aliases,
-        warnings=warnings,
+        warnings=[*zero, *size.warnings],
     )
 
 
