@@ -11,11 +11,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 import pipeline
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
+@pytest.mark.slow
 def test_readme_notebook_example_runs(tmp_path, monkeypatch, capsys):
     block = re.search(r"<!-- notebook -->\s*```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S)
     assert block, "README has no notebook example"
@@ -99,6 +102,7 @@ def test_signature_reader_sees_a_missing_parameter():
     assert doc[2] != plain_signature(f)
 
 
+@pytest.mark.slow
 def test_api_md_narx_example_fits_on_arrays_and_gives_the_stage_s_model(capsys):
     """docs/api.md's NARX example runs; its model is narmax.ope's on the same data, bit for bit."""
     import polars as pl

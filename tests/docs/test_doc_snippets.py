@@ -140,6 +140,7 @@ def test_the_snippets_are_found():
     assert len(snippets(README)) >= 2
 
 
+@pytest.mark.slow
 def test_path_a_snippets_run_on_a_bag_with_an_imu(project, monkeypatch):
     path_a, _, _ = guide_stage_lists()
     summary, runner = run(merged(EXAMPLES / "own_robot.yaml", path_a), project, monkeypatch)
@@ -152,6 +153,7 @@ def test_path_a_snippets_run_on_a_bag_with_an_imu(project, monkeypatch):
     assert joined["gz"].to_numpy() == pytest.approx(np.sin(joined["t"].to_numpy()), abs=1e-6)
 
 
+@pytest.mark.slow
 def test_path_b_snippet_runs(project, monkeypatch):
     _, path_b, _ = guide_stage_lists()
     summary, _ = run(merged(EXAMPLES / "robot_response.yaml", path_b), project, monkeypatch)

@@ -82,6 +82,7 @@ def test_the_committed_bag_is_what_the_script_writes(run):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12, err_msg=f"{topic} at {t}")
 
 
+@pytest.mark.slow
 def test_the_recording_is_split_in_time_not_validated_on_its_training_rows(run):
     _, result = run
     train, valid = result.table("split.train"), result.table("split.valid")

@@ -67,6 +67,7 @@ def test_nested_keys_create_and_edit_mappings(pm, write_config):
     assert [str(p) for p in more] == ["--set s.flat.x=1: [stage 's'] cannot set 'flat.x': 'flat' is not a mapping"]
 
 
+@pytest.mark.slow
 def test_cli_set_runs_caches_and_records(invoke, write_config, pm):
     path = write_config(CHAIN)
     first = json.loads(invoke("run", str(path), "--json", "--set", "scaled.factor=5").stdout)

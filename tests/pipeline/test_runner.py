@@ -76,6 +76,7 @@ def test_dry_run_plan_reports_hits(pm, write_config):
     assert actions == {"nums": "hit", "doubled": "run", "tripled": "hit", "sum": "run"}
 
 
+@pytest.mark.slow
 def test_jobs_gives_identical_results(pm, write_config, tmp_path):
     path = write_config(CHAIN)
     serial = run(pm, path)

@@ -112,6 +112,7 @@ def test_plugins_import_each_other_only_through_published_library_modules():
         f"{f} imports {m}" for f, m in found)
 
 
+@pytest.mark.slow
 def test_the_rules_find_a_violation_added_to_the_real_plugins(tmp_path):
     """The real tree has none; the same tree with two forbidden imports added has exactly those two.
 

@@ -187,6 +187,7 @@ def test_truncated_files_are_skipped_or_read_as_a_reported_prefix(clean, case):
     check_skip_run(clean, which, kind, data)
 
 
+@pytest.mark.slow
 @fuzz_settings(40)
 @given(damaged_case(("flip", "truncate_and_flip")))
 def test_flipped_bytes_are_a_per_file_error_or_a_correct_read(clean, case):

@@ -155,6 +155,7 @@ def test_requests_are_served_concurrently(copy, monkeypatch):
     json.dumps(results)  # plain data
 
 
+@pytest.mark.slow
 def test_concurrent_page_loads_all_answer(copy):
     """48 pages planned at once in the threadpool (issue 29 weak 13: the code-hash memo was one
     module global, and overlapping plans ended each other's: 1 to 4 of 240 requests failed)."""

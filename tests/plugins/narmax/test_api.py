@@ -47,6 +47,7 @@ def ipc(df: pl.DataFrame) -> bytes:
     ({"strategy": HeldOut(generators=("one_step", "pruned"))},
      {"selection": {"method": "held_out", "generators": ["one_step", "pruned"]}}),
 ])
+@pytest.mark.slow
 def test_the_same_data_give_the_stage_s_model_bit_for_bit(api, ope):
     df = narx_series(400, seed=3)
     model = NARX(degree=2, ylag=2, xlag=2, **api).fit(df["u"].to_numpy(), df["y"].to_numpy())

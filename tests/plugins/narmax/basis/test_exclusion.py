@@ -44,6 +44,7 @@ def reads(model, variable: str) -> bool:
     return any(f.name == variable for t in model.terms for f in parse_term(t))
 
 
+@pytest.mark.slow
 def test_an_excluded_variable_stays_out_of_that_output_only():
     free = identify()
     assert reads(free["odom_w"], "imu_gz")  # the IMU's yaw rate explains odom_w one step ahead best
@@ -61,6 +62,7 @@ def test_exclude_names_outputs_and_variables_or_says_what_they_are():
         IdentifyParams(regressors=RegressorsParams(**REG, exclude={"odom_w": ["imu_gz"]}))
 
 
+@pytest.mark.slow
 def test_a_path_that_cannot_honour_it_is_an_error_not_a_silent_model():
     regs = narmax_regressors({"data": Table(base())}, RegressorsParams(**REG, exclude={"odom_w": ["imu_gz"]}),
                              SimpleContext())

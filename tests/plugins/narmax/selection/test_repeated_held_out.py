@@ -77,6 +77,7 @@ def test_the_anchor_stays_unless_a_candidate_beats_it_clearly():
     assert paired_pick([anchor, smaller_as_good, clear], anchor, 1.0, 0.01, 5) is clear
 
 
+@pytest.mark.slow
 def test_default_keeps_the_one_step_model_on_the_short_dc_motor_record():
     """The issue-21 choice (3 folds, one-standard-error rule to fewer terms) traded BIC's 30 terms for fewer that
     simulate worse on this 500-sample record; the default keeps the one-step model and says why."""

@@ -92,6 +92,7 @@ def test_validate_reports_the_share_outside_the_domain_per_episode(hardwired):
     assert 0.4 < ctx.metrics["omega.outside_domain"] < 0.6
 
 
+@pytest.mark.slow
 def test_quiet_on_a_base_that_tracks_independent_commands(tmp_path):
     """Issue 31: a plant that follows its commands (first-order lags, commands held 0.5-2 s, chosen
     independently of the robot) is open loop; its past outputs explain 89-99.9% of each lagged command's

@@ -40,6 +40,7 @@ def run(tmp_path_factory):
     return pipeline.run(sweep(root / "narx.csv", root / "cache"), pm=pm)
 
 
+@pytest.mark.slow
 def test_the_sweep_expands_validation_with_the_models(run):
     assert run.pipeline.variants["model"] == ["model[degree=1,criterion=aic]", "model[degree=1,criterion=bic]",
                                               "model[degree=2,criterion=aic]", "model[degree=2,criterion=bic]"]

@@ -59,6 +59,7 @@ def test_two_functions_with_one_readable_id_are_two_variants_in_the_comparison(t
     assert not squares[0].equals(squares[1])  # u^2 and u*2 really were computed, each once
 
 
+@pytest.mark.slow
 def test_two_paths_with_one_readable_id_are_two_variants_in_the_comparison(tmp_path, pm, monkeypatch):
     monkeypatch.chdir(tmp_path)
     narx_series(300, seed=4).write_csv(tmp_path / "a.csv")

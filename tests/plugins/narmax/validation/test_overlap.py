@@ -52,6 +52,7 @@ def test_validating_on_training_rows_warns_and_on_other_episodes_does_not():
     assert not any("overlap" in w for w in validate(model, data, episodes=["b"]))
 
 
+@pytest.mark.slow
 def test_a_time_block_after_the_training_block_does_not_warn():
     rec = recording(400, 2, "r")
     model = fitted(rec.head(200))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import polars as pl
+import pytest
 from matplotlib.image import imread
 
 from plugins.narmax.validation.plot import DPI, plot_context, plot_validation, validation_figure
@@ -47,6 +48,7 @@ def test_episode_starts_and_gaps_are_marked():
     assert starts == [30, 40]  # episode b, then the gap k 9 -> 15
 
 
+@pytest.mark.slow
 def test_diverged_free_run_is_drawn_where_finite_and_the_range_stays_the_real_values():
     ax = validation_figure(predictions()).get_axes()[0]
     free = lines(ax)["free run"]

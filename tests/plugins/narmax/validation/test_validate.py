@@ -37,6 +37,7 @@ def _table(df):
     return Table(df)
 
 
+@pytest.mark.slow
 def test_noise_free_free_run_is_exact_and_tables_have_their_columns(tmp_path):
     df = perception_data()
     out, ctx = run(PERCEPTION, df, tmp_path=tmp_path, correlation_tests=False)
@@ -168,6 +169,7 @@ def test_residual_tests_pass_a_right_model_and_flag_a_wrong_one(tmp_path):
     assert ctx.metrics["residual_tests_failed"] == failed.height
 
 
+@pytest.mark.slow
 def test_plot_is_a_png_file_listed_in_a_file_column(tmp_path):
     out, _ = run(PERCEPTION, perception_data(n_episodes=3, n=25, noise=0.01), tmp_path=tmp_path)
     plot = out["plot"]

@@ -48,6 +48,7 @@ def pm():
     return manager
 
 
+@pytest.mark.slow
 def test_identify_then_validate_free_run_on_held_out_episodes(tmp_path, pm):
     write_logs(tmp_path / "logs")
     (tmp_path / "pyproject.toml").touch()
