@@ -48,13 +48,18 @@ def choose(data: CandidateTable, spec: IdentSpec, map_fn: MapFn | None = None) -
                                          chunk_rows=spec.chunk_rows, max_terms=spec.rules.max_terms)
     metrics = {"held_out.generator": summary["generator"], "held_out.n_terms": summary["n_terms"],
                "held_out.error": summary["held_out_error"], "held_out.free_runs": summary["free_runs"]}
+    record_candidates(chosen, summary["candidates"])
+    extra = {"selection": "held_out", **{f"held_out_{k}": summary[k] for k in META_KEYS}}
+    return Chosen(chosen, extra=extra, metrics=metrics)
+
+
+def record_candidates(chosen: list, candidates: list[dict]) -> None:
+    """Append the scored candidates to each chosen selection's path (pass ``held_out:<generator>``)."""
     for s in chosen:
         s.path.extend({"output": s.output, "pass": f"held_out:{c['generator']}", "step": i + 1,
                        "n_terms": c["n_terms"], "term": c["terms"], "err": None, "cumulative_err": None,
                        "rss": None, "selected": c["selected"], "held_out_error": c["held_out_error"]}
-                      for i, c in enumerate(summary["candidates"]))
-    extra = {"selection": "held_out", **{f"held_out_{k}": summary[k] for k in META_KEYS}}
-    return Chosen(chosen, extra=extra, metrics=metrics)
+                      for i, c in enumerate(candidates))
 
 
 def held_out_selection(

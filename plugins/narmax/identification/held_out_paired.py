@@ -12,6 +12,7 @@ the default split gets the one-step model, with a warning saying so.
 from __future__ import annotations
 
 from plugins.narmax.identification import noise_model
+from plugins.narmax.identification.held_out import record_candidates
 from plugins.narmax.identification.one_step import one_step_selections
 from plugins.narmax.identification.protocol import MapFn
 from plugins.narmax.selection.outputs import select_from_table
@@ -57,11 +58,7 @@ def choose(data: CandidateTable, spec: IdentSpec, map_fn: MapFn | None = None) -
         metrics = {"held_out.generator": "one_step"}
     else:
         metrics = {f"held_out.{k}": summary[k] for k in METRIC_KEYS}
-        for s in chosen:
-            s.path.extend({"output": s.output, "pass": f"held_out:{c['generator']}", "step": i + 1,
-                           "n_terms": c["n_terms"], "term": c["terms"], "err": None, "cumulative_err": None,
-                           "rss": None, "selected": c["selected"], "held_out_error": c["held_out_error"]}
-                          for i, c in enumerate(summary["candidates"]))
+        record_candidates(chosen, summary["candidates"])
         extra = {"selection": "held_out_paired", **{f"held_out_{k}": summary[k] for k in META_KEYS}}
     if extra["held_out_generator"] == "one_step" and how.noise is not None:  # the NARMAX model itself
         return Chosen(first.selections, first.fits, extra=extra, metrics=metrics, noise=first.noise)

@@ -93,8 +93,11 @@ def path_structures(search: FreeRunScorer, selections: Sequence[Selection]) -> l
     return out
 
 
-def _unique(cands: Sequence[Candidate]) -> list[Candidate]:
-    seen, out = set(), []
+def unique_candidates(cands: Sequence[Candidate], seen: set | None = None) -> list[Candidate]:
+    """The candidates with terms for every output, each structure once (``seen``: structures already
+    taken, updated in place, so candidates added later are checked against the earlier ones)."""
+    seen = set() if seen is None else seen
+    out = []
     for c in cands:
         key = tuple((o, tuple(sorted(t))) for o, t in sorted(c.terms.items()))
         if key not in seen and all(c.terms.values()):
@@ -189,14 +192,14 @@ def choose(
         cands.append(Candidate("noise", {o: list(noise_terms[o]) for o in search.outputs}))
     if not cands:
         cands.append(Candidate("one_step", {s.output: list(s.terms) for s in selections}))
-    cands = _unique(cands)
+    cands = unique_candidates(cands)
     score(search, cands, lag)
     if "simulation" in generators:
         start = pick(cands, min_improvement)
         found = search_from(search, start.terms, forward_paths(selections), lag, min_improvement=min_improvement,
                             max_terms=max_terms)
         warnings += found.warnings
-        cands = _unique([*cands, Candidate("simulation", found.terms)])
+        cands = unique_candidates([*cands, Candidate("simulation", found.terms)])
         score(search, cands, lag)
     chosen = pick(cands, min_improvement)
     if "refined" in generators:

@@ -50,6 +50,7 @@ from plugins.narmax.selection.choice import (
     path_structures,
     refine_targets,
     refined_candidate,
+    unique_candidates,
 )
 from plugins.narmax.selection.free_run_scorer import FreeRunScorer, training_segments
 from plugins.narmax.selection.held_out import (
@@ -198,17 +199,6 @@ def paired_pick(scored: Sequence[Scored], anchor: Scored, threshold: float, min_
     return min(clear, key=lambda s: (s.gain, s.candidate.size)) if clear else anchor
 
 
-def _unique(cands: Sequence[Candidate], seen: set | None = None) -> list[Candidate]:
-    seen = set() if seen is None else seen
-    out = []
-    for c in cands:
-        key = tuple((o, tuple(sorted(t))) for o, t in sorted(c.terms.items()))
-        if key not in seen and all(c.terms.values()):
-            seen.add(key)
-            out.append(c)
-    return out
-
-
 @dataclass
 class PairedChoice:
     chosen: Scored
@@ -228,9 +218,9 @@ def choose_paired(units: Units, selections: Sequence[Selection], spec: PairedHel
     gens, seen, warnings = spec.generators, set(), []
     cands = [c for c in path_structures(units.searches[0], selections) if c.generator in gens]
     anchor_c = Candidate("one_step", {s.output: list(anchor[s.output] if anchor else s.terms) for s in selections})
-    cands = _unique([anchor_c, *cands], seen)
+    cands = unique_candidates([anchor_c, *cands], seen)
     if "noise" in gens and noise_terms:
-        cands += _unique([Candidate("noise", {o: list(noise_terms[o]) for o in units.searches[0].outputs})], seen)
+        cands += unique_candidates([Candidate("noise", {o: list(noise_terms[o]) for o in units.searches[0].outputs})], seen)
     scored = [Scored(c, e) for c, e in zip(cands, units.errors([c.terms for c in cands]), strict=True)]
     anchor = scored[0]
     chosen = paired_pick(scored, anchor, spec.threshold, spec.min_improvement, units.folds[0].n)
@@ -238,7 +228,7 @@ def choose_paired(units: Units, selections: Sequence[Selection], spec: PairedHel
         found = search_from(units.searches[0], chosen.candidate.terms, forward_paths(selections), units.lag,
                             min_improvement=spec.min_improvement, max_terms=spec.max_terms)
         warnings += found.warnings
-        new = _unique([Candidate("simulation", found.terms)], seen)
+        new = unique_candidates([Candidate("simulation", found.terms)], seen)
         scored += [Scored(c, e) for c, e in zip(new, units.errors([c.terms for c in new]), strict=True)]
         chosen = paired_pick(scored, anchor, spec.threshold, spec.min_improvement, units.folds[0].n)
     if "refined" in gens and refine > 0:
